@@ -1,0 +1,185 @@
+"""A dataset is a folder: ``episodes.parquet`` (one row per frame) and ``dataset.json``.
+
+Writing is atomic: everything goes to a temporary folder beside the target, which is renamed
+into place only when complete, so an interrupted run never leaves half a dataset.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from imureach.config import ConfigError
+from imureach.data.errors import DatasetError
+from imureach.data.meta import DatasetMeta
+from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
+from imureach.data.validate import validate_table
+
+__all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
+
+
+@dataclass(frozen=True)
+class EpisodeIndex:
+    """Per-episode labels, each an (E,) array in dataset order."""
+
+    episode_index: np.ndarray
+    split: np.ndarray
+    participant: np.ndarray
+    session: np.ndarray
+    target_cell: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.episode_index)
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Episodes in memory: the frame table (validated, contiguous episodes) and its metadata."""
+
+    meta: DatasetMeta
+    table: pa.Table
+
+    @classmethod
+    def from_arrays(
+        cls,
+        meta: DatasetMeta,
+        per_frame: dict[str, np.ndarray],
+        per_episode: dict[str, np.ndarray],
+    ) -> "Dataset":
+        """Build from (E, T) arrays per frame column and (E,) arrays per episode column."""
+        n_episodes, n_frames = next(iter(per_frame.values())).shape
+        columns: dict[str, np.ndarray] = {}
+        for name, values in per_frame.items():
+            columns[name] = np.asarray(values).reshape(n_episodes * n_frames)
+        for name, values in per_episode.items():
+            columns[name] = np.repeat(np.asarray(values), n_frames)
+        schema = arrow_schema(list(columns))
+        arrays = [pa.array(columns[f.name], type=f.type) for f in schema]
+        return cls(meta, pa.Table.from_arrays(arrays, schema=schema))
+
+    @property
+    def n_episodes(self) -> int:
+        return self.table.num_rows // self.meta.episode_length
+
+    def has(self, name: str) -> bool:
+        return name in self.table.column_names
+
+    def column(self, name: str) -> np.ndarray:
+        """(N_rows,) values of one column, dataset order."""
+        if name not in self.table.column_names:
+            raise KeyError(f"column {name!r} not in dataset (have {self.table.column_names})")
+        return self.table.column(name).to_numpy()
+
+    def frames(self, names: tuple[str, ...] | list[str], split: str | None = None) -> np.ndarray:
+        """(E, T, C) values of the named columns, per episode and frame."""
+        rows = self._rows(split)
+        stacked = np.stack([self.column(name)[rows] for name in names], axis=-1)
+        return stacked.reshape(-1, self.meta.episode_length, len(names))
+
+    def episodes(self, split: str | None = None) -> EpisodeIndex:
+        first = self._rows(split)[:: self.meta.episode_length]
+        return EpisodeIndex(
+            episode_index=self.column("episode_index")[first],
+            split=self.column("split")[first].astype(str),
+            participant=self.column("participant")[first].astype(str),
+            session=self.column("session")[first],
+            target_cell=self.column("target_cell")[first].astype(str),
+        )
+
+    def _rows(self, split: str | None) -> np.ndarray:
+        if split is None:
+            return np.arange(self.table.num_rows)
+        if split not in self.meta.splits:
+            raise ValueError(f"split {split!r} not in dataset (have {sorted(self.meta.splits)})")
+        return np.flatnonzero(self.column("split") == split)
+
+
+def file_hash(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return "sha256:" + digest.hexdigest()
+
+
+def write_dataset(dataset: Dataset, path: str | os.PathLike, overwrite: bool = False) -> DatasetMeta:
+    """Write atomically to folder ``path``; returns the metadata as written (with its hash)."""
+    target = Path(path)
+    if target.exists() and not overwrite:
+        raise DatasetError(f"{target}: already exists; choose another folder or pass overwrite (--overwrite)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    try:
+        meta = _write_files(dataset, staging)
+        _replace_folder(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return meta
+
+
+def _write_files(dataset: Dataset, folder: Path) -> DatasetMeta:
+    frames_path = folder / FRAMES_FILE
+    # Fixed writer options keep the bytes (and so the content hash) reproducible.
+    pq.write_table(dataset.table, frames_path, compression="zstd", row_group_size=64 * 1024)
+    meta = dataset.meta.replace(content_hash=file_hash(frames_path))
+    meta_path = folder / META_FILE
+    meta_path.write_text(meta.to_json())
+    for file in (frames_path, meta_path):
+        with open(file, "rb") as handle:
+            os.fsync(handle.fileno())
+    return meta
+
+
+def _replace_folder(staging: Path, target: Path) -> None:
+    if not target.exists():
+        staging.rename(target)
+        return
+    retired = target.parent / f".{target.name}.old-{os.getpid()}"
+    target.rename(retired)
+    staging.rename(target)
+    shutil.rmtree(retired, ignore_errors=True)
+
+
+def read_dataset(path: str | os.PathLike, verify_hash: bool = True) -> Dataset:
+    """Read and validate a dataset folder; any problem raises DatasetError naming the fix."""
+    folder = Path(path)
+    meta_path, frames_path = folder / META_FILE, folder / FRAMES_FILE
+    if not folder.is_dir():
+        raise DatasetError(
+            f"{folder}: not a dataset folder (expected {META_FILE} and {FRAMES_FILE} inside); "
+            "create one with `imureach simulate --out DIR`"
+        )
+    for file in (meta_path, frames_path):
+        if not file.is_file():
+            raise DatasetError(f"{file}: missing; a dataset folder holds both {META_FILE} and {FRAMES_FILE}")
+    try:
+        meta = DatasetMeta.from_json(meta_path.read_text(), where=str(meta_path))
+    except ConfigError as error:
+        raise DatasetError(str(error)) from None
+    if verify_hash and meta.content_hash and file_hash(frames_path) != meta.content_hash:
+        raise DatasetError(
+            f"{frames_path}: content hash differs from {META_FILE} (the file changed after it was "
+            "written); restore it, or re-create the dataset so dataset.json describes it"
+        )
+    table = _read_table(frames_path)
+    table = validate_table(table, meta, where=str(frames_path))
+    return Dataset(meta, table)
+
+
+def _read_table(path: Path) -> pa.Table:
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as error:
+        raise DatasetError(f"{path}: cannot be read as Parquet ({error}); re-create or re-export it") from None
+    known = [name for name in table.column_names if name in COLUMNS_BY_NAME]
+    return table.select(known + [n for n in table.column_names if n not in COLUMNS_BY_NAME])

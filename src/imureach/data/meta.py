@@ -1,0 +1,121 @@
+"""``dataset.json``: what a reader must know to interpret ``episodes.parquet``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from imureach.config import ConfigError, from_dict, to_dict
+from imureach.data.board import Board
+from imureach.data.schema import FORMAT_NAME, IMU_CHANNELS, SCHEMA_VERSION, UNITS
+
+BOARD_FRAME = (
+    "origin at the centre of the board surface; x to the right as seen by a person facing the "
+    "board; z up; y = z cross x, into the board (the person stands at y < 0); column A has the "
+    "smallest x, row 0 the smallest z"
+)
+
+
+@dataclass(frozen=True)
+class Participant:
+    """A person wearing the device. Lengths are joint to joint, in metres."""
+
+    name: str
+    upper_arm_m: float
+    forearm_m: float
+    height_m: float = 1.75
+    arm: str = "left"  # the arm wearing the device
+
+    def __post_init__(self) -> None:
+        if self.arm not in ("left", "right"):
+            raise ValueError(f"participant {self.name!r}: arm must be 'left' or 'right', got {self.arm!r}")
+        for name in ("upper_arm_m", "forearm_m"):
+            value = getattr(self, name)
+            if not 0.1 <= value <= 0.6:
+                raise ValueError(
+                    f"participant {self.name!r}: {name} = {value} is not a human segment length "
+                    "in metres (expected 0.1 to 0.6, e.g. 0.29)"
+                )
+        if not 1.0 <= self.height_m <= 2.3:
+            raise ValueError(f"participant {self.name!r}: height_m = {self.height_m} (expected 1.0 to 2.3 m)")
+
+
+@dataclass(frozen=True)
+class DatasetMeta:
+    sample_rate_hz: float
+    episode_length: int
+    participants: tuple[Participant, ...]
+    board: Board = field(default_factory=Board)
+    gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.80665)
+    magnetic_field_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    splits: dict[str, int] = field(default_factory=dict)  # episodes per split
+    source: dict[str, Any] = field(default_factory=dict)  # how the data was made (simulator config, device, ...)
+    content_hash: str = ""  # "sha256:<hex>" of episodes.parquet
+    units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
+    channels: tuple[str, ...] = IMU_CHANNELS
+    schema_version: int = SCHEMA_VERSION
+    format: str = FORMAT_NAME
+    board_frame: str = BOARD_FRAME
+
+    @property
+    def duration_s(self) -> float:
+        return self.episode_length / self.sample_rate_hz
+
+    def participant(self, name: str) -> Participant:
+        for participant in self.participants:
+            if participant.name == name:
+                return participant
+        raise KeyError(f"participant {name!r} not in dataset (have {[p.name for p in self.participants]})")
+
+    def replace(self, **changes: Any) -> "DatasetMeta":
+        return dataclasses.replace(self, **changes)
+
+    def to_json(self) -> str:
+        return json.dumps(to_dict(self), indent=2, sort_keys=False) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str, where: str = "dataset.json") -> "DatasetMeta":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ConfigError(f"{where}: not valid JSON ({error}); rewrite it or re-create the dataset") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{where}: expected a JSON object at the top level")
+        _check_header(data, where)
+        for key in ("sample_rate_hz", "episode_length", "participants"):
+            if key not in data:
+                raise ConfigError(f"{where}: {key} missing ({_EXAMPLES[key]})")
+        try:
+            return from_dict(cls, data, where)
+        except ValueError as error:  # a dataclass's own validation
+            if isinstance(error, ConfigError):
+                raise
+            raise ConfigError(f"{where}: {error}") from None
+
+
+_EXAMPLES = {
+    "sample_rate_hz": "expected a number, e.g. 60",
+    "episode_length": "expected the number of frames per episode, e.g. 120",
+    "participants": 'expected a list such as [{"name": "p1", "upper_arm_m": 0.29, "forearm_m": 0.285}]',
+}
+
+
+def _check_header(data: dict[str, Any], where: str) -> None:
+    if data.get("format", FORMAT_NAME) != FORMAT_NAME:
+        raise ConfigError(f"{where}: format is {data['format']!r}, expected {FORMAT_NAME!r}")
+    version = data.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise ConfigError(
+            f"{where}: schema_version is {version!r}, this imureach reads version {SCHEMA_VERSION}; "
+            "re-create the dataset with this version or upgrade imureach"
+        )
+    units = data.get("units", UNITS)
+    for quantity, expected in UNITS.items():
+        found = units.get(quantity) if isinstance(units, dict) else None
+        if found != expected:
+            raise ConfigError(
+                f"{where}: units.{quantity} is {found!r}, expected {expected!r}; "
+                f"convert the {quantity} columns to {expected} and set units.{quantity}"
+            )

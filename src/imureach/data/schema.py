@@ -1,0 +1,89 @@
+"""Column layout of ``episodes.parquet``: one row per frame, rows ordered by episode then frame.
+
+The 18 IMU channels follow the original device's block order (wrist gyroscope, accelerometer,
+magnetometer, then the same for the upper arm), so a legacy stream or file maps onto them
+without reordering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pyarrow as pa
+
+SCHEMA_VERSION = 1
+FORMAT_NAME = "imureach.dataset"
+FRAMES_FILE = "episodes.parquet"
+META_FILE = "dataset.json"
+
+BANDS = ("wrist", "upper_arm")
+SENSORS = ("gyro", "accel", "mag")
+AXES = ("x", "y", "z")
+MARKERS = ("shoulder", "elbow", "wrist")
+
+IMU_CHANNELS: tuple[str, ...] = tuple(
+    f"{band}_{sensor}_{axis}" for band in BANDS for sensor in SENSORS for axis in AXES
+)
+MARKER_COLUMNS: tuple[str, ...] = tuple(f"{m}_{a}" for m in MARKERS for a in AXES)
+TARGET_COLUMNS: tuple[str, ...] = tuple(f"target_{a}" for a in AXES)
+QUAT_COLUMNS: tuple[str, ...] = tuple(f"{band}_quat_{c}" for band in BANDS for c in "wxyz")
+
+# Physical unit of each sensor and of positions and time, as written in dataset.json "units".
+UNITS: dict[str, str] = {
+    "gyro": "rad/s",
+    "accel": "m/s^2",
+    "mag": "uT",
+    "position": "m",
+    "time": "s",
+    "quaternion": "1",
+}
+
+
+@dataclass(frozen=True)
+class ColumnSpec:
+    name: str
+    type: pa.DataType
+    unit: str  # key into UNITS, or "" for labels and indices
+    required: bool
+    per_episode: bool  # constant within an episode
+    description: str
+
+
+def _imu(name: str) -> ColumnSpec:
+    band, sensor, axis = name.rsplit("_", 2)
+    return ColumnSpec(name, pa.float32(), sensor, True, False, f"{band} {sensor} {axis}, sensor frame")
+
+
+COLUMNS: tuple[ColumnSpec, ...] = (
+    ColumnSpec("episode_index", pa.int64(), "", True, True, "episode id, unique in the dataset"),
+    ColumnSpec("frame_index", pa.int32(), "", True, False, "0 .. episode_length-1"),
+    ColumnSpec("timestamp", pa.float64(), "time", True, False, "sampling time since episode start"),
+    ColumnSpec("split", pa.string(), "", True, True, "'train' or 'test'"),
+    ColumnSpec("participant", pa.string(), "", True, True, "participant name"),
+    ColumnSpec("session", pa.int32(), "", True, True, "donning session id, unique in the dataset"),
+    ColumnSpec("target_cell", pa.string(), "", True, True, "board cell of the target, e.g. 'C3'"),
+    *(_imu(name) for name in IMU_CHANNELS),
+    *(
+        ColumnSpec(name, pa.float32(), "position", True, False, "motion-capture marker, board frame")
+        for name in MARKER_COLUMNS
+    ),
+    *(
+        ColumnSpec(name, pa.float32(), "position", True, True, "intended final wrist position")
+        for name in TARGET_COLUMNS
+    ),
+    *(
+        ColumnSpec(name, pa.float32(), "quaternion", False, False, "true sensor-to-board rotation")
+        for name in QUAT_COLUMNS
+    ),
+    ColumnSpec("onset_s", pa.float32(), "time", False, True, "true motion onset (simulated data)"),
+    ColumnSpec("motion_end_s", pa.float32(), "time", False, True, "true motion end (simulated data)"),
+)
+
+COLUMNS_BY_NAME: dict[str, ColumnSpec] = {spec.name: spec for spec in COLUMNS}
+REQUIRED_COLUMNS: tuple[str, ...] = tuple(spec.name for spec in COLUMNS if spec.required)
+SPLITS = ("train", "test")
+
+
+def arrow_schema(names: list[str]) -> pa.Schema:
+    """Arrow schema of the given columns, in the canonical order."""
+    return pa.schema([(spec.name, spec.type) for spec in COLUMNS if spec.name in set(names)])
