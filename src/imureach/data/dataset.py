@@ -113,7 +113,7 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike, overwrite: bool = F
     """Write atomically to folder ``path``; returns the metadata as written (with its hash)."""
     target = Path(path)
     if target.exists() and not overwrite:
-        raise DatasetError(f"{target}: already exists; choose another folder or pass overwrite (--overwrite)")
+        raise DatasetError(f"{target}: already exists; choose another folder, or pass --overwrite to replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
     shutil.rmtree(staging, ignore_errors=True)

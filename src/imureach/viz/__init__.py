@@ -1,0 +1,1 @@
+"""Figures (matplotlib, rendered off-screen to PNG)."""
