@@ -48,7 +48,12 @@ def from_dict(cls: type[T], data: dict[str, Any], where: str = "") -> T:
         for name in fields
         if name in data
     }
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ConfigError:
+        raise
+    except ValueError as error:  # the dataclass's own validation
+        raise ConfigError(f"{where}: {error}" if where else str(error)) from None
 
 
 def _convert(hint: Any, value: Any, where: str) -> Any:

@@ -322,3 +322,38 @@ def test_hash_check_can_be_skipped(small_dataset_dir: Path, tmp_path: Path) -> N
     with pytest.raises(DatasetError, match="content hash differs"):
         read_dataset(target)
     assert read_dataset(target, verify_hash=False).table.equals(table)
+
+
+def test_writing_onto_a_file_is_refused(small_dataset: Dataset, tmp_path: Path) -> None:
+    path = tmp_path / "ds"
+    path.write_text("not a dataset")
+    with pytest.raises(DatasetError, match=re.escape(f"{path}: exists and is not a folder")):
+        write_dataset(small_dataset, path, overwrite=True)
+    assert path.read_text() == "not a dataset"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_failed_final_rename_restores_the_old_dataset(
+    small_dataset: Dataset, small_dataset_dir: Path, tmp_path: Path, monkeypatch
+) -> None:
+    target = tmp_path / "ds"
+    shutil.copytree(small_dataset_dir, target)
+    original = (target / "dataset.json").read_text()
+    real_rename = Path.rename
+
+    def failing_rename(self: Path, destination):
+        if self.name.startswith(".ds.tmp-"):
+            raise OSError("disk full")
+        return real_rename(self, destination)
+
+    monkeypatch.setattr(Path, "rename", failing_rename)
+    with pytest.raises(OSError, match="disk full"):
+        write_dataset(small_dataset, target, overwrite=True)
+    assert (target / "dataset.json").read_text() == original
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_leftover_staging_folder_of_a_crashed_writer_is_cleared(small_dataset: Dataset, tmp_path: Path) -> None:
+    (tmp_path / ".ds.tmp-99999").mkdir()
+    write_dataset(small_dataset, tmp_path / "ds")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]

@@ -213,7 +213,7 @@ def test_participant_arm_length_in_mm(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     assert_error(
         folder,
-        f"{folder / META_FILE}: participant 'p1': upper_arm_m = 290.0 is not a human segment length "
+        f"{folder / META_FILE}.participants[0]: participant 'p1': upper_arm_m = 290.0 is not a human segment length "
         "in metres (expected 0.1 to 0.6, e.g. 0.29)",
     )
 

@@ -112,11 +112,14 @@ def file_hash(path: Path) -> str:
 def write_dataset(dataset: Dataset, path: str | os.PathLike, overwrite: bool = False) -> DatasetMeta:
     """Write atomically to folder ``path``; returns the metadata as written (with its hash)."""
     target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise DatasetError(f"{target}: exists and is not a folder; choose another path for the dataset")
     if target.exists() and not overwrite:
         raise DatasetError(f"{target}: already exists; choose another folder, or pass --overwrite to replace it")
     target.parent.mkdir(parents=True, exist_ok=True)
+    for leftover in target.parent.glob(f".{target.name}.tmp-*"):  # from an interrupted earlier write
+        shutil.rmtree(leftover, ignore_errors=True)
     staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
     try:
         meta = _write_files(dataset, staging)
@@ -146,7 +149,11 @@ def _replace_folder(staging: Path, target: Path) -> None:
         return
     retired = target.parent / f".{target.name}.old-{os.getpid()}"
     target.rename(retired)
-    staging.rename(target)
+    try:
+        staging.rename(target)
+    except BaseException:
+        retired.rename(target)  # put the old dataset back
+        raise
     shutil.rmtree(retired, ignore_errors=True)
 
 

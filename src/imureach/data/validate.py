@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -25,15 +26,15 @@ def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:
     _check_finite(table, where)
     starts = _check_episode_layout(table, meta, where)
     _check_constant_per_episode(table, starts, meta.episode_length, where)
-    _check_labels(table, starts, meta, where)
     _check_timestamps(table, meta.episode_length, where)
     _check_duplicate_content(table, starts, meta.episode_length, where)
+    _check_labels(table, starts, meta, where)
     _check_unit_plausibility(table, where)
     return table
 
 
 def _check_meta(meta: DatasetMeta, where: str) -> None:
-    meta_file = where.rsplit("/", 1)[0] + "/dataset.json" if "/" in where else "dataset.json"
+    meta_file = Path(where).with_name("dataset.json")
     if tuple(meta.channels) != IMU_CHANNELS:
         raise DatasetError(f"{meta_file}: channels {list(meta.channels)} differ from the schema's {list(IMU_CHANNELS)}")
     if not meta.sample_rate_hz > 0:
