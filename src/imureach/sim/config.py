@@ -86,7 +86,7 @@ class MotionConfig:
     cell_margin_m: float = 0.01  # targets keep this far from the cell edges
     comfortable_reach: float = 0.92  # of l_u + l_f; beyond it the trunk leans in
     trunk_shift_m: tuple[float, float] = (0.01, 0.04)  # trunk involvement in every reach
-    tremor_amplitude_m: tuple[float, float] = (0.00001, 0.00004)  # 8-12 Hz physiological tremor
+    tremor_amplitude_m: tuple[float, float] = (0.000005, 0.00002)  # 8-12 Hz physiological tremor
     sway_amplitude_m: tuple[float, float] = (0.001, 0.003)  # 0.2-0.6 Hz postural sway
     swivel_target_deg: tuple[float, float] = (25.0, 12.0)  # mean, std of the elbow swivel at the target
     pronation_target_deg: tuple[float, float] = (70.0, 15.0)

@@ -29,6 +29,8 @@ def _episode_row(dataset: Dataset, episode: int) -> int:
 def draw_board(ax, board: Board) -> None:
     """The board's cell grid in the plane y = 0 of a 3-D axis."""
     half_w, half_h = board.width_m / 2, board.height_m / 2
+    xs, zs = np.meshgrid([-half_w, half_w], [-half_h, half_h])
+    ax.plot_surface(xs, np.zeros_like(xs), zs, color="wheat", alpha=0.35, shade=False)
     for x in np.linspace(-half_w, half_w, board.columns + 1):
         ax.plot([x, x], [0, 0], [-half_h, half_h], color="0.7", lw=0.6)
     for z in np.linspace(-half_h, half_h, board.rows + 1):
@@ -77,6 +79,7 @@ def _draw_reach(ax, board: Board, markers: np.ndarray, target: np.ndarray, time:
     neck = shoulder[0]
     ax.plot([neck[0]] * 2, [neck[1]] * 2, [neck[2], neck[2] - 0.5], color="0.4", lw=4, alpha=0.5)
     ax.scatter([neck[0]], [neck[1]], [neck[2] + 0.2], s=300, color="0.6", alpha=0.5)
+    ax.plot(wrist[:, 0], wrist[:, 1], wrist[:, 2], color="0.3", lw=0.8)
     scatter = ax.scatter(wrist[:, 0], wrist[:, 1], wrist[:, 2], c=time, cmap="viridis", s=6)
     ax.scatter(*target, marker="*", s=200, color="crimson", label="target")
     ax.set_xlabel("x (m)")
@@ -87,7 +90,7 @@ def _draw_reach(ax, board: Board, markers: np.ndarray, target: np.ndarray, time:
     span = 0.5
     ax.set(xlim=(centre[0] - span, centre[0] + span), ylim=(centre[1] - span, centre[1] + span),
            zlim=(centre[2] - span, centre[2] + span))
-    ax.view_init(elev=18, azim=-125)
+    ax.view_init(elev=15, azim=-60)  # from behind the person's right, looking at the board
     ax.legend(loc="upper left")
     plt.colorbar(scatter, ax=ax, shrink=0.5, label="time (s)")
 
