@@ -74,7 +74,7 @@ def test_body_and_arm_vary_like_people(default_sim: Simulation) -> None:
     assert np.linalg.norm(start_wrist, axis=1).std() > 0.05  # several start poses
     yaw = np.rad2deg(np.arctan2(-plan.forward[:, 0], plan.forward[:, 1]))
     assert yaw.min() < -80 and np.mean(np.abs(yaw) < 30) > 0.5  # mostly facing, some turned ~90 deg
-    sitting = plan.shoulder_rest[:, 2] < 0.0
+    sitting = plan.shoulder_rest[:, 2] < 0.19  # standing shoulders are 0.23 m above the board centre
     assert 0.1 < sitting.mean() < 0.3
 
 

@@ -1,0 +1,1 @@
+"""Training: curriculum schedules, the training loop, checkpoints."""

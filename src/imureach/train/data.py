@@ -1,0 +1,57 @@
+"""Episodes as arrays for training and evaluation, and the validation split by session."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from imureach.data.dataset import Dataset
+from imureach.data.schema import IMU_CHANNELS
+
+
+@dataclass(frozen=True)
+class EpisodeArrays:
+    """Episodes of one split, (E, ...) arrays in dataset order."""
+
+    imu: np.ndarray  # (E, T, 18) float32, IMU_CHANNELS order, physical units
+    wrist: np.ndarray  # (E, T, 3) float32, wrist marker, m, board frame
+    session: np.ndarray  # (E,)
+    participant: np.ndarray  # (E,) str
+    target_cell: np.ndarray  # (E,) str
+    episode_index: np.ndarray  # (E,)
+
+    def __len__(self) -> int:
+        return len(self.session)
+
+    @property
+    def final_wrist(self) -> np.ndarray:
+        """(E, 3) m: the label of the target models, the wrist at the episode's last frame."""
+        return self.wrist[:, -1]
+
+    def subset(self, mask: np.ndarray) -> "EpisodeArrays":
+        return EpisodeArrays(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
+
+
+def episode_arrays(dataset: Dataset, split: str | None) -> EpisodeArrays:
+    info = dataset.episodes(split)
+    return EpisodeArrays(
+        imu=dataset.frames(IMU_CHANNELS, split).astype(np.float32),
+        wrist=dataset.frames(("wrist_x", "wrist_y", "wrist_z"), split).astype(np.float32),
+        session=info.session,
+        participant=info.participant,
+        target_cell=info.target_cell,
+        episode_index=info.episode_index,
+    )
+
+
+def split_by_session(arrays: EpisodeArrays, val_sessions: int) -> tuple[EpisodeArrays, EpisodeArrays]:
+    """Hold out the last ``val_sessions`` donning sessions for validation: never split a session."""
+    sessions = np.unique(arrays.session)
+    if val_sessions < 1 or val_sessions >= len(sessions):
+        raise ValueError(
+            f"validation needs 1 to {len(sessions) - 1} of the {len(sessions)} training sessions, got "
+            f"val_sessions={val_sessions}; simulate more sessions (--train-sessions) or change val_sessions"
+        )
+    held_out = np.isin(arrays.session, sessions[-val_sessions:])
+    return arrays.subset(~held_out), arrays.subset(held_out)

@@ -1,0 +1,178 @@
+"""The training loop shared by every model: Adam, plateau schedule, clipping, curriculum, resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from tqdm import tqdm
+
+from imureach.train.curriculum import CurriculumConfig, Event, ReverseCurriculum, State
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 40
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    weight_decay: float = 1e-5
+    grad_clip: float = 1.0
+    lr_factor: float = 0.8  # ReduceLROnPlateau, as in the original runs
+    lr_patience: int = 1
+    val_sessions: int = 1
+    seed: int = 0
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0:
+            raise ValueError("training: epochs and batch_size must be >= 1 and learning_rate > 0")
+
+
+class Task(Protocol):
+    """What the loop trains on: batches from the admitted time steps, and a validation error."""
+
+    n_steps: int
+
+    def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]: ...
+
+    def validation_error_mm(self, model: torch.nn.Module) -> float: ...
+
+
+@dataclass
+class FitResult:
+    history: list[dict[str, Any]]
+    status: str  # "complete" | "disqualified"
+    fraction_reached: float
+    best_val_mm: float
+
+
+def fit(
+    model: torch.nn.Module,
+    task: Task,
+    config: TrainConfig,
+    state_dir: Path | None = None,
+    progress: bool = True,
+    label: str = "train",
+) -> FitResult:
+    """Train ``model`` in place (ending on its best validation weights); resumable from ``state_dir``."""
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    plateau = _plateau(optimizer, config)
+    curriculum = ReverseCurriculum(config.curriculum, task.n_steps)
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"val_mm": math.inf, "weights": None}
+    start = 0
+    if state_dir is not None and (state_dir / "state.json").exists():
+        start = _load_state(state_dir, model, optimizer, plateau, curriculum, history, best, rng)
+    bar = tqdm(range(start, config.epochs), desc=label, disable=not progress, unit="epoch", initial=start,
+               total=config.epochs, leave=False)
+    for epoch in bar:
+        train_mm = _train_epoch(model, task, optimizer, curriculum.admitted, config, rng)
+        admitted = curriculum.admitted
+        event = curriculum.step(train_mm)
+        val_mm = task.validation_error_mm(model)
+        if event in (Event.ADVANCE, Event.COMPLETED):
+            _reset_learning_rate(optimizer, config)
+            plateau = _plateau(optimizer, config)
+        else:
+            plateau.step(val_mm if curriculum.state is State.COMPLETE else train_mm)
+        if curriculum.state is State.COMPLETE and val_mm < best["val_mm"]:
+            best = {"val_mm": val_mm, "weights": {k: v.detach().clone() for k, v in model.state_dict().items()}}
+        history.append({"epoch": epoch + 1, "admitted": admitted, "n_steps": task.n_steps, "train_mm": train_mm,
+                        "val_mm": val_mm, "lr": optimizer.param_groups[0]["lr"], "event": event.value})
+        bar.set_postfix(stage=f"{admitted}/{task.n_steps}", train=f"{train_mm:.1f}mm", val=f"{val_mm:.1f}mm")
+        if state_dir is not None:
+            _save_state(state_dir, epoch + 1, model, optimizer, plateau, curriculum, history, best, rng)
+        if curriculum.state is State.DISQUALIFIED:
+            break
+    bar.close()
+    if best["weights"] is not None:
+        model.load_state_dict(best["weights"])
+    status = "disqualified" if curriculum.state is State.DISQUALIFIED else "complete"
+    if curriculum.state is State.TRAINING:
+        status = "incomplete"  # the epoch budget ran out before every step was admitted
+    return FitResult(history, status, curriculum.fraction_reached, best["val_mm"])
+
+
+def _train_epoch(model, task: Task, optimizer, admitted: int, config: TrainConfig, rng) -> float:
+    model.train()
+    total, count = 0.0, 0
+    for batch in task.batches(admitted, config.batch_size, rng):
+        loss, info = model(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+        optimizer.step()
+        size = len(next(iter(batch.values())))
+        total += info["error_mm"] * size
+        count += size
+    model.eval()
+    return total / max(count, 1)
+
+
+def _plateau(optimizer, config: TrainConfig):
+    return torch.optim.lr_scheduler.ReduceLROnPlateau(optimizer, factor=config.lr_factor, patience=config.lr_patience)
+
+
+def _reset_learning_rate(optimizer, config: TrainConfig) -> None:
+    for group in optimizer.param_groups:
+        group["lr"] = config.learning_rate
+
+
+# --- resumable training state: tensors in safetensors, the rest in JSON -------------------------
+
+
+def _save_state(folder: Path, epoch, model, optimizer, plateau, curriculum, history, best, rng) -> None:
+    staging = folder.parent / f".{folder.name}.tmp-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    tensors = {f"model.{k}": v.contiguous() for k, v in model.state_dict().items()}
+    if best["weights"] is not None:
+        tensors.update({f"best.{k}": v.contiguous() for k, v in best["weights"].items()})
+    optimizer_state = optimizer.state_dict()
+    for index, values in optimizer_state["state"].items():
+        tensors.update({f"adam.{index}.{k}": torch.as_tensor(v).contiguous() for k, v in values.items()})
+    tensors["torch_rng"] = torch.get_rng_state()
+    save_file(tensors, staging / "state.safetensors")
+    meta = {
+        "epoch": epoch,
+        "param_groups": optimizer_state["param_groups"],
+        "plateau": {k: v for k, v in plateau.state_dict().items() if k != "optimizer"},
+        "curriculum": curriculum.state_dict(),
+        "history": history,
+        "best_val_mm": best["val_mm"],
+        "numpy_rng": rng.bit_generator.state,
+    }
+    (staging / "state.json").write_text(json.dumps(meta))
+    shutil.rmtree(folder, ignore_errors=True)
+    staging.rename(folder)
+
+
+def _load_state(folder: Path, model, optimizer, plateau, curriculum, history, best, rng) -> int:
+    meta = json.loads((folder / "state.json").read_text())
+    tensors = load_file(folder / "state.safetensors")
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    best_weights = {k[5:]: v for k, v in tensors.items() if k.startswith("best.")}
+    best.update({"val_mm": meta["best_val_mm"], "weights": best_weights or None})
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, value in tensors.items():
+        if key.startswith("adam."):
+            _, index, name = key.split(".", 2)
+            state.setdefault(int(index), {})[name] = value
+    optimizer.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+    plateau.load_state_dict(meta["plateau"])
+    curriculum.load_state_dict(meta["curriculum"])
+    history.extend(meta["history"])
+    rng.bit_generator.state = meta["numpy_rng"]
+    torch.set_rng_state(tensors["torch_rng"])
+    return int(meta["epoch"])

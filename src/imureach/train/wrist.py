@@ -1,0 +1,95 @@
+"""Training the wrist-position MLP (the paper's map Gamma)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from imureach.config import to_dict
+from imureach.data.dataset import Dataset
+from imureach.features.normalizer import Normalizer
+from imureach.features.sets import feature_channels, select_channels
+from imureach.models.wrist import WristMLP, WristModelConfig
+from imureach.train.checkpoint import Checkpoint
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.data import EpisodeArrays, episode_arrays, split_by_session
+from imureach.train.loop import TrainConfig, fit
+
+
+@dataclass(frozen=True)
+class WristTrainConfig(TrainConfig):
+    epochs: int = 30
+    batch_size: int = 256
+    curriculum: CurriculumConfig = field(default_factory=lambda: CurriculumConfig(block=10, threshold_mm=58.0))
+
+
+class WristTask:
+    """Frames of the training sessions; the curriculum admits the earliest frames of every episode."""
+
+    def __init__(self, features: np.ndarray, wrist: np.ndarray, val_features: np.ndarray, val_wrist: np.ndarray):
+        self.features, self.wrist = torch.from_numpy(features), torch.from_numpy(wrist)
+        self.val_features = torch.from_numpy(val_features.reshape(-1, val_features.shape[-1]))
+        self.val_wrist = torch.from_numpy(val_wrist.reshape(-1, 3))
+        self.n_steps = features.shape[1]
+
+    def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
+        episodes = self.features.shape[0]
+        order = rng.permutation(episodes * admitted)
+        e, k = np.divmod(order, admitted)
+        for start in range(0, len(order), batch_size):
+            ei, ki = torch.from_numpy(e[start:start + batch_size]), torch.from_numpy(k[start:start + batch_size])
+            yield {"imu": self.features[ei, ki], "wrist": self.wrist[ei, ki]}
+
+    @torch.no_grad()
+    def validation_error_mm(self, model: WristMLP) -> float:
+        predicted = model.predict(self.val_features)
+        return float(1000.0 * torch.linalg.vector_norm(predicted - self.val_wrist, dim=-1).mean())
+
+
+def train_wrist(
+    dataset: Dataset,
+    model_config: WristModelConfig = WristModelConfig(),
+    train_config: WristTrainConfig = WristTrainConfig(),
+    state_dir: Path | None = None,
+    progress: bool = True,
+) -> Checkpoint:
+    """Train on the dataset's training split, validating on held-out sessions."""
+    arrays = episode_arrays(dataset, "train")
+    train, val = split_by_session(arrays, train_config.val_sessions)
+    features = select_channels(train.imu, model_config.feature_set)
+    model = WristMLP(model_config, features.shape[-1])
+    inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
+    model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
+    task = WristTask(features, train.wrist, select_channels(val.imu, model_config.feature_set), val.wrist)
+    result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
+                 label=f"wrist[{model_config.feature_set}]")
+    return Checkpoint(
+        model=model,
+        kind="wrist",
+        channels=feature_channels(model_config.feature_set),
+        sample_rate_hz=dataset.meta.sample_rate_hz,
+        data_hash=dataset.meta.content_hash,
+        train_config=to_dict(train_config),
+        history=result.history,
+        metrics={"status": result.status, "fraction_reached": result.fraction_reached, "val_mm": result.best_val_mm,
+                 "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
+    )
+
+
+@torch.no_grad()
+def predict_wrist(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 65536) -> np.ndarray:
+    """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order)."""
+    from imureach.data.schema import IMU_CHANNELS
+
+    index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
+    flat = torch.from_numpy(np.ascontiguousarray(imu[..., index], dtype=np.float32).reshape(-1, len(index)))
+    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
+    return out.numpy().reshape(imu.shape[:-1] + (3,))
+
+
+def wrist_targets(arrays: EpisodeArrays) -> np.ndarray:
+    return arrays.wrist
