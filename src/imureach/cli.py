@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args) or 0
-    except (DatasetError, ConfigError, ValueError, FileNotFoundError) as error:
+    except (DatasetError, ConfigError, ValueError, FileNotFoundError) as error:  # CheckpointError too
         print(f"imureach: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -33,6 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(title="commands", metavar="COMMAND")
     _add_simulate(commands)
     _add_data(commands)
+    _add_train(commands)
+    _add_evaluate(commands)
+    _add_baselines(commands)
     _add_demo(commands)
     return parser
 
@@ -158,6 +161,164 @@ def _run_plot(args: argparse.Namespace) -> int:
     else:
         out = plot_episode(dataset, args.episode, args.out or args.path / f"episode_{args.episode}.png")
     print(f"wrote {out}")
+    return 0
+
+
+def _add_train(commands) -> None:
+    train = commands.add_parser("train", help="train the wrist-position or the target model")
+    models = train.add_subparsers(title="models", metavar="MODEL")
+    wrist = models.add_parser("wrist", help="the wrist-position MLP (paper's map Gamma)")
+    _train_common(wrist)
+    wrist.add_argument("--hidden", default="512,512,512", help="hidden layer widths (default 512,512,512)")
+    wrist.set_defaults(run=_run_train_wrist)
+    target = models.add_parser("target", help="LSTM-Pos, or the plain LSTM with --input raw (paper's map Phi)")
+    _train_common(target)
+    target.add_argument("--wrist", type=Path, help="wrist model checkpoint (needed unless --input raw)")
+    target.add_argument("--input", default="positions", choices=("positions", "raw+positions", "raw"))
+    target.add_argument("--window", type=int, default=60, help="H, samples per window (default 60)")
+    target.add_argument("--branches", type=int, default=4, help="a, parallel LSTM layers per row (default 4)")
+    target.add_argument("--rows", type=int, default=2, help="b, rows of LSTM layers (default 2)")
+    target.add_argument("--hidden-size", type=int, default=24, help="m, LSTM hidden size (default 24)")
+    target.set_defaults(run=_run_train_target)
+
+
+def _train_common(p) -> None:
+    p.add_argument("--data", type=Path, required=True, help="dataset folder (its train split is used)")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint folder to write")
+    p.add_argument("--feature-set", default="all", help="all, accel, accel_mag, gyro, mag, wrist_only, upper_arm_only")
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--lr", type=float, help="learning rate")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-curriculum", action="store_true", help="direct training on every time step")
+    p.add_argument("--curriculum-block", type=int, help="time steps admitted per curriculum stage")
+    p.add_argument("--curriculum-threshold", type=float, help="training error (mm) that admits the next block")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last epoch")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _train_config(args: argparse.Namespace, base):
+    import dataclasses
+
+    curriculum = base.curriculum
+    changes = {k: v for k, v in {"block": args.curriculum_block, "threshold_mm": args.curriculum_threshold}.items()
+               if v is not None}
+    curriculum = dataclasses.replace(curriculum, enabled=not args.no_curriculum, **changes)
+    top = {k: v for k, v in {"epochs": args.epochs, "batch_size": args.batch_size, "learning_rate": args.lr}.items()
+           if v is not None}
+    return dataclasses.replace(base, seed=args.seed, curriculum=curriculum, **top)
+
+
+def _fit_and_save(args: argparse.Namespace, train) -> int:
+    from imureach.train.checkpoint import save_checkpoint
+
+    state_dir = args.out.parent / f".{args.out.name}.training"
+    if state_dir.exists() and not args.resume:
+        raise ValueError(f"{state_dir} holds an interrupted run; pass --resume to continue it or delete it")
+    checkpoint = train(state_dir)
+    save_checkpoint(checkpoint, args.out)
+    import shutil
+
+    shutil.rmtree(state_dir, ignore_errors=True)
+    metrics = checkpoint.metrics
+    print(f"wrote {args.out}: {checkpoint.parameter_count} parameters, curriculum {metrics['status']} "
+          f"({metrics['fraction_reached']:.0%} of time steps admitted), best validation error {metrics['val_mm']:.1f} mm")
+    if metrics["status"] != "complete":
+        print(f"imureach: warning: the curriculum is {metrics['status']}: the run "
+              + ("never reached the threshold within a stage's epoch budget (disqualified)" if metrics["status"] ==
+                 "disqualified" else "ran out of epochs before admitting every time step")
+              + "; raise --epochs, --curriculum-block or --curriculum-threshold", file=sys.stderr)
+        return 3
+    return 0
+
+
+def _run_train_wrist(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.models.wrist import WristModelConfig
+    from imureach.train.wrist import WristTrainConfig, train_wrist
+
+    dataset = read_dataset(args.data)
+    hidden = tuple(int(h) for h in args.hidden.split(","))
+    model_config = WristModelConfig(feature_set=args.feature_set, hidden_sizes=hidden)
+    train_config = _train_config(args, WristTrainConfig())
+    return _fit_and_save(args, lambda state: train_wrist(dataset, model_config, train_config, state, not args.quiet))
+
+
+def _run_train_target(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.models.target import TargetModelConfig
+    from imureach.train.checkpoint import load_checkpoint
+    from imureach.train.target import TargetTrainConfig, train_target
+
+    dataset = read_dataset(args.data)
+    model_config = TargetModelConfig(input=args.input, feature_set=args.feature_set, window=args.window,
+                                     branches=args.branches, rows=args.rows, hidden_size=args.hidden_size)
+    wrist = load_checkpoint(args.wrist) if args.wrist else None
+    train_config = _train_config(args, TargetTrainConfig())
+    return _fit_and_save(args, lambda state: train_target(dataset, wrist, model_config, train_config, state,
+                                                          not args.quiet))
+
+
+def _add_evaluate(commands) -> None:
+    p = commands.add_parser("evaluate", help="errors of trained models on a dataset split, with figures")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--model", type=Path, nargs="+", required=True, help="checkpoint folder(s)")
+    p.add_argument("--split", default="test")
+    p.add_argument("--out", type=Path, required=True, help="folder for results.json and figures")
+    p.set_defaults(run=_run_evaluate)
+
+
+def _run_evaluate(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.eval.evaluate import evaluate_checkpoint, results_table, write_results
+    from imureach.train.checkpoint import load_checkpoint
+
+    dataset = read_dataset(args.data)
+    results = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]
+    _report(results, dataset, args.out)
+    return 0
+
+
+def _report(results, dataset, out: Path) -> None:
+    from imureach.eval.evaluate import results_table, write_results
+    from imureach.eval.figures import plot_error_over_time, plot_error_vs_window, plot_heatmaps
+
+    print("\n".join(results_table(results)))
+    files = [write_results(results, out / "results.json")]
+    targets = [r for r in results if r.kind == "target"]
+    if targets:
+        files.append(plot_error_over_time(targets, dataset.meta.sample_rate_hz, out / "error_over_time.png"))
+    if len({r.info.get("window") for r in targets}) > 1:
+        files.append(plot_error_vs_window(targets, out / "error_vs_window.png"))
+    for r in results:
+        files.append(plot_heatmaps(r, dataset.meta.board, out / f"heatmap_{_slug(r.name)}.png"))
+    print("wrote " + ", ".join(str(f) for f in files))
+
+
+def _slug(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name).strip("_")
+
+
+def _add_baselines(commands) -> None:
+    p = commands.add_parser("baselines", help="evaluate the baselines (mean_target, min_jerk, nearest_neighbour, filter_fk)")
+    p.add_argument("--data", type=Path, required=True)
+    p.add_argument("--wrist", type=Path, required=True, help="wrist model whose estimates the target baselines use")
+    p.add_argument("--model", type=Path, nargs="*", default=[], help="trained checkpoints to show alongside")
+    p.add_argument("--window", type=int, default=60, help="predict from this frame on, as a model with this H")
+    p.add_argument("--split", default="test")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(run=_run_baselines)
+
+
+def _run_baselines(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
+    from imureach.train.checkpoint import load_checkpoint
+
+    dataset = read_dataset(args.data)
+    models = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]
+    baselines = evaluate_baselines(dataset, load_checkpoint(args.wrist), args.split, args.window)
+    _report(models + baselines, dataset, args.out)
     return 0
 
 

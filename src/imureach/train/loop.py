@@ -98,6 +98,8 @@ def fit(
     bar.close()
     if best["weights"] is not None:
         model.load_state_dict(best["weights"])
+    elif history:  # never complete: the last epoch's weights and error stand
+        best["val_mm"] = history[-1]["val_mm"]
     status = "disqualified" if curriculum.state is State.DISQUALIFIED else "complete"
     if curriculum.state is State.TRAINING:
         status = "incomplete"  # the epoch budget ran out before every step was admitted

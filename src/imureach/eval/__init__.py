@@ -1,0 +1,1 @@
+"""Evaluation: errors against ground truth, summaries over time and over the board, figures."""

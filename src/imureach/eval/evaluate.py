@@ -1,0 +1,89 @@
+"""Evaluate trained models and baselines on a dataset split, all on the same metric."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from imureach.data.dataset import Dataset
+from imureach.eval.metrics import ErrorSummary, errors_mm, summarize
+from imureach.models.baselines import TARGET_BASELINES, FilterForwardKinematics
+from imureach.train.checkpoint import Checkpoint, check_compatible
+from imureach.train.data import EpisodeArrays, episode_arrays
+from imureach.train.target import predict_targets
+from imureach.train.wrist import predict_wrist
+
+
+@dataclass
+class Evaluation:
+    name: str
+    kind: str  # "wrist" | "target"
+    summary: ErrorSummary
+    info: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "kind": self.kind, **self.info, **self.summary.to_dict()}
+
+
+def _summarize(errors: np.ndarray, arrays: EpisodeArrays, dataset: Dataset) -> ErrorSummary:
+    return summarize(errors, arrays.target_cell, dataset.meta.board, dataset.meta.sample_rate_hz)
+
+
+def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "test", name: str | None = None) -> Evaluation:
+    check_compatible(checkpoint, dataset.meta, where=f"dataset split {split!r}")
+    arrays = episode_arrays(dataset, split)
+    start = time.perf_counter()
+    if checkpoint.kind == "wrist":
+        errors = errors_mm(predict_wrist(checkpoint, arrays.imu), arrays.wrist)
+        label = name or f"mlp[{checkpoint.model.config.feature_set}]"
+    else:
+        errors = errors_mm(predict_targets(checkpoint, arrays.imu), arrays.final_wrist)
+        config = checkpoint.model.config
+        label = name or f"{config.name}[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]"
+    info = {"parameter_count": checkpoint.parameter_count, "seconds": time.perf_counter() - start,
+            "status": checkpoint.metrics.get("status"), "window": getattr(checkpoint.model.config, "window", None)}
+    return Evaluation(label, checkpoint.kind, _summarize(errors, arrays, dataset), info)
+
+
+def evaluate_baselines(dataset: Dataset, wrist: Checkpoint, split: str = "test", window: int = 60,
+                       include_filter_fk: bool = True) -> list[Evaluation]:
+    """Every target baseline on the wrist model's estimates, and the filter_fk wrist baseline."""
+    train, test = episode_arrays(dataset, "train"), episode_arrays(dataset, split)
+    train_estimates, test_estimates = predict_wrist(wrist, train.imu), predict_wrist(wrist, test.imu)
+    results = []
+    for name, baseline_type in TARGET_BASELINES.items():
+        start = time.perf_counter()
+        baseline = baseline_type(window=window).fit(train.final_wrist, train_estimates)
+        errors = errors_mm(baseline.predict(test_estimates), test.final_wrist)
+        results.append(Evaluation(name, "target", _summarize(errors, test, dataset),
+                                  {"seconds": time.perf_counter() - start, "window": window}))
+    if include_filter_fk:
+        start = time.perf_counter()
+        baseline = FilterForwardKinematics().fit(train.imu, dataset.meta)
+        markers = {m: dataset.frames((f"{m}_x", f"{m}_y", f"{m}_z"), split) for m in ("shoulder", "elbow", "wrist")}
+        estimates = baseline.predict(test.imu, markers, test.session, test.participant)
+        results.append(Evaluation("filter_fk", "wrist", _summarize(errors_mm(estimates, test.wrist), test, dataset),
+                                  {"seconds": time.perf_counter() - start}))
+    return results
+
+
+def results_table(results: list[Evaluation], times: tuple[str, ...] = ("1", "1.33", "1.65", "2")) -> list[str]:
+    """Plain-text table: mean +/- std, and for target predictors the error at the paper's times."""
+    header = f"{'model':34s} {'kind':6s} {'mean +/- std (mm)':>18s}" + "".join(f" {'t=' + t + 's':>8s}" for t in times)
+    lines = [header, "-" * len(header)]
+    for r in results:
+        row = f"{r.name:34s} {r.kind:6s} {r.summary.mean_mm:8.1f} +/- {r.summary.std_mm:5.1f}"
+        if r.kind == "target":
+            row += "".join(f" {r.summary.at_times_mm[t]:8.1f}" for t in times)
+        lines.append(row)
+    return lines
+
+
+def write_results(results: list[Evaluation], path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([r.to_dict() for r in results], indent=1) + "\n")
+    return path

@@ -1,0 +1,129 @@
+"""Training the target predictors (the paper's map Phi): LSTM-Pos and the plain LSTM.
+
+Training windows are S_H(t) for every t from H-1 to T-1 of each episode, labelled with the
+episode's final wrist position; the reverse curriculum admits the earliest windows first.
+Wrist estimates come from the frozen wrist model, run once over every frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from imureach.config import to_dict
+from imureach.data.dataset import Dataset
+from imureach.data.schema import IMU_CHANNELS
+from imureach.features.normalizer import Normalizer
+from imureach.features.sets import feature_channels, select_channels
+from imureach.models.target import TargetLSTM, TargetModelConfig, assemble_inputs
+from imureach.train.checkpoint import Checkpoint, check_compatible
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.data import episode_arrays, split_by_session
+from imureach.train.loop import TrainConfig, fit
+from imureach.train.wrist import predict_wrist
+
+
+@dataclass(frozen=True)
+class TargetTrainConfig(TrainConfig):
+    epochs: int = 14
+    batch_size: int = 256
+    learning_rate: float = 2e-3
+    val_stride: int = 2  # validate on every other window (all windows in evaluation)
+    # the original runs admitted 2 windows per stage; 10 keeps training to minutes on 2 cores
+    curriculum: CurriculumConfig = field(default_factory=lambda: CurriculumConfig(block=10, threshold_mm=120.0))
+
+
+def step_inputs(config: TargetModelConfig, imu: np.ndarray, wrist_estimates: np.ndarray | None) -> np.ndarray:
+    """(E, T, n_in) per-step model inputs from (E, T, 18) IMU values and (E, T, 3) wrist estimates."""
+    raw = select_channels(imu, config.feature_set) if config.uses_raw else None
+    return assemble_inputs(config, raw, wrist_estimates)
+
+
+def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
+    """(E, T, C) -> (E, T - H + 1, H, C) view: window w ends at frame w + H - 1."""
+    return inputs.unfold(1, window, 1).permute(0, 1, 3, 2)
+
+
+class TargetTask:
+    def __init__(self, inputs, labels, val_inputs, val_labels, window: int, val_stride: int) -> None:
+        self.windows = windows_of(torch.from_numpy(inputs), window)
+        self.labels = torch.from_numpy(labels)
+        val_windows = windows_of(torch.from_numpy(val_inputs), window)[:, ::val_stride]
+        self.val_windows = val_windows.reshape(-1, *val_windows.shape[2:])
+        self.val_labels = torch.from_numpy(val_labels).repeat_interleave(val_windows.shape[1], dim=0)
+        self.n_steps = self.windows.shape[1]
+
+    def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
+        order = rng.permutation(self.windows.shape[0] * admitted)
+        e, w = np.divmod(order, admitted)
+        for start in range(0, len(order), batch_size):
+            ei, wi = torch.from_numpy(e[start:start + batch_size]), torch.from_numpy(w[start:start + batch_size])
+            yield {"windows": self.windows[ei, wi], "target": self.labels[ei]}
+
+    @torch.no_grad()
+    def validation_error_mm(self, model: TargetLSTM) -> float:
+        errors = []
+        for start in range(0, len(self.val_windows), 2048):
+            predicted = model.predict(self.val_windows[start:start + 2048])
+            errors.append(torch.linalg.vector_norm(predicted - self.val_labels[start:start + 2048], dim=-1))
+        return float(1000.0 * torch.cat(errors).mean())
+
+
+def train_target(
+    dataset: Dataset,
+    wrist: Checkpoint | None,
+    model_config: TargetModelConfig = TargetModelConfig(),
+    train_config: TargetTrainConfig = TargetTrainConfig(),
+    state_dir: Path | None = None,
+    progress: bool = True,
+) -> Checkpoint:
+    if model_config.uses_positions and wrist is None:
+        raise ValueError(f"target model input {model_config.input!r} needs a wrist model (--wrist CKPT)")
+    if wrist is not None:
+        check_compatible(wrist, dataset.meta)
+    arrays = episode_arrays(dataset, "train")
+    train, val = split_by_session(arrays, train_config.val_sessions)
+
+    def inputs_of(part):
+        estimates = predict_wrist(wrist, part.imu) if model_config.uses_positions else None
+        return step_inputs(model_config, part.imu, estimates)
+
+    inputs, val_inputs = inputs_of(train), inputs_of(val)
+    model = TargetLSTM(model_config, inputs.shape[-1])
+    x_norm, y_norm = Normalizer().fit(inputs), Normalizer().fit(train.final_wrist)
+    model.set_normalization(x_norm.mean_, x_norm.scale_, y_norm.mean_, y_norm.scale_)
+    task = TargetTask(inputs, train.final_wrist, val_inputs, val.final_wrist, model_config.window, train_config.val_stride)
+    result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
+                 label=f"{model_config.name}[{model_config.input}]")
+    channels = feature_channels(model_config.feature_set) if model_config.uses_raw else ()
+    return Checkpoint(
+        model=model,
+        kind="target",
+        channels=channels,
+        sample_rate_hz=dataset.meta.sample_rate_hz,
+        data_hash=dataset.meta.content_hash,
+        train_config=to_dict(train_config),
+        history=result.history,
+        metrics={"status": result.status, "fraction_reached": result.fraction_reached, "val_mm": result.best_val_mm},
+        wrist=wrist if model_config.uses_positions else None,
+    )
+
+
+@torch.no_grad()
+def predict_targets(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 4096) -> np.ndarray:
+    """(E, T, 3) m target predictions at every frame t >= H - 1 (NaN before) for (E, T, 18) IMU values."""
+    config: TargetModelConfig = checkpoint.model.config
+    estimates = predict_wrist(checkpoint.wrist, imu) if config.uses_positions else None
+    raw_index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
+    raw = imu[..., raw_index] if config.uses_raw else None
+    inputs = torch.from_numpy(assemble_inputs(config, raw, estimates))
+    windows = windows_of(inputs, config.window)
+    flat = windows.reshape(-1, *windows.shape[2:])
+    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
+    predictions = np.full(imu.shape[:-1] + (3,), np.nan, dtype=np.float32)
+    predictions[:, config.window - 1:] = out.numpy().reshape(windows.shape[0], windows.shape[1], 3)
+    return predictions
