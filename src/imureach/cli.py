@@ -175,10 +175,10 @@ def _add_train(commands) -> None:
     _train_common(target)
     target.add_argument("--wrist", type=Path, help="wrist model checkpoint (needed unless --input raw)")
     target.add_argument("--input", default="positions", choices=("positions", "raw+positions", "raw"))
-    target.add_argument("--window", type=int, default=60, help="H, samples per window (default 60)")
-    target.add_argument("--branches", type=int, default=4, help="a, parallel LSTM layers per row (default 4)")
-    target.add_argument("--rows", type=int, default=2, help="b, rows of LSTM layers (default 2)")
-    target.add_argument("--hidden-size", type=int, default=24, help="m, LSTM hidden size (default 24)")
+    target.add_argument("--window", type=int, help="H, samples per window (default 60)")
+    target.add_argument("--branches", type=int, help="a, parallel LSTM layers per row (default 4)")
+    target.add_argument("--rows", type=int, help="b, rows of LSTM layers (default 2)")
+    target.add_argument("--hidden-size", type=int, help="m, LSTM hidden size (default 24)")
     target.set_defaults(run=_run_train_target)
 
 
@@ -251,8 +251,9 @@ def _run_train_target(args: argparse.Namespace) -> int:
     from imureach.train.target import TargetTrainConfig, train_target
 
     dataset = read_dataset(args.data)
-    model_config = TargetModelConfig(input=args.input, feature_set=args.feature_set, window=args.window,
-                                     branches=args.branches, rows=args.rows, hidden_size=args.hidden_size)
+    sizes = {k: v for k, v in {"window": args.window, "branches": args.branches, "rows": args.rows,
+                               "hidden_size": args.hidden_size}.items() if v is not None}
+    model_config = TargetModelConfig(input=args.input, feature_set=args.feature_set, **sizes)
     wrist = load_checkpoint(args.wrist) if args.wrist else None
     train_config = _train_config(args, TargetTrainConfig())
     return _fit_and_save(args, lambda state: train_target(dataset, wrist, model_config, train_config, state,

@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import replace
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 from imureach.data.dataset import read_dataset, write_dataset
+from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint, results_table, write_results
+from imureach.eval.figures import plot_error_over_time, plot_heatmaps
+from imureach.models.target import TargetModelConfig
+from imureach.models.wrist import WristModelConfig
+from imureach.train.checkpoint import load_checkpoint, save_checkpoint
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.target import TargetTrainConfig, train_target
+from imureach.train.wrist import WristTrainConfig, train_wrist
 from imureach.data.summary import summarize
 from imureach.sim.config import SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
@@ -38,9 +47,43 @@ def _figures(ctx: DemoContext) -> None:
     ctx.results.append(f"figures: {', '.join(str(f) for f in figures)}")
 
 
+# Quick profile: few epochs and coarse curriculum blocks, so the demo takes minutes on 2 cores.
+QUICK_WRIST = WristTrainConfig(epochs=6, curriculum=CurriculumConfig(block=30, threshold_mm=75.0, max_epochs_per_stage=3))
+QUICK_TARGET = TargetTrainConfig(epochs=4, curriculum=CurriculumConfig(block=31, threshold_mm=150.0,
+                                                                        max_epochs_per_stage=3))
+
+
+def _train(ctx: DemoContext) -> None:
+    dataset = read_dataset(ctx.out / "dataset")
+    wrist = train_wrist(dataset, WristModelConfig(), replace(QUICK_WRIST, seed=ctx.seed))
+    save_checkpoint(wrist, ctx.out / "models" / "wrist")
+    print(f"    wrist MLP: {wrist.parameter_count} parameters, validation error {wrist.metrics['val_mm']:.1f} mm")
+    target = train_target(dataset, wrist, TargetModelConfig(), replace(QUICK_TARGET, seed=ctx.seed))
+    save_checkpoint(target, ctx.out / "models" / "lstm_pos")
+    print(f"    LSTM-Pos: {target.parameter_count} parameters, validation error {target.metrics['val_mm']:.1f} mm")
+    ctx.results.append(f"models: {ctx.out / 'models' / 'wrist'}, {ctx.out / 'models' / 'lstm_pos'}")
+
+
+def _evaluate(ctx: DemoContext) -> None:
+    dataset = read_dataset(ctx.out / "dataset")
+    wrist, target = (load_checkpoint(ctx.out / "models" / name) for name in ("wrist", "lstm_pos"))
+    results = [evaluate_checkpoint(wrist, dataset), evaluate_checkpoint(target, dataset)]
+    results += evaluate_baselines(dataset, wrist)
+    table = results_table(results)
+    print("\n".join("    " + line for line in table))
+    out = ctx.out / "evaluation"
+    write_results(results, out / "results.json")
+    plot_error_over_time([r for r in results if r.kind == "target"], dataset.meta.sample_rate_hz,
+                         out / "error_over_time.png")
+    plot_heatmaps(results[1], dataset.meta.board, out / "heatmap_lstm_pos.png")
+    ctx.results += ["test errors (mm):", *table, f"evaluation: {out}"]
+
+
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches)", _simulate),
     ("draw the dataset's figures", _figures),
+    ("train the wrist MLP and LSTM-Pos (quick profile)", _train),
+    ("evaluate them against the baselines on the test split", _evaluate),
 ]
 
 

@@ -21,7 +21,7 @@ class TargetModelConfig:
     window: int = 60  # H, samples
     branches: int = 4  # a
     rows: int = 2  # b
-    hidden_size: int = 32  # m
+    hidden_size: int = 24  # m: 33,587 parameters with the defaults (the paper's model: 42,291)
     dropout: float = 0.1
     cnn_channels: int = 8
     head_hidden: int = 14
