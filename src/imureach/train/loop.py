@@ -74,6 +74,8 @@ def fit(
     start = 0
     if state_dir is not None and (state_dir / "state.json").exists():
         start = _load_state(state_dir, model, optimizer, plateau, curriculum, history, best, rng)
+        if curriculum.state is State.DISQUALIFIED:
+            start = config.epochs  # a disqualified run stays disqualified: nothing more to train
     bar = tqdm(range(start, config.epochs), desc=label, disable=not progress, unit="epoch", initial=start,
                total=config.epochs, leave=False)
     for epoch in bar:

@@ -93,6 +93,7 @@ def train_target(
         return step_inputs(model_config, part.imu, estimates)
 
     inputs, val_inputs = inputs_of(train), inputs_of(val)
+    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
     model = TargetLSTM(model_config, inputs.shape[-1])
     x_norm, y_norm = Normalizer().fit(inputs), Normalizer().fit(train.final_wrist)
     model.set_normalization(x_norm.mean_, x_norm.scale_, y_norm.mean_, y_norm.scale_)

@@ -61,6 +61,7 @@ def train_wrist(
     arrays = episode_arrays(dataset, "train")
     train, val = split_by_session(arrays, train_config.val_sessions)
     features = select_channels(train.imu, model_config.feature_set)
+    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
     model = WristMLP(model_config, features.shape[-1])
     inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
     model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)

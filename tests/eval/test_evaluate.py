@@ -1,0 +1,65 @@
+"""Evaluating a checkpoint and the baselines on one split, all on the same metric."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from imureach.data.dataset import Dataset
+from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint, results_table, write_results
+from imureach.eval.metrics import errors_mm
+from imureach.models.baselines import MeanTarget
+from imureach.models.wrist import WristModelConfig
+from imureach.train.checkpoint import Checkpoint, CheckpointError
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.data import episode_arrays
+from imureach.train.wrist import WristTrainConfig, predict_wrist, train_wrist
+
+
+@pytest.fixture(scope="module")
+def wrist(small_dataset: Dataset) -> Checkpoint:
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        torch.manual_seed(0)
+        return train_wrist(small_dataset, WristModelConfig(hidden_sizes=(16,)),
+                           WristTrainConfig(epochs=1, curriculum=CurriculumConfig(enabled=False)), progress=False)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_evaluate_wrist_checkpoint(wrist: Checkpoint, small_dataset: Dataset) -> None:
+    test = episode_arrays(small_dataset, "test")
+    result = evaluate_checkpoint(wrist, small_dataset, "test")
+    expected = errors_mm(predict_wrist(wrist, test.imu), test.wrist)
+    assert result.name == "mlp[all]" and result.kind == "wrist"
+    assert result.summary.mean_mm == pytest.approx(expected.mean())
+    assert result.summary.std_mm == pytest.approx(expected.mean(axis=1).std())
+    assert result.summary.n_episodes == 42
+    assert result.info["parameter_count"] == wrist.parameter_count
+
+
+def test_evaluate_refuses_incompatible_data(wrist: Checkpoint, small_dataset: Dataset) -> None:
+    other = Dataset(small_dataset.meta.replace(sample_rate_hz=100.0), small_dataset.table)
+    with pytest.raises(CheckpointError, match=r"model was trained at 60 Hz, dataset split 'test' is sampled at 100 Hz"):
+        evaluate_checkpoint(wrist, other, "test")
+
+
+def test_baselines_share_the_metric(wrist: Checkpoint, small_dataset: Dataset, tmp_path: Path) -> None:
+    results = evaluate_baselines(small_dataset, wrist, "test", window=60)
+    assert [r.name for r in results] == ["mean_target", "min_jerk", "nearest_neighbour", "filter_fk"]
+    assert [r.kind for r in results] == ["target", "target", "target", "wrist"]
+    train, test = episode_arrays(small_dataset, "train"), episode_arrays(small_dataset, "test")
+    mean_target = MeanTarget(60).fit(train.final_wrist).predict(np.zeros_like(test.wrist))
+    expected = np.nanmean(errors_mm(mean_target, test.final_wrist))
+    assert results[0].summary.mean_mm == pytest.approx(expected, rel=1e-6)
+    assert results[0].summary.by_time_mean_mm[58] is None and results[0].summary.by_time_mean_mm[59] is not None
+    assert results[3].summary.mean_mm < 250.0
+    lines = results_table(results)
+    assert len(lines) == 2 + len(results) and lines[2].startswith("mean_target")
+    written = json.loads(write_results(results, tmp_path / "out" / "results.json").read_text())
+    assert [r["name"] for r in written] == [r.name for r in results]

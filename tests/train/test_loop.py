@@ -1,0 +1,122 @@
+"""The shared training loop, driven by a scripted model and task: events, learning rate, best weights."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.loop import TrainConfig, fit
+
+
+class ScriptedModel(nn.Module):
+    """Reports a scripted training error per epoch (one batch an epoch); its weight moves every step."""
+
+    def __init__(self, train_errors: list[float]) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.zeros(1))
+        self.train_errors = list(train_errors)
+        self.calls = 0
+
+    def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        error = self.train_errors[min(self.calls, len(self.train_errors) - 1)]
+        self.calls += 1
+        return self.weight.sum(), {"error_mm": error}
+
+
+class ScriptedTask:
+    def __init__(self, n_steps: int, val_errors: list[float]) -> None:
+        self.n_steps = n_steps
+        self.val_errors = list(val_errors)
+        self.admitted_seen: list[int] = []
+        self.weights_seen: list[float] = []
+
+    def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
+        self.admitted_seen.append(admitted)
+        yield {"x": torch.zeros(admitted)}
+
+    def validation_error_mm(self, model: ScriptedModel) -> float:
+        self.weights_seen.append(float(model.weight.detach()))
+        return self.val_errors[min(len(self.weights_seen) - 1, len(self.val_errors) - 1)]
+
+
+def config(epochs: int, **curriculum) -> TrainConfig:
+    return TrainConfig(epochs=epochs, learning_rate=0.01, lr_factor=0.5, lr_patience=0,
+                       curriculum=CurriculumConfig(**{"block": 10, "threshold_mm": 50.0, **curriculum}))
+
+
+def test_events_learning_rate_resets_and_plateau() -> None:
+    train = [80, 80, 40, 80, 80, 40, 80]
+    model, task = ScriptedModel(train), ScriptedTask(25, [100.0] * 7)
+    result = fit(model, task, config(7, max_epochs_per_stage=5), progress=False)
+    assert task.admitted_seen == [10, 10, 10, 20, 20, 20, 25]
+    assert [h["admitted"] for h in result.history] == task.admitted_seen  # admitted while training that epoch
+    assert [h["epoch"] for h in result.history] == list(range(1, 8))
+    assert [h["n_steps"] for h in result.history] == [25] * 7
+    assert [h["train_mm"] for h in result.history] == train
+    assert [h["event"] for h in result.history] == ["stay", "stay", "advance", "stay", "stay", "completed", "stay"]
+    # a failing epoch without improvement halves the rate (patience 0); ADVANCE and COMPLETED reset it
+    assert [h["lr"] for h in result.history] == pytest.approx([0.01, 0.005, 0.01, 0.01, 0.005, 0.01, 0.01])
+    assert result.status == "complete"
+    assert result.fraction_reached == 1.0
+
+
+def test_ends_on_the_best_validation_weights_seen_once_complete() -> None:
+    curriculum_off = TrainConfig(epochs=5, learning_rate=0.01, curriculum=CurriculumConfig(enabled=False))
+    task = ScriptedTask(25, [90.0, 70.0, 80.0, 75.0, 95.0])
+    model = ScriptedModel([10.0])
+    result = fit(model, task, curriculum_off, progress=False)
+    assert len(set(task.weights_seen)) == 5  # the weight moved every epoch
+    assert float(model.weight.detach()) == task.weights_seen[1]
+    assert result.best_val_mm == 70.0
+    assert result.status == "complete"
+
+
+def test_disqualified_run_stops_early() -> None:
+    model, task = ScriptedModel([90.0]), ScriptedTask(25, [100.0])
+    result = fit(model, task, config(20, max_epochs_per_stage=3), progress=False)
+    assert len(result.history) == 3
+    assert result.history[-1]["event"] == "disqualified"
+    assert result.status == "disqualified"
+    assert result.fraction_reached == pytest.approx(10 / 25)
+    assert result.best_val_mm == 100.0  # never complete: the last epoch's validation error stands
+
+
+def test_budget_running_out_before_completion_is_incomplete() -> None:
+    task = ScriptedTask(25, [120.0, 110.0])
+    result = fit(ScriptedModel([90.0]), task, config(2, max_epochs_per_stage=5), progress=False)
+    assert result.status == "incomplete"
+    assert result.best_val_mm == 110.0
+    assert result.fraction_reached == pytest.approx(10 / 25)
+
+
+def test_resuming_a_finished_run_trains_nothing(tmp_path) -> None:
+    curriculum_off = TrainConfig(epochs=3, learning_rate=0.01, curriculum=CurriculumConfig(enabled=False))
+    first_task = ScriptedTask(25, [90.0, 70.0, 80.0])
+    first = fit(ScriptedModel([10.0]), first_task, curriculum_off, state_dir=tmp_path / "state", progress=False)
+    task, model = ScriptedTask(25, [1.0]), ScriptedModel([10.0])
+    again = fit(model, task, curriculum_off, state_dir=tmp_path / "state", progress=False)
+    assert task.admitted_seen == []
+    assert again.history == first.history
+    assert again.best_val_mm == 70.0
+    assert float(model.weight.detach()) == first_task.weights_seen[1]  # the stored best weights
+
+
+def test_resuming_a_disqualified_run_trains_nothing(tmp_path) -> None:
+    cfg = config(20, max_epochs_per_stage=3)
+    first = fit(ScriptedModel([90.0]), ScriptedTask(25, [100.0]), cfg, state_dir=tmp_path / "state", progress=False)
+    task = ScriptedTask(25, [100.0])
+    again = fit(ScriptedModel([90.0]), task, cfg, state_dir=tmp_path / "state", progress=False)
+    assert again.status == "disqualified"
+    assert task.admitted_seen == []
+    assert again.history == first.history
+
+
+@pytest.mark.parametrize("changes", [{"epochs": 0}, {"batch_size": 0}, {"learning_rate": 0.0}])
+def test_train_config_validation(changes) -> None:
+    with pytest.raises(ValueError, match="epochs and batch_size must be >= 1 and learning_rate > 0"):
+        TrainConfig(**changes)
