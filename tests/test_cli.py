@@ -108,3 +108,41 @@ def test_demo_runs_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     for name in ("coverage", "episode_0", "episode_1", "episode_2"):
         assert_real_png(tmp_path / "figures" / f"{name}.png")
     assert np.isfinite(dataset.frames(("wrist_x",))).all()
+
+
+def test_train_evaluate_and_baselines_from_the_command_line(tiny_dir: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture) -> None:
+    wrist, target = tmp_path / "wrist", tmp_path / "target"
+    common = ["--data", str(tiny_dir), "--epochs", "2", "--no-curriculum", "--quiet"]
+    assert main(["train", "wrist", *common, "--out", str(wrist), "--hidden", "32,32"]) == 0
+    assert "parameters, curriculum complete (100% of time steps admitted)" in capsys.readouterr().out
+    assert main(["train", "target", *common, "--out", str(target), "--wrist", str(wrist), "--window", "20",
+                 "--branches", "2", "--rows", "1", "--hidden-size", "8"]) == 0
+    capsys.readouterr()
+    assert main(["baselines", "--data", str(tiny_dir), "--wrist", str(wrist), "--model", str(target),
+                 "--window", "20", "--out", str(tmp_path / "eval")]) == 0
+    out = capsys.readouterr().out
+    results = {r["name"]: r for r in json.loads((tmp_path / "eval" / "results.json").read_text())}
+    assert set(results) == {"lstm_pos[positions]", "mean_target", "min_jerk", "nearest_neighbour", "filter_fk"}
+    for name, result in results.items():
+        assert f"{name:34s}" in out and f"{result['mean_mm']:8.1f}" in out
+    assert results["lstm_pos[positions]"]["by_time_mean_mm"][18] is None  # no prediction before H - 1
+    assert results["lstm_pos[positions]"]["by_time_mean_mm"][19] is not None
+    assert_real_png(tmp_path / "eval" / "error_over_time.png")
+    assert_real_png(tmp_path / "eval" / "heatmap_lstm_pos_positions.png", min_size=200)
+
+
+def test_incomplete_curriculum_exits_3_with_advice(tiny_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code = main(["train", "wrist", "--data", str(tiny_dir), "--out", str(tmp_path / "w"), "--epochs", "1",
+                 "--hidden", "8", "--quiet"])
+    assert code == 3
+    assert ("the curriculum is incomplete: the run ran out of epochs before admitting every time step; "
+            "raise --epochs, --curriculum-block or --curriculum-threshold") in capsys.readouterr().err
+
+
+def test_an_interrupted_run_is_not_overwritten_without_resume(tiny_dir: Path, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / ".w.training").mkdir()
+    assert main(["train", "wrist", "--data", str(tiny_dir), "--out", str(tmp_path / "w"), "--quiet"]) == 2
+    assert (f"{tmp_path / '.w.training'} holds an interrupted run; pass --resume to continue it or delete it"
+            in capsys.readouterr().err)
