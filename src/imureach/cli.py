@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(commands)
     _add_evaluate(commands)
     _add_baselines(commands)
+    _add_reproduce(commands)
     _add_demo(commands)
     return parser
 
@@ -321,6 +322,24 @@ def _run_baselines(args: argparse.Namespace) -> int:
     baselines = evaluate_baselines(dataset, load_checkpoint(args.wrist), args.split, args.window)
     _report(models + baselines, dataset, args.out)
     return 0
+
+
+def _add_reproduce(commands) -> None:
+    p = commands.add_parser("reproduce", help="the paper's whole study, as a report (tables, figures, paper values)")
+    p.add_argument("--profile", default="quick", help="quick (minutes) or full (the paper's protocol)")
+    p.add_argument("--out", type=Path, default=Path("report"), help="report folder (default report)")
+    p.add_argument("--data", type=Path, help="dataset folder (default: simulate the profile's dataset)")
+    p.add_argument("--seeds", type=int, default=1, help="repeat every run with this many seeds")
+    p.add_argument("--workers", type=int, help="parallel training processes (default: up to 2 cores)")
+    p.add_argument("--force", action="store_true", help="recompute runs already in the report's cache")
+    p.set_defaults(run=_run_reproduce)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from imureach.study.reproduce import reproduce
+
+    command = "imureach " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("imureach") else "imureach reproduce"
+    return reproduce(args.profile, args.out, args.data, args.seeds, args.workers, args.force, command)
 
 
 def _add_demo(commands) -> None:

@@ -28,6 +28,13 @@ class Evaluation:
     def to_dict(self) -> dict:
         return {"name": self.name, "kind": self.kind, **self.info, **self.summary.to_dict()}
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "Evaluation":
+        summary_keys = set(ErrorSummary.__dataclass_fields__)
+        summary = ErrorSummary(**{k: v for k, v in data.items() if k in summary_keys})
+        info = {k: v for k, v in data.items() if k not in summary_keys | {"name", "kind"}}
+        return cls(data["name"], data["kind"], summary, info)
+
 
 def _summarize(errors: np.ndarray, arrays: EpisodeArrays, dataset: Dataset) -> ErrorSummary:
     return summarize(errors, arrays.target_cell, dataset.meta.board, dataset.meta.sample_rate_hz)

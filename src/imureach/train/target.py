@@ -33,6 +33,7 @@ class TargetTrainConfig(TrainConfig):
     batch_size: int = 256
     learning_rate: float = 2e-3
     val_stride: int = 2  # validate on every other window (all windows in evaluation)
+    window_stride: int = 1  # train on every n-th window (quick profiles)
     # the original runs admitted 2 windows per stage; 10 keeps training to minutes on 2 cores
     curriculum: CurriculumConfig = field(default_factory=lambda: CurriculumConfig(block=10, threshold_mm=120.0))
 
@@ -49,7 +50,9 @@ def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
 
 
 class TargetTask:
-    def __init__(self, inputs, labels, val_inputs, val_labels, window: int, val_stride: int) -> None:
+    def __init__(self, inputs, labels, val_inputs, val_labels, window: int, val_stride: int,
+                 window_stride: int = 1) -> None:
+        self.window_stride = window_stride
         self.windows = windows_of(torch.from_numpy(inputs), window)
         self.labels = torch.from_numpy(labels)
         val_windows = windows_of(torch.from_numpy(val_inputs), window)[:, ::val_stride]
@@ -58,8 +61,10 @@ class TargetTask:
         self.n_steps = self.windows.shape[1]
 
     def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
-        order = rng.permutation(self.windows.shape[0] * admitted)
-        e, w = np.divmod(order, admitted)
+        kept = np.arange(0, admitted, self.window_stride)
+        order = rng.permutation(self.windows.shape[0] * len(kept))
+        e, w = np.divmod(order, len(kept))
+        w = kept[w]
         for start in range(0, len(order), batch_size):
             ei, wi = torch.from_numpy(e[start:start + batch_size]), torch.from_numpy(w[start:start + batch_size])
             yield {"windows": self.windows[ei, wi], "target": self.labels[ei]}
@@ -97,7 +102,8 @@ def train_target(
     model = TargetLSTM(model_config, inputs.shape[-1])
     x_norm, y_norm = Normalizer().fit(inputs), Normalizer().fit(train.final_wrist)
     model.set_normalization(x_norm.mean_, x_norm.scale_, y_norm.mean_, y_norm.scale_)
-    task = TargetTask(inputs, train.final_wrist, val_inputs, val.final_wrist, model_config.window, train_config.val_stride)
+    task = TargetTask(inputs, train.final_wrist, val_inputs, val.final_wrist, model_config.window,
+                      train_config.val_stride, train_config.window_stride)
     result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
                  label=f"{model_config.name}[{model_config.input}]")
     channels = feature_channels(model_config.feature_set) if model_config.uses_raw else ()

@@ -1,0 +1,1 @@
+"""The paper's study in one command: ``imureach reproduce``."""

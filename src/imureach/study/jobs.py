@@ -1,0 +1,139 @@
+"""One run of the study: train a model (or fit the baselines), evaluate it, keep the result.
+
+Each job's folder in the cache is named by a hash of what determines its result (the dataset's
+content hash, the job, the training config and the imureach version), so a repeated study reuses
+finished runs and recomputes exactly those whose inputs changed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import imureach
+from imureach.config import to_dict
+from imureach.study.profiles import StudyProfile
+
+RESULT_FILE = "result.json"
+
+
+@dataclass(frozen=True)
+class Job:
+    kind: str  # "wrist" | "target" | "baselines"
+    seed: int
+    feature_set: str = "all"
+    curriculum: bool = True
+    input: str = "positions"  # target jobs
+    window: int = 60
+
+    @property
+    def name(self) -> str:
+        if self.kind == "wrist":
+            return f"wrist {self.feature_set} {'curriculum' if self.curriculum else 'direct'} seed {self.seed}"
+        if self.kind == "target":
+            return f"target {self.input}:{self.feature_set} H={self.window} seed {self.seed}"
+        return f"baselines seed {self.seed}"
+
+    @property
+    def wrist_dependency(self) -> "Job | None":
+        """The wrist model a target or baseline job uses (curriculum-trained, same feature set)."""
+        if self.kind == "wrist" or (self.kind == "target" and self.input == "raw"):
+            return None
+        features = self.feature_set if self.kind == "target" and self.input == "raw+positions" else "all"
+        return Job("wrist", self.seed, features, True)
+
+    def key(self, data_hash: str, profile: StudyProfile) -> str:
+        training = profile.wrist_train if self.kind == "wrist" else profile.target_train
+        payload = {"job": self.__dict__, "data": data_hash, "train": to_dict(training),
+                   "version": imureach.__version__}
+        if self.wrist_dependency is not None:
+            payload["wrist"] = self.wrist_dependency.key(data_hash, profile)
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def plan_jobs(profile: StudyProfile, seeds: list[int]) -> list[Job]:
+    jobs: list[Job] = []
+    for seed in seeds:
+        for features in profile.feature_sets:
+            jobs += [Job("wrist", seed, features, True), Job("wrist", seed, features, False)]
+        for features in profile.feature_sets:
+            jobs += [Job("target", seed, features, input="raw", window=profile.window),
+                     Job("target", seed, features, input="raw+positions", window=profile.window)]
+        for window in sorted(set(profile.windows) | {profile.window}):
+            jobs.append(Job("target", seed, "all", input="positions", window=window))
+        jobs.append(Job("baselines", seed, window=profile.window))
+    return jobs
+
+
+def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict[str, Any]:
+    """Train and evaluate in this process; returns the result (also written to the job's folder)."""
+    import torch
+
+    from imureach.data.dataset import read_dataset
+    from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
+    from imureach.models.target import TargetModelConfig
+    from imureach.models.wrist import WristModelConfig
+    from imureach.train.checkpoint import load_checkpoint, save_checkpoint
+    from imureach.train.target import train_target
+    from imureach.train.wrist import train_wrist
+
+    start = time.perf_counter()
+    dataset = read_dataset(data_path)
+    folder = Path(cache) / job.key(dataset.meta.content_hash, profile)
+    try:
+        profile = profile.with_seed(job.seed)
+        wrist = None
+        if job.wrist_dependency is not None:
+            wrist = load_checkpoint(Path(cache) / job.wrist_dependency.key(dataset.meta.content_hash, profile) / "model")
+        if job.kind == "wrist":
+            config = profile.wrist_train
+            config = config if job.curriculum else _direct(config)
+            checkpoint = train_wrist(dataset, WristModelConfig(feature_set=job.feature_set), config, progress=False)
+        elif job.kind == "target":
+            model_config = TargetModelConfig(input=job.input, feature_set=job.feature_set, window=job.window)
+            checkpoint = train_target(dataset, wrist, model_config, profile.target_train, progress=False)
+        else:
+            evaluations = evaluate_baselines(dataset, wrist, window=job.window)
+            result = {"status": "complete", "evaluations": [e.to_dict() for e in evaluations]}
+            return _finish(folder, job, result, start)
+        save_checkpoint(checkpoint, folder / "model")
+        evaluation = evaluate_checkpoint(checkpoint, dataset)
+        result = {"status": checkpoint.metrics["status"], "evaluations": [evaluation.to_dict()],
+                  "parameter_count": checkpoint.parameter_count, "epochs": len(checkpoint.history)}
+        del torch
+    except Exception as error:  # recorded in the report and the exit status, never skipped silently
+        result = {"status": "failed", "error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc()}
+    return _finish(folder, job, result, start)
+
+
+def _direct(config):
+    import dataclasses
+
+    return dataclasses.replace(config, curriculum=dataclasses.replace(config.curriculum, enabled=False))
+
+
+def _finish(folder: Path, job: Job, result: dict[str, Any], start: float) -> dict[str, Any]:
+    result.update({"job": job.__dict__, "name": job.name, "seconds": time.perf_counter() - start})
+    folder.mkdir(parents=True, exist_ok=True)
+    staging = folder / (RESULT_FILE + ".tmp")
+    staging.write_text(json.dumps(result, indent=1))
+    staging.replace(folder / RESULT_FILE)
+    return result
+
+
+def cached_result(job: Job, data_hash: str, cache: Path, profile: StudyProfile) -> dict[str, Any] | None:
+    path = cache / job.key(data_hash, profile) / RESULT_FILE
+    if not path.exists():
+        return None
+    result = json.loads(path.read_text())
+    return None if result.get("status") == "failed" else result  # failures are retried
+
+
+def clear(cache: Path) -> None:
+    shutil.rmtree(cache, ignore_errors=True)

@@ -1,0 +1,231 @@
+"""The reproduction report: tables and figures beside the paper's values, as HTML, Markdown and JSON."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from imureach.data.board import Board
+from imureach.eval import paper
+from imureach.eval.evaluate import Evaluation
+from imureach.eval.figures import plot_error_over_time, plot_error_vs_window, plot_heatmaps
+from imureach.features.sets import FEATURE_SET_LABELS
+from imureach.study.profiles import StudyProfile
+
+
+def _signature(job: dict[str, Any]) -> tuple:
+    return tuple(sorted((k, v) for k, v in job.items() if k != "seed"))
+
+
+class Results:
+    """Study results indexed by job (all seeds together)."""
+
+    def __init__(self, results: list[dict[str, Any]]) -> None:
+        self.all = results
+        self.by_job: dict[tuple, list[dict[str, Any]]] = {}
+        for result in results:
+            self.by_job.setdefault(_signature(result["job"]), []).append(result)
+
+    def evaluations(self, **job: Any) -> list[Evaluation]:
+        """One Evaluation per seed for the job (first evaluation of each run), [] if failed or absent."""
+        key = _signature({"curriculum": True, "feature_set": "all", "input": "positions", "window": 60, **job})
+        runs = self.by_job.get(key, [])
+        return [Evaluation.from_dict(r["evaluations"][0]) for r in runs if r["status"] != "failed"]
+
+    def baselines(self) -> dict[str, list[Evaluation]]:
+        out: dict[str, list[Evaluation]] = {}
+        for runs in (v for k, v in self.by_job.items() if dict(k)["kind"] == "baselines"):
+            for run in runs:
+                if run["status"] == "failed":
+                    continue
+                for e in run["evaluations"]:
+                    out.setdefault(e["name"], []).append(Evaluation.from_dict(e))
+        return out
+
+    @property
+    def failures(self) -> list[dict[str, Any]]:
+        return [r for r in self.all if r["status"] == "failed"]
+
+
+def _cell(evaluations: list[Evaluation]) -> str:
+    if not evaluations:
+        return "failed"
+    means = [e.summary.mean_mm for e in evaluations]
+    text = f"{np.mean(means):.1f} ± {np.mean([e.summary.std_mm for e in evaluations]):.1f}"
+    text += f" (seeds: ±{np.std(means):.1f})" if len(means) > 1 else ""
+    statuses = sorted({e.info.get("status") for e in evaluations} - {None, "complete"})
+    return text + (f" ({', '.join(statuses)})" if statuses else "")
+
+
+def _paper(value: tuple[float, float] | None) -> str:
+    return "-" if value is None else f"{value[0]:.2f} ± {value[1]:.2f}"
+
+
+def wrist_table(results: Results, profile: StudyProfile) -> list[list[str]]:
+    rows = [["Features", "ours, direct", "ours, curriculum", "paper, direct", "paper, curriculum"]]
+    for fs in profile.feature_sets:
+        rows.append([FEATURE_SET_LABELS[fs], _cell(results.evaluations(kind="wrist", feature_set=fs, curriculum=False)),
+                     _cell(results.evaluations(kind="wrist", feature_set=fs)),
+                     _paper(paper.WRIST_TABLE[fs]["direct"]), _paper(paper.WRIST_TABLE[fs]["curriculum"])])
+    rows.append(["filter_fk (AHRS + eq. 1-3), reference", _cell(results.baselines().get("filter_fk", [])), "", "-", "-"])
+    return rows
+
+
+def target_table(results: Results, profile: StudyProfile) -> list[list[str]]:
+    rows = [["Features", "ours, LSTM", "ours, LSTM-Pos", "paper, LSTM", "paper, LSTM-Pos"]]
+    for fs in profile.feature_sets:
+        rows.append([FEATURE_SET_LABELS[fs],
+                     _cell(results.evaluations(kind="target", feature_set=fs, input="raw", window=profile.window)),
+                     _cell(results.evaluations(kind="target", feature_set=fs, input="raw+positions", window=profile.window)),
+                     _paper(paper.TARGET_TABLE[fs]["lstm"]), _paper(paper.TARGET_TABLE[fs]["lstm_pos"])])
+    rows.append(["Approx. wrist position only", "-", _cell(results.evaluations(kind="target", window=profile.window)),
+                 "-", _paper(paper.TARGET_TABLE["positions"]["lstm_pos"])])
+    for name, evaluations in results.baselines().items():
+        if evaluations[0].kind == "target":
+            rows.append([f"{name} (baseline)", "", _cell(evaluations), "-", "-"])
+    return rows
+
+
+def time_table(results: Results, profile: StudyProfile) -> list[list[str]]:
+    rows = [["Model", *(f"t = {t} s" for t in paper.TARGET_AT_TIMES)]]
+    models = {
+        "LSTM-Pos, positions only": results.evaluations(kind="target", window=profile.window),
+        "LSTM-Pos, all sensors + positions": results.evaluations(kind="target", input="raw+positions",
+                                                                 window=profile.window),
+        "LSTM, all sensors": results.evaluations(kind="target", input="raw", window=profile.window),
+        **{f"{k} (baseline)": v for k, v in results.baselines().items() if v[0].kind == "target"},
+    }
+    for name, evaluations in models.items():
+        rows.append([name, *(f"{np.mean([e.summary.at_times_mm[t] for e in evaluations]):.1f}" if evaluations
+                             else "failed" for t in paper.TARGET_AT_TIMES)])
+    rows.append(["paper, LSTM-Pos (all sensors)", *(f"{v:.2f}" for v in paper.TARGET_AT_TIMES.values())])
+    return rows
+
+
+def window_table(results: Results, profile: StudyProfile) -> list[list[str]]:
+    rows = [["H (samples)", "first prediction at (s)", "LSTM-Pos, positions only"]]
+    for window in sorted(set(profile.windows) | {profile.window}):
+        rows.append([str(window), f"{window / profile.simulator.protocol.sample_rate_hz:.2f}",
+                     _cell(results.evaluations(kind="target", window=window))])
+    return rows
+
+
+def make_figures(results: Results, profile: StudyProfile, board: Board, folder: Path) -> dict[str, Path]:
+    rate = profile.simulator.protocol.sample_rate_hz
+    figures: dict[str, Path] = {}
+    over_time = [e[0] for e in (results.evaluations(kind="target", window=profile.window),
+                                results.evaluations(kind="target", input="raw+positions", window=profile.window),
+                                results.evaluations(kind="target", input="raw", window=profile.window)) if e]
+    over_time += [v[0] for v in results.baselines().values() if v[0].kind == "target"]
+    if over_time:
+        figures["Fig. 8: target error over time"] = plot_error_over_time(over_time, rate, folder / "fig8_error_over_time.png")
+    by_window = [e[0] for w in sorted(set(profile.windows) | {profile.window})
+                 if (e := results.evaluations(kind="target", window=w))]
+    if len(by_window) > 1:
+        figures["Fig. 7: target error against window length"] = plot_error_vs_window(by_window, folder / "fig7_error_vs_window.png")
+    pos_all = results.evaluations(kind="target", input="raw+positions", window=profile.window)
+    if pos_all:
+        figures["Fig. 10: LSTM-Pos (all sensors) error over the board"] = plot_heatmaps(pos_all[0], board, folder / "fig10_heatmaps_lstm_pos.png")
+    lstm = results.evaluations(kind="target", input="raw", window=profile.window)
+    if lstm:
+        figures["Fig. 9: plain LSTM error over the board"] = plot_heatmaps(lstm[0], board, folder / "fig9_heatmaps_lstm.png")
+    return figures
+
+
+def findings(results: Results, profile: StudyProfile) -> list[str]:
+    """Short, computed statements of what agrees with the paper and what does not."""
+    lines = []
+    wins = [fs for fs in profile.feature_sets
+            if (cl := results.evaluations(kind="wrist", feature_set=fs)) and
+            (direct := results.evaluations(kind="wrist", feature_set=fs, curriculum=False)) and
+            np.mean([e.summary.mean_mm for e in cl]) < np.mean([e.summary.mean_mm for e in direct])]
+    lines.append(f"The reverse curriculum lowers the wrist error for {len(wins)} of {len(profile.feature_sets)} "
+                 f"feature sets (paper: 7 of 7).")
+    pos = results.evaluations(kind="target", window=profile.window)
+    lstm = results.evaluations(kind="target", input="raw", window=profile.window)
+    mean_target = results.baselines().get("mean_target", [])
+    if pos and lstm and mean_target:
+        ratio = np.mean([e.summary.mean_mm for e in lstm]) / np.mean([e.summary.mean_mm for e in mean_target])
+        collapsed = ratio > 0.9
+        lines.append(
+            f"LSTM-Pos on positions only: {_cell(pos)} mm (paper 59.99 ± 12.01). The plain LSTM reaches "
+            f"{_cell(lstm)} mm, {ratio:.0%} of always predicting the mean target: it "
+            + ("collapses to the board's centre, as in the paper." if collapsed else
+               "does not collapse to the board's centre here (the paper's did, at ~195 mm); with per-channel "
+               "standardisation and the reverse curriculum it learns the task from raw signals.")
+        )
+    lines.append(
+        "These numbers come from simulated reaches, not the paper's recordings: the simulator's stance spread, "
+        "donning variation and sensor errors set how hard the problem is, and its stance spread was chosen so that "
+        "the wrist MLP lands near the paper's accuracy. Agreement in trends (curriculum helps, positions help "
+        "early in the motion, error falls as the reach proceeds) is the meaningful comparison, not equality of "
+        "millimetres."
+    )
+    return lines
+
+
+def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, board: Board, out: Path,
+                 command: str, dataset_hash: str) -> Path:
+    results = Results(results_list)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = make_figures(results, profile, board, out / "figures")
+    tables = {
+        "Table 1: wrist position error (mm), test split": wrist_table(results, profile),
+        "Table 2: target prediction error (mm), over the motion": target_table(results, profile),
+        "Target error at times in the motion (mm), cf. Fig. 10": time_table(results, profile),
+        "Target error against window length H (mm), cf. Fig. 7": window_table(results, profile),
+    }
+    notes = findings(results, profile)
+    seeds = sorted({r["job"]["seed"] for r in results_list})
+    header = (f"Profile `{profile.name}`, seeds {seeds}, dataset {dataset_hash[:19]}; command: `{command}`. "
+              "Errors: mean over all test frames or windows ± standard deviation across test episodes.")
+    failures = [f"{r['name']}: {r.get('error')}" for r in results.failures]
+    (out / "results.json").write_text(json.dumps({"profile": profile.name, "seeds": seeds, "command": command,
+                                                  "dataset": dataset_hash, "runs": results_list,
+                                                  "tables": tables, "findings": notes, "failures": failures},
+                                                 indent=1) + "\n")
+    (out / "report.md").write_text(_markdown(header, tables, figures, notes, failures, out))
+    (out / "index.html").write_text(_html(header, tables, figures, notes, failures))
+    return out / "index.html"
+
+
+def _markdown(header, tables, figures, notes, failures, out: Path) -> str:
+    parts = ["# imureach: reproduction of the paper's study", "", header, ""]
+    for title, rows in tables.items():
+        parts += [f"## {title}", "", "| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(rows[0])]
+        parts += ["| " + " | ".join(r) + " |" for r in rows[1:]] + [""]
+    for title, path in figures.items():
+        parts += [f"## {title}", "", f"![{title}]({path.relative_to(out).as_posix()})", ""]
+    parts += ["## What agrees and what does not", "", *(f"- {n}" for n in notes), ""]
+    if failures:
+        parts += ["## Failed runs", "", *(f"- {f}" for f in failures), ""]
+    return "\n".join(parts)
+
+
+def _html(header, tables, figures, notes, failures) -> str:
+    def table(rows):
+        head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:])
+        return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>imureach reproduction</title><style>",
+             "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}"
+             "td:first-child,th:first-child{text-align:left}img{max-width:100%}.fail{color:#b00}",
+             "</style></head><body><h1>imureach: reproduction of the paper's study</h1>",
+             f"<p>{html.escape(header)}</p>"]
+    for title, rows in tables.items():
+        parts += [f"<h2>{html.escape(title)}</h2>", table(rows)]
+    for title, path in figures.items():
+        data = base64.b64encode(path.read_bytes()).decode()
+        parts += [f"<h2>{html.escape(title)}</h2>", f"<img alt='{html.escape(title)}' src='data:image/png;base64,{data}'>"]
+    parts += ["<h2>What agrees and what does not</h2><ul>", *(f"<li>{html.escape(n)}</li>" for n in notes), "</ul>"]
+    if failures:
+        parts += ["<h2 class='fail'>Failed runs</h2><ul>", *(f"<li class='fail'>{html.escape(f)}</li>" for f in failures), "</ul>"]
+    parts.append("</body></html>")
+    return "\n".join(parts)

@@ -1,0 +1,54 @@
+"""``imureach reproduce``: the paper's whole study on one dataset, as a report."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+from imureach.config import to_dict
+from imureach.data.dataset import read_dataset, write_dataset
+from imureach.sim.simulator import simulate_dataset
+from imureach.study.jobs import plan_jobs
+from imureach.study.profiles import PROFILES, StudyProfile
+from imureach.study.report import write_report
+from imureach.study.runner import run_jobs
+
+CACHE = ".cache"
+
+
+def study_dataset(profile: StudyProfile, cache: Path) -> Path:
+    """The profile's simulated dataset, generated once and reused while the config is unchanged."""
+    digest = hashlib.sha256(json.dumps(to_dict(profile.simulator), sort_keys=True).encode()).hexdigest()[:12]
+    path = cache / f"dataset-{digest}"
+    if not (path / "dataset.json").exists():
+        write_dataset(simulate_dataset(profile.simulator), path, overwrite=True)
+    return path
+
+
+def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int = 1,
+              workers: int | None = None, force: bool = False, command: str = "") -> int:
+    """Run (or reuse) every run of the study and write the report; returns the exit status."""
+    if profile_name not in PROFILES:
+        raise ValueError(f"unknown profile {profile_name!r}; choose from {sorted(PROFILES)}")
+    if seeds < 1:
+        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+    profile = PROFILES[profile_name]()
+    cache = out / CACHE
+    cache.mkdir(parents=True, exist_ok=True)
+    data_path = data or study_dataset(profile, cache)
+    dataset = read_dataset(data_path)
+    jobs = plan_jobs(profile, list(range(seeds)))
+    workers = workers or max(1, min(os.cpu_count() or 1, 2))
+    print(f"reproduce: profile {profile_name}, {len(jobs)} runs on {workers} worker(s), dataset {data_path}")
+    started = time.perf_counter()
+    results = run_jobs(jobs, data_path, cache / "runs", profile, dataset.meta.content_hash, workers, force)
+    index = write_report(results, profile, dataset.meta.board, out, command, dataset.meta.content_hash)
+    failed = [r for r in results if r["status"] == "failed"]
+    print(f"report: {index} ({time.perf_counter() - started:.0f} s; {len(results) - len(failed)} runs ok, "
+          f"{len(failed)} failed)")
+    for run in failed:
+        print(f"  FAILED {run['name']}: {run.get('error')}")
+    return 4 if failed else 0
