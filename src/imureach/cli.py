@@ -272,7 +272,7 @@ def _add_evaluate(commands) -> None:
 
 def _run_evaluate(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
-    from imureach.eval.evaluate import evaluate_checkpoint, results_table, write_results
+    from imureach.eval.evaluate import evaluate_checkpoint
     from imureach.train.checkpoint import load_checkpoint
 
     dataset = read_dataset(args.data)

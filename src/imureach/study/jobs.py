@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 import time
 import traceback
 from dataclasses import dataclass
@@ -73,8 +72,6 @@ def plan_jobs(profile: StudyProfile, seeds: list[int]) -> list[Job]:
 
 def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict[str, Any]:
     """Train and evaluate in this process; returns the result (also written to the job's folder)."""
-    import torch
-
     from imureach.data.dataset import read_dataset
     from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
     from imureach.models.target import TargetModelConfig
@@ -106,7 +103,6 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
         evaluation = evaluate_checkpoint(checkpoint, dataset)
         result = {"status": checkpoint.metrics["status"], "evaluations": [evaluation.to_dict()],
                   "parameter_count": checkpoint.parameter_count, "epochs": len(checkpoint.history)}
-        del torch
     except Exception as error:  # recorded in the report and the exit status, never skipped silently
         result = {"status": "failed", "error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc()}
     return _finish(folder, job, result, start)
@@ -133,7 +129,3 @@ def cached_result(job: Job, data_hash: str, cache: Path, profile: StudyProfile) 
         return None
     result = json.loads(path.read_text())
     return None if result.get("status") == "failed" else result  # failures are retried
-
-
-def clear(cache: Path) -> None:
-    shutil.rmtree(cache, ignore_errors=True)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from imureach.features.sets import FEATURE_SETS
 from imureach.sim.config import ProtocolConfig, SimulatorConfig

@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import torch
 from safetensors.torch import load_file, save_file
 
 import imureach
@@ -101,14 +100,10 @@ def _write(checkpoint: Checkpoint, folder: Path) -> None:
         "metrics": checkpoint.metrics,
     }
     if checkpoint.wrist is not None:
-        _write_wrist(checkpoint.wrist, folder / WRIST_DIR)
+        (folder / WRIST_DIR).mkdir()
+        _write(checkpoint.wrist, folder / WRIST_DIR)
         meta["wrist_model"] = {"weights_hash": checkpoint.wrist.weights_hash, "path": WRIST_DIR}
     (folder / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
-
-
-def _write_wrist(wrist: Checkpoint, folder: Path) -> None:
-    folder.mkdir()
-    _write(wrist, folder)
 
 
 def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
@@ -167,7 +162,3 @@ def check_compatible(checkpoint: Checkpoint, meta: DatasetMeta, where: str = "da
         raise CheckpointError(f"{name} needs windows of {window} samples, {where} episodes have {meta.episode_length}")
     if checkpoint.wrist is not None:
         check_compatible(checkpoint.wrist, meta, where)
-
-
-def torch_state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
-    return {k: v.detach().clone() for k, v in module.state_dict().items()}

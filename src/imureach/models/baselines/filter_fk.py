@@ -17,8 +17,8 @@ from imureach.data.schema import IMU_CHANNELS
 from imureach.sim.arm import soechting_flanders_angles, soechting_flanders_wrist
 from imureach.sim.rotations import from_quat_wxyz, normalize
 
-BANDS = ("upper_arm", "wrist")  # (segment, proximal marker, distal marker) below
-SEGMENTS = {"upper_arm": ("shoulder", "elbow"), "wrist": ("elbow", "wrist")}
+BANDS = ("upper_arm", "wrist")
+SEGMENTS = {"upper_arm": ("shoulder", "elbow"), "wrist": ("elbow", "wrist")}  # band -> (proximal, distal) marker
 REST_FRAMES = 5  # every episode starts at rest: the gyroscope's bias is its mean there
 
 
