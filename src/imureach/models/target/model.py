@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from imureach.models.normalized import NormalizedModule
 from imureach.models.target.config import TargetModelConfig
 
 
@@ -19,11 +20,11 @@ def assemble_inputs(config: TargetModelConfig, raw: np.ndarray | None, positions
     return np.concatenate(parts, axis=-1).astype(np.float32)
 
 
-class TargetLSTM(nn.Module):
+class TargetLSTM(NormalizedModule):
     kind = "target"
 
     def __init__(self, config: TargetModelConfig, n_inputs: int) -> None:
-        super().__init__()
+        super().__init__(n_inputs)
         self.config = config
         m = config.hidden_size
         self.branch_dropout = nn.ModuleList(nn.Dropout(config.dropout) for _ in range(config.branches))
@@ -38,21 +39,10 @@ class TargetLSTM(nn.Module):
             nn.Conv1d(c, c, 3, padding=1), nn.ReLU(),
         )
         self.head = nn.Sequential(nn.Linear(c * m, config.head_hidden), nn.ReLU(), nn.Linear(config.head_hidden, 3))
-        self.register_buffer("input_mean", torch.zeros(n_inputs))
-        self.register_buffer("input_scale", torch.ones(n_inputs))
-        self.register_buffer("output_mean", torch.zeros(3))
-        self.register_buffer("output_scale", torch.ones(3))
-
-    def set_normalization(self, input_mean, input_scale, output_mean, output_scale) -> None:
-        for name, value in zip(
-            ("input_mean", "input_scale", "output_mean", "output_scale"),
-            (input_mean, input_scale, output_mean, output_scale),
-        ):
-            getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
 
     def predict(self, windows: torch.Tensor) -> torch.Tensor:
         """(B, H, n_in) per-step inputs, physical units (m for positions) -> (B, 3) target, m."""
-        z = (windows - self.input_mean) / self.input_scale
+        z = self.standardize(windows)
         last_states = []
         for branch in range(self.config.branches):
             sequence = self.branch_dropout[branch](z)
@@ -60,7 +50,7 @@ class TargetLSTM(nn.Module):
                 sequence, _ = row[branch](sequence)
             last_states.append(sequence[:, -1])
         combined = self.cnn(torch.stack(last_states, dim=1))  # (B, channels, m)
-        return self.head(combined.flatten(1)) * self.output_scale + self.output_mean
+        return self.to_output(self.head(combined.flatten(1)))
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         """Training step: mean Euclidean error in mm between prediction and ``batch['target']``."""

@@ -6,18 +6,18 @@ sensor values and returns metres, with nothing else to carry along.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 from torch import nn
 
+from imureach.models.normalized import NormalizedModule
 from imureach.models.wrist.config import WristModelConfig
 
 
-class WristMLP(nn.Module):
+class WristMLP(NormalizedModule):
     kind = "wrist"
 
     def __init__(self, config: WristModelConfig, n_inputs: int) -> None:
-        super().__init__()
+        super().__init__(n_inputs)
         self.config = config
         layers: list[nn.Module] = []
         width = n_inputs
@@ -28,22 +28,10 @@ class WristMLP(nn.Module):
             width = hidden
         layers.append(nn.Linear(width, 3))
         self.net = nn.Sequential(*layers)
-        self.register_buffer("input_mean", torch.zeros(n_inputs))
-        self.register_buffer("input_scale", torch.ones(n_inputs))
-        self.register_buffer("output_mean", torch.zeros(3))
-        self.register_buffer("output_scale", torch.ones(3))
-
-    def set_normalization(self, input_mean, input_scale, output_mean, output_scale) -> None:
-        for name, value in zip(
-            ("input_mean", "input_scale", "output_mean", "output_scale"),
-            (input_mean, input_scale, output_mean, output_scale),
-        ):
-            getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
 
     def predict(self, samples: torch.Tensor) -> torch.Tensor:
         """(..., C) IMU values of the feature set, physical units -> (..., 3) wrist position, m."""
-        z = (samples - self.input_mean) / self.input_scale
-        return self.net(z) * self.output_scale + self.output_mean
+        return self.to_output(self.net(self.standardize(samples)))
 
     def forward(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         """Training step: mean Euclidean error in mm between prediction and ``batch['wrist']``."""
