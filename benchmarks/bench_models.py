@@ -10,7 +10,6 @@ baseline on the test split; times training (2 cores) and one prediction (1 core)
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import tempfile
 import time
@@ -62,7 +61,7 @@ def main() -> None:
             write_dataset(simulate_dataset(SimulatorConfig()), path)
         dataset = read_dataset(path)
         wrist_cl, t_wrist_cl = timed(lambda: train_wrist(dataset, WristModelConfig(), WristTrainConfig(seed=args.seed)))
-        direct = WristTrainConfig(seed=args.seed, curriculum=dataclasses.replace(WristTrainConfig().curriculum, enabled=False))
+        direct = WristTrainConfig(seed=args.seed).without_curriculum()
         wrist_direct, t_wrist_direct = timed(lambda: train_wrist(dataset, WristModelConfig(), direct))
         target_config = TargetTrainConfig(seed=args.seed)
         lstm_pos, t_pos = timed(lambda: train_target(dataset, wrist_cl, TargetModelConfig(), target_config))

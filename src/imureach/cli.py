@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -15,6 +16,7 @@ from imureach.data.errors import DatasetError
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.command_line = "imureach " + " ".join(sys.argv[1:] if argv is None else argv)  # for reports
     if not hasattr(args, "run"):
         parser.print_help()
         return 2
@@ -218,8 +220,6 @@ def _fit_and_save(args: argparse.Namespace, train) -> int:
         raise ValueError(f"{state_dir} holds an interrupted run; pass --resume to continue it or delete it")
     checkpoint = train(state_dir)
     save_checkpoint(checkpoint, args.out)
-    import shutil
-
     shutil.rmtree(state_dir, ignore_errors=True)
     metrics = checkpoint.metrics
     print(f"wrote {args.out}: {checkpoint.parameter_count} parameters, curriculum {metrics['status']} "
@@ -338,8 +338,7 @@ def _add_reproduce(commands) -> None:
 def _run_reproduce(args: argparse.Namespace) -> int:
     from imureach.study.reproduce import reproduce
 
-    command = "imureach " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("imureach") else "imureach reproduce"
-    return reproduce(args.profile, args.out, args.data, args.seeds, args.workers, args.force, command)
+    return reproduce(args.profile, args.out, args.data, args.seeds, args.workers, args.force, args.command_line)
 
 
 def _add_demo(commands) -> None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from imureach.atomic import write_folder
 from imureach.config import ConfigError
 from imureach.data.errors import DatasetError
 from imureach.data.meta import DatasetMeta
@@ -116,18 +116,7 @@ def write_dataset(dataset: Dataset, path: str | os.PathLike, overwrite: bool = F
         raise DatasetError(f"{target}: exists and is not a folder; choose another path for the dataset")
     if target.exists() and not overwrite:
         raise DatasetError(f"{target}: already exists; choose another folder, or pass --overwrite to replace it")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    for leftover in target.parent.glob(f".{target.name}.tmp-*"):  # from an interrupted earlier write
-        shutil.rmtree(leftover, ignore_errors=True)
-    staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
-    staging.mkdir()
-    try:
-        meta = _write_files(dataset, staging)
-        _replace_folder(staging, target)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-    return meta
+    return write_folder(target, lambda staging: _write_files(dataset, staging))
 
 
 def _write_files(dataset: Dataset, folder: Path) -> DatasetMeta:
@@ -141,20 +130,6 @@ def _write_files(dataset: Dataset, folder: Path) -> DatasetMeta:
         with open(file, "rb") as handle:
             os.fsync(handle.fileno())
     return meta
-
-
-def _replace_folder(staging: Path, target: Path) -> None:
-    if not target.exists():
-        staging.rename(target)
-        return
-    retired = target.parent / f".{target.name}.old-{os.getpid()}"
-    target.rename(retired)
-    try:
-        staging.rename(target)
-    except BaseException:
-        retired.rename(target)  # put the old dataset back
-        raise
-    shutil.rmtree(retired, ignore_errors=True)
 
 
 def read_dataset(path: str | os.PathLike, verify_hash: bool = True) -> Dataset:

@@ -12,13 +12,7 @@ import numpy as np  # noqa: E402
 
 from imureach.data.board import Board  # noqa: E402
 from imureach.eval.evaluate import Evaluation  # noqa: E402
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+from imureach.viz.dataset_plots import save_figure  # noqa: E402
 
 
 def plot_error_over_time(results: list[Evaluation], sample_rate_hz: float, path: Path) -> Path:
@@ -35,7 +29,7 @@ def plot_error_over_time(results: list[Evaluation], sample_rate_hz: float, path:
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_error_vs_window(results: list[Evaluation], path: Path) -> Path:
@@ -47,7 +41,7 @@ def plot_error_vs_window(results: list[Evaluation], path: Path) -> Path:
                 marker="o", capsize=3)
     ax.set(xlabel="window length H (samples)", ylabel="target error (mm)", title="Error against window length")
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_heatmaps(result: Evaluation, board: Board, path: Path) -> Path:
@@ -68,4 +62,4 @@ def plot_heatmaps(result: Evaluation, board: Board, path: Path) -> Path:
         ax.set_title(f"t = {t} s: {result.summary.at_times_mm[t]:.1f} mm")
     fig.suptitle(f"{result.name}: mean error per cell (mm)")
     fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="mm")
-    return _save(fig, path)
+    return save_figure(fig, path)

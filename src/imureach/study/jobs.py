@@ -89,8 +89,7 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
         if job.wrist_dependency is not None:
             wrist = load_checkpoint(Path(cache) / job.wrist_dependency.key(dataset.meta.content_hash, profile) / "model")
         if job.kind == "wrist":
-            config = profile.wrist_train
-            config = config if job.curriculum else _direct(config)
+            config = profile.wrist_train if job.curriculum else profile.wrist_train.without_curriculum()
             checkpoint = train_wrist(dataset, WristModelConfig(feature_set=job.feature_set), config, progress=False)
         elif job.kind == "target":
             model_config = TargetModelConfig(input=job.input, feature_set=job.feature_set, window=job.window)
@@ -106,12 +105,6 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
     except Exception as error:  # recorded in the report and the exit status, never skipped silently
         result = {"status": "failed", "error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc()}
     return _finish(folder, job, result, start)
-
-
-def _direct(config):
-    import dataclasses
-
-    return dataclasses.replace(config, curriculum=dataclasses.replace(config.curriculum, enabled=False))
 
 
 def _finish(folder: Path, job: Job, result: dict[str, Any], start: float) -> dict[str, Any]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from typing import Any
 from safetensors.torch import load_file, save_file
 
 import imureach
+from imureach.atomic import write_folder
 from imureach.config import from_dict, to_dict
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import UNITS
@@ -63,17 +63,7 @@ def _weights_hash(path: Path) -> str:
 def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
     """Write atomically to folder ``path`` (replacing it); returns the path."""
     target = Path(path)
-    staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
-    try:
-        _write(checkpoint, staging)
-        if target.exists():
-            shutil.rmtree(target)
-        staging.rename(target)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+    write_folder(target, lambda staging: _write(checkpoint, staging))
     checkpoint.path = target
     return target
 

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-import os
-import shutil
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
+from imureach.atomic import write_folder
 from imureach.train.curriculum import CurriculumConfig, Event, ReverseCurriculum, State
 
 
@@ -31,6 +31,10 @@ class TrainConfig:
     val_sessions: int = 1
     seed: int = 0
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+
+    def without_curriculum(self):
+        """The same training, directly on every time step."""
+        return dataclasses.replace(self, curriculum=dataclasses.replace(self.curriculum, enabled=False))
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0:
@@ -137,9 +141,11 @@ def _reset_learning_rate(optimizer, config: TrainConfig) -> None:
 
 
 def _save_state(folder: Path, epoch, model, optimizer, plateau, curriculum, history, best, rng) -> None:
-    staging = folder.parent / f".{folder.name}.tmp-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
+    write_folder(folder, lambda staging: _write_state(staging, epoch, model, optimizer, plateau, curriculum,
+                                                     history, best, rng))
+
+
+def _write_state(staging: Path, epoch, model, optimizer, plateau, curriculum, history, best, rng) -> None:
     tensors = {f"model.{k}": v.contiguous() for k, v in model.state_dict().items()}
     if best["weights"] is not None:
         tensors.update({f"best.{k}": v.contiguous() for k, v in best["weights"].items()})
@@ -158,8 +164,6 @@ def _save_state(folder: Path, epoch, model, optimizer, plateau, curriculum, hist
         "numpy_rng": rng.bit_generator.state,
     }
     (staging / "state.json").write_text(json.dumps(meta))
-    shutil.rmtree(folder, ignore_errors=True)
-    staging.rename(folder)
 
 
 def _load_state(folder: Path, model, optimizer, plateau, curriculum, history, best, rng) -> int:

@@ -65,7 +65,7 @@ def plot_episode(dataset: Dataset, episode: int, path: str | Path) -> Path:
                 ax.set_xlabel("time (s)")
             if r == 0 and column == 0:
                 ax.legend(fontsize=7, ncol=3, loc="upper left")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_reach(ax, board: Board, markers: np.ndarray, target: np.ndarray, time: np.ndarray) -> None:
@@ -130,10 +130,11 @@ def plot_coverage(dataset: Dataset, path: str | Path) -> Path:
         ax.set_xlabel("board x (m)")
         ax.set_ylabel("board z (m)")
         plt.colorbar(image, ax=ax, shrink=0.8, label="reaches per cell")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
+    """Write ``fig`` as a PNG (creating the folder) and close it."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
