@@ -11,6 +11,9 @@ from imureach.data.dataset import Dataset, write_dataset
 from imureach.sim.config import ImuConfig, ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import Simulation, run_simulation, to_dataset
 
+# tiny trained models (session fixtures), shared by the training, checkpoint, eval and streaming tests
+pytest_plugins = ["tests.trained_models"]
+
 SMALL_PROTOCOL = ProtocolConfig(train_per_cell=2, test_per_cell=1, train_sessions=2, test_sessions=1)
 
 

@@ -213,7 +213,7 @@ def _train_config(args: argparse.Namespace, base):
 
 
 def _fit_and_save(args: argparse.Namespace, train) -> int:
-    from imureach.train.checkpoint import save_checkpoint
+    from imureach.models.checkpoint import save_checkpoint
 
     state_dir = args.out.parent / f".{args.out.name}.training"
     if state_dir.exists() and not args.resume:
@@ -247,8 +247,8 @@ def _run_train_wrist(args: argparse.Namespace) -> int:
 
 def _run_train_target(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
+    from imureach.models.checkpoint import load_checkpoint
     from imureach.models.target import TargetModelConfig
-    from imureach.train.checkpoint import load_checkpoint
     from imureach.train.target import TargetTrainConfig, train_target
 
     dataset = read_dataset(args.data)
@@ -273,7 +273,7 @@ def _add_evaluate(commands) -> None:
 def _run_evaluate(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
     from imureach.eval.evaluate import evaluate_checkpoint
-    from imureach.train.checkpoint import load_checkpoint
+    from imureach.models.checkpoint import load_checkpoint
 
     dataset = read_dataset(args.data)
     results = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]
@@ -283,7 +283,11 @@ def _run_evaluate(args: argparse.Namespace) -> int:
 
 def _report(results, dataset, out: Path) -> None:
     from imureach.eval.evaluate import results_table, write_results
-    from imureach.eval.figures import plot_error_over_time, plot_error_vs_window, plot_heatmaps
+    from imureach.eval.figures import (
+        plot_error_over_time,
+        plot_error_vs_window,
+        plot_heatmaps,
+    )
 
     print("\n".join(results_table(results)))
     files = [write_results(results, out / "results.json")]
@@ -315,7 +319,7 @@ def _add_baselines(commands) -> None:
 def _run_baselines(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
     from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
-    from imureach.train.checkpoint import load_checkpoint
+    from imureach.models.checkpoint import load_checkpoint
 
     dataset = read_dataset(args.data)
     models = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]

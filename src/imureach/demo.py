@@ -3,23 +3,28 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import replace
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from imureach.data.dataset import read_dataset, write_dataset
-from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint, results_table, write_results
+from imureach.data.summary import summarize
+from imureach.eval.evaluate import (
+    evaluate_baselines,
+    evaluate_checkpoint,
+    results_table,
+    write_results,
+)
 from imureach.eval.figures import plot_error_over_time, plot_heatmaps
+from imureach.models.checkpoint import load_checkpoint, save_checkpoint
 from imureach.models.target import TargetModelConfig
 from imureach.models.wrist import WristModelConfig
-from imureach.train.checkpoint import load_checkpoint, save_checkpoint
+from imureach.sim.config import SimulatorConfig
+from imureach.sim.simulator import simulate_dataset
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.target import TargetTrainConfig, train_target
 from imureach.train.wrist import WristTrainConfig, train_wrist
-from imureach.data.summary import summarize
-from imureach.sim.config import SimulatorConfig
-from imureach.sim.simulator import simulate_dataset
 from imureach.viz.dataset_plots import plot_coverage, plot_episode
 
 

@@ -14,7 +14,13 @@ import pyarrow.parquet as pq
 import pytest
 
 import imureach.data.dataset as dataset_module
-from imureach.data.dataset import Dataset, DatasetError, file_hash, read_dataset, write_dataset
+from imureach.data.dataset import (
+    Dataset,
+    DatasetError,
+    file_hash,
+    read_dataset,
+    write_dataset,
+)
 from imureach.data.schema import (
     COLUMNS,
     FRAMES_FILE,

@@ -10,14 +10,20 @@ import pytest
 import torch
 
 from imureach.data.dataset import Dataset
-from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint, results_table, write_results
+from imureach.eval.evaluate import (
+    evaluate_baselines,
+    evaluate_checkpoint,
+    results_table,
+    write_results,
+)
 from imureach.eval.metrics import errors_mm
 from imureach.models.baselines import MeanTarget
+from imureach.models.checkpoint import Checkpoint, CheckpointError
+from imureach.models.inference import predict_wrist
 from imureach.models.wrist import WristModelConfig
-from imureach.train.checkpoint import Checkpoint, CheckpointError
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays
-from imureach.train.wrist import WristTrainConfig, predict_wrist, train_wrist
+from imureach.train.wrist import WristTrainConfig, train_wrist
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from imureach.data.board import Board
-from imureach.eval.metrics import PAPER_TIMES_S, cell_means, errors_mm, frame_at, summarize
+from imureach.eval.metrics import (
+    PAPER_TIMES_S,
+    cell_means,
+    errors_mm,
+    frame_at,
+    summarize,
+)
 
 
 def test_errors_mm_per_frame() -> None:

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from imureach.data.schema import IMU_CHANNELS
-from imureach.features import FEATURE_SETS, Normalizer, feature_channels, select_channels
+from imureach.features import (
+    FEATURE_SETS,
+    Normalizer,
+    feature_channels,
+    select_channels,
+)
 from imureach.features.sets import FEATURE_SET_LABELS
 
 EXPECTED_COUNTS = {"all": 18, "accel": 6, "accel_mag": 12, "gyro": 6, "mag": 6, "wrist_only": 9, "upper_arm_only": 9}

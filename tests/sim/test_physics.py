@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from imureach.sim.arm import forward_kinematics, soechting_flanders_angles, soechting_flanders_wrist
+from imureach.sim.arm import (
+    forward_kinematics,
+    soechting_flanders_angles,
+    soechting_flanders_wrist,
+)
 from imureach.sim.imu import earth_field_uT
 from imureach.sim.rotations import angle_between, axis_angle, normalize
 from imureach.sim.simulator import Simulation

@@ -13,14 +13,21 @@ from imureach.eval.metrics import errors_mm
 from imureach.features.normalizer import Normalizer
 from imureach.features.sets import select_channels
 from imureach.models.baselines import MeanTarget
+from imureach.models.checkpoint import Checkpoint
+from imureach.models.inference import predict_targets, predict_wrist
 from imureach.models.target import TargetModelConfig
 from imureach.models.wrist import WristModelConfig
-from imureach.train.checkpoint import Checkpoint
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
-from imureach.train.target import TargetTrainConfig, predict_targets, train_target
-from imureach.train.wrist import WristTrainConfig, predict_wrist, train_wrist
-from tests.train.conftest import DIRECT, TINY_TARGET, TINY_TARGET_TRAIN, TINY_WRIST, TINY_WRIST_TRAIN
+from imureach.train.target import TargetTrainConfig, train_target
+from imureach.train.wrist import WristTrainConfig, train_wrist
+from tests.trained_models import (
+    DIRECT,
+    TINY_TARGET,
+    TINY_TARGET_TRAIN,
+    TINY_WRIST,
+    TINY_WRIST_TRAIN,
+)
 
 WRIST = WristModelConfig(hidden_sizes=(64, 64))
 WRIST_TRAIN = WristTrainConfig(epochs=8, curriculum=DIRECT)

@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from imureach.data.dataset import Dataset
+from imureach.models.inference import windows_of
 from imureach.train.data import episode_arrays
-from imureach.train.target import TargetTask, windows_of
+from imureach.train.target import TargetTask
 from imureach.train.wrist import WristTask
 
 E, T, C, H = 4, 12, 2, 4

@@ -15,7 +15,13 @@ import pyarrow.compute as pc
 
 from imureach.data.errors import DatasetError
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import COLUMNS, COLUMNS_BY_NAME, IMU_CHANNELS, REQUIRED_COLUMNS, SPLITS
+from imureach.data.schema import (
+    COLUMNS,
+    COLUMNS_BY_NAME,
+    IMU_CHANNELS,
+    REQUIRED_COLUMNS,
+    SPLITS,
+)
 
 
 def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:

@@ -12,10 +12,9 @@ import numpy as np
 from imureach.data.dataset import Dataset
 from imureach.eval.metrics import ErrorSummary, errors_mm, summarize
 from imureach.models.baselines import TARGET_BASELINES, FilterForwardKinematics
-from imureach.train.checkpoint import Checkpoint, check_compatible
+from imureach.models.checkpoint import Checkpoint, check_compatible
+from imureach.models.inference import predict_targets, predict_wrist
 from imureach.train.data import EpisodeArrays, episode_arrays
-from imureach.train.target import predict_targets
-from imureach.train.wrist import predict_wrist
 
 
 @dataclass

@@ -13,7 +13,16 @@ from imureach.data.meta import DatasetMeta, Participant
 from imureach.data.schema import AXES
 from imureach.sim.body import sample_bodies, sample_rest, step_back_from_board
 from imureach.sim.config import SimulatorConfig
-from imureach.sim.imu import BAND_NAMES, DeviceErrors, Mounts, earth_field_uT, ideal_signals, measure, sample_device, sample_mounts
+from imureach.sim.imu import (
+    BAND_NAMES,
+    DeviceErrors,
+    Mounts,
+    earth_field_uT,
+    ideal_signals,
+    measure,
+    sample_device,
+    sample_mounts,
+)
 from imureach.sim.protocol import EpisodeTable, plan_protocol
 from imureach.sim.reach import ArmState, ReachPlan, arm_state, sample_plan
 from imureach.sim.rotations import to_quat_wxyz

@@ -74,9 +74,9 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
     """Train and evaluate in this process; returns the result (also written to the job's folder)."""
     from imureach.data.dataset import read_dataset
     from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
+    from imureach.models.checkpoint import load_checkpoint, save_checkpoint
     from imureach.models.target import TargetModelConfig
     from imureach.models.wrist import WristModelConfig
-    from imureach.train.checkpoint import load_checkpoint, save_checkpoint
     from imureach.train.target import train_target
     from imureach.train.wrist import train_wrist
 

@@ -16,15 +16,14 @@ import torch
 
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
-from imureach.data.schema import IMU_CHANNELS
 from imureach.features.normalizer import Normalizer
-from imureach.features.sets import feature_channels, select_channels
-from imureach.models.target import TargetLSTM, TargetModelConfig, assemble_inputs
-from imureach.train.checkpoint import Checkpoint, check_compatible
+from imureach.features.sets import feature_channels
+from imureach.models.checkpoint import Checkpoint, check_compatible
+from imureach.models.inference import predict_wrist, step_inputs, windows_of
+from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
 from imureach.train.loop import TrainConfig, fit
-from imureach.train.wrist import predict_wrist
 
 
 @dataclass(frozen=True)
@@ -36,17 +35,6 @@ class TargetTrainConfig(TrainConfig):
     window_stride: int = 1  # train on every n-th window (quick profiles)
     # the original runs admitted 2 windows per stage; 10 keeps training to minutes on 2 cores
     curriculum: CurriculumConfig = field(default_factory=lambda: CurriculumConfig(block=10, threshold_mm=120.0))
-
-
-def step_inputs(config: TargetModelConfig, imu: np.ndarray, wrist_estimates: np.ndarray | None) -> np.ndarray:
-    """(E, T, n_in) per-step model inputs from (E, T, 18) IMU values and (E, T, 3) wrist estimates."""
-    raw = select_channels(imu, config.feature_set) if config.uses_raw else None
-    return assemble_inputs(config, raw, wrist_estimates)
-
-
-def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
-    """(E, T, C) -> (E, T - H + 1, H, C) view: window w ends at frame w + H - 1."""
-    return inputs.unfold(1, window, 1).permute(0, 1, 3, 2)
 
 
 class TargetTask:
@@ -118,19 +106,3 @@ def train_target(
         metrics={"status": result.status, "fraction_reached": result.fraction_reached, "val_mm": result.best_val_mm},
         wrist=wrist if model_config.uses_positions else None,
     )
-
-
-@torch.no_grad()
-def predict_targets(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 4096) -> np.ndarray:
-    """(E, T, 3) m target predictions at every frame t >= H - 1 (NaN before) for (E, T, 18) IMU values."""
-    config: TargetModelConfig = checkpoint.model.config
-    estimates = predict_wrist(checkpoint.wrist, imu) if config.uses_positions else None
-    raw_index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
-    raw = imu[..., raw_index] if config.uses_raw else None
-    inputs = torch.from_numpy(assemble_inputs(config, raw, estimates))
-    windows = windows_of(inputs, config.window)
-    flat = windows.reshape(-1, *windows.shape[2:])
-    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
-    predictions = np.full(imu.shape[:-1] + (3,), np.nan, dtype=np.float32)
-    predictions[:, config.window - 1:] = out.numpy().reshape(windows.shape[0], windows.shape[1], 3)
-    return predictions

@@ -10,12 +10,11 @@ import numpy as np
 import torch
 
 from imureach.config import to_dict
-from imureach.data.schema import IMU_CHANNELS
 from imureach.data.dataset import Dataset
 from imureach.features.normalizer import Normalizer
 from imureach.features.sets import feature_channels, select_channels
+from imureach.models.checkpoint import Checkpoint
 from imureach.models.wrist import WristMLP, WristModelConfig
-from imureach.train.checkpoint import Checkpoint
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
 from imureach.train.loop import TrainConfig, fit
@@ -80,12 +79,3 @@ def train_wrist(
         metrics={"status": result.status, "fraction_reached": result.fraction_reached, "val_mm": result.best_val_mm,
                  "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
     )
-
-
-@torch.no_grad()
-def predict_wrist(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 65536) -> np.ndarray:
-    """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order)."""
-    index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
-    flat = torch.from_numpy(np.ascontiguousarray(imu[..., index], dtype=np.float32).reshape(-1, len(index)))
-    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
-    return out.numpy().reshape(imu.shape[:-1] + (3,))

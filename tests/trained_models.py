@@ -12,9 +12,9 @@ import pytest
 import torch
 
 from imureach.data.dataset import Dataset, read_dataset
+from imureach.models.checkpoint import Checkpoint, save_checkpoint
 from imureach.models.target import TargetModelConfig
 from imureach.models.wrist import WristModelConfig
-from imureach.train.checkpoint import Checkpoint, save_checkpoint
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.target import TargetTrainConfig, train_target
 from imureach.train.wrist import WristTrainConfig, train_wrist

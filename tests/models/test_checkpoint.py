@@ -16,11 +16,17 @@ from safetensors.torch import load_file, save_file
 from imureach.data.dataset import Dataset
 from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.features.sets import feature_channels
-from imureach.train.checkpoint import Checkpoint, CheckpointError, check_compatible, load_checkpoint, save_checkpoint
+from imureach.models.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    check_compatible,
+    load_checkpoint,
+    save_checkpoint,
+)
+from imureach.models.inference import predict_targets, predict_wrist
 from imureach.train.data import episode_arrays
-from imureach.train.target import predict_targets, train_target
-from imureach.train.wrist import predict_wrist
-from tests.train.conftest import TINY_TARGET, TINY_TARGET_TRAIN, TINY_WRIST
+from imureach.train.target import train_target
+from tests.trained_models import TINY_TARGET, TINY_TARGET_TRAIN, TINY_WRIST
 
 MISSING = ("{file}: missing; a checkpoint folder holds checkpoint.json and model.safetensors "
            "(train one with `imureach train wrist` or `imureach train target`)")

@@ -1,0 +1,49 @@
+"""Batch inference over whole episodes: wrist estimates at every frame, target predictions at
+every frame once a window is full. Shared by evaluation, training (the target model's inputs)
+and the streaming predictor's reference; imports no training code."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from imureach.data.schema import IMU_CHANNELS
+from imureach.features.sets import select_channels
+from imureach.models.checkpoint import Checkpoint
+from imureach.models.target import TargetModelConfig, assemble_inputs
+
+
+def step_inputs(config: TargetModelConfig, imu: np.ndarray, wrist_estimates: np.ndarray | None) -> np.ndarray:
+    """(E, T, n_in) per-step model inputs from (E, T, 18) IMU values and (E, T, 3) wrist estimates."""
+    raw = select_channels(imu, config.feature_set) if config.uses_raw else None
+    return assemble_inputs(config, raw, wrist_estimates)
+
+
+def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
+    """(E, T, C) -> (E, T - H + 1, H, C) view: window w ends at frame w + H - 1."""
+    return inputs.unfold(1, window, 1).permute(0, 1, 3, 2)
+
+
+@torch.no_grad()
+def predict_wrist(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 65536) -> np.ndarray:
+    """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order)."""
+    index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
+    flat = torch.from_numpy(np.ascontiguousarray(imu[..., index], dtype=np.float32).reshape(-1, len(index)))
+    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
+    return out.numpy().reshape(imu.shape[:-1] + (3,))
+
+
+@torch.no_grad()
+def predict_targets(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 4096) -> np.ndarray:
+    """(E, T, 3) m target predictions at every frame t >= H - 1 (NaN before) for (E, T, 18) IMU values."""
+    config: TargetModelConfig = checkpoint.model.config
+    estimates = predict_wrist(checkpoint.wrist, imu) if config.uses_positions else None
+    raw_index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
+    raw = imu[..., raw_index] if config.uses_raw else None
+    inputs = torch.from_numpy(assemble_inputs(config, raw, estimates))
+    windows = windows_of(inputs, config.window)
+    flat = windows.reshape(-1, *windows.shape[2:])
+    out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
+    predictions = np.full(imu.shape[:-1] + (3,), np.nan, dtype=np.float32)
+    predictions[:, config.window - 1:] = out.numpy().reshape(windows.shape[0], windows.shape[1], 3)
+    return predictions
