@@ -1,0 +1,1 @@
+"""Real time: samples from a device or a recording, through the streaming predictor, to sinks."""
