@@ -1,0 +1,41 @@
+"""The ``imureach`` command: thin argument parsing over library functions."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from imureach.cli import data, models, realtime, study
+from imureach.config import ConfigError
+from imureach.data.errors import DatasetError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.command_line = "imureach " + " ".join(sys.argv[1:] if argv is None else argv)  # for reports
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return 2
+    try:
+        return args.run(args) or 0
+    except (DatasetError, ConfigError, ValueError, FileNotFoundError) as error:  # CheckpointError too
+        print(f"imureach: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("imureach: interrupted", file=sys.stderr)
+        return 130
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="imureach", description=__doc__)
+    commands = parser.add_subparsers(title="commands", metavar="COMMAND")
+    data.add_commands(commands)
+    models.add_commands(commands)
+    study.add_commands(commands)
+    realtime.add_commands(commands)
+    return parser
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from imureach.cli import main
+
+sys.exit(main())

@@ -1,0 +1,139 @@
+"""`imureach simulate` and `imureach data`: making and inspecting datasets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from imureach.config import from_dict, to_dict
+
+
+def _add_simulate(commands) -> None:
+    p = commands.add_parser("simulate", help="simulate a labelled reaching dataset")
+    p.add_argument("--out", type=Path, help="dataset folder to write")
+    p.add_argument("--config", type=Path, help="simulator config JSON (see --print-config); options below override it")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--train-per-cell", type=int, help="training reaches per board cell (default 20)")
+    p.add_argument("--test-per-cell", type=int, help="test reaches per board cell (default 8)")
+    p.add_argument("--train-sessions", type=int, help="donning sessions in the training split (default 6)")
+    p.add_argument("--test-sessions", type=int, help="donning sessions in the test split (default 3)")
+    p.add_argument("--participants", help="comma-separated paper participants in both splits: p1,p2,p3 (default p1)")
+    p.add_argument("--heldout", help="comma-separated paper participants in the test split only, e.g. p2,p3")
+    p.add_argument("--arm", choices=("left", "right"), help="arm wearing the device (default left)")
+    p.add_argument("--cell-size", type=float, help="board cell size in metres (default 0.10)")
+    p.add_argument("--ideal-sensors", action="store_true", help="noise-free, error-free IMU signals")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config as JSON and exit")
+    p.set_defaults(run=_run_simulate)
+
+
+def simulator_config_from_args(args: argparse.Namespace):
+    import dataclasses
+
+    from imureach.sim.config import PAPER_PARTICIPANTS, SimulatorConfig
+
+    config = SimulatorConfig()
+    if args.config:
+        config = from_dict(SimulatorConfig, json.loads(Path(args.config).read_text()), where=str(args.config))
+
+    def people(names: str):
+        unknown = [n for n in names.split(",") if n not in PAPER_PARTICIPANTS]
+        if unknown:
+            raise ValueError(f"unknown participant(s) {unknown}; choose from {sorted(PAPER_PARTICIPANTS)} "
+                             "or describe others in a --config file")
+        return tuple(PAPER_PARTICIPANTS[n] for n in names.split(","))
+
+    protocol = {
+        key: value
+        for key, value in {
+            "train_per_cell": args.train_per_cell,
+            "test_per_cell": args.test_per_cell,
+            "train_sessions": args.train_sessions,
+            "test_sessions": args.test_sessions,
+        }.items()
+        if value is not None
+    }
+    changes: dict = {}
+    if protocol:
+        changes["protocol"] = dataclasses.replace(config.protocol, **protocol)
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.participants:
+        changes["participants"] = people(args.participants)
+    if args.heldout:
+        changes["heldout_participants"] = people(args.heldout)
+    if args.cell_size is not None:
+        changes["board"] = dataclasses.replace(config.board, cell_size_m=args.cell_size)
+    if args.ideal_sensors:
+        changes["imu"] = dataclasses.replace(config.imu, enabled=False)
+    config = dataclasses.replace(config, **changes)
+    if args.arm:
+        config = dataclasses.replace(
+            config,
+            participants=tuple(dataclasses.replace(p, arm=args.arm) for p in config.participants),
+            heldout_participants=tuple(dataclasses.replace(p, arm=args.arm) for p in config.heldout_participants),
+        )
+    return config
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import write_dataset
+    from imureach.data.summary import summarize
+    from imureach.sim.simulator import simulate_dataset
+
+    config = simulator_config_from_args(args)
+    if args.print_config:
+        print(json.dumps(to_dict(config), indent=2))
+        return 0
+    if args.out is None:
+        raise ValueError("simulate: --out DIR is required (the dataset folder to write)")
+    start = time.perf_counter()
+    dataset = simulate_dataset(config)
+    write_dataset(dataset, args.out, overwrite=args.overwrite)
+    print(f"wrote {args.out} in {time.perf_counter() - start:.1f} s")
+    from imureach.data.dataset import read_dataset
+
+    print("\n".join(summarize(read_dataset(args.out), str(args.out))))
+    return 0
+
+
+def _add_data(commands) -> None:
+    data = commands.add_parser("data", help="inspect a dataset").add_subparsers(title="data commands", metavar="COMMAND")
+    info = data.add_parser("info", help="print a summary of a dataset")
+    info.add_argument("path", type=Path)
+    info.set_defaults(run=_run_info)
+    plot = data.add_parser("plot", help="write a PNG of one episode or of the target coverage")
+    plot.add_argument("path", type=Path)
+    what = plot.add_mutually_exclusive_group(required=True)
+    what.add_argument("--episode", type=int, help="episode_index to draw")
+    what.add_argument("--coverage", action="store_true", help="targets over the board")
+    plot.add_argument("--out", type=Path, help="PNG file (default: next to the dataset)")
+    plot.set_defaults(run=_run_plot)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.data.summary import summarize
+
+    print("\n".join(summarize(read_dataset(args.path), str(args.path))))
+    return 0
+
+
+def _run_plot(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset
+    from imureach.viz.dataset_plots import plot_coverage, plot_episode
+
+    dataset = read_dataset(args.path)
+    if args.coverage:
+        out = plot_coverage(dataset, args.out or args.path / "coverage.png")
+    else:
+        out = plot_episode(dataset, args.episode, args.out or args.path / f"episode_{args.episode}.png")
+    print(f"wrote {out}")
+    return 0
+
+
+def add_commands(commands) -> None:
+    _add_simulate(commands)
+    _add_data(commands)

@@ -1,0 +1,175 @@
+"""`imureach export`, `device simulate`, `stream`, `listen`: the real-time path, process by process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+DEFAULT_LINK = Path(tempfile.gettempdir()) / "imureach-device"
+
+
+def add_commands(commands) -> None:
+    _add_export(commands)
+    _add_device(commands)
+    _add_stream(commands)
+    _add_listen(commands)
+
+
+def _add_export(commands) -> None:
+    p = commands.add_parser("export", help="write ONNX files beside a checkpoint, for --runtime onnx")
+    p.add_argument("model", type=Path, help="checkpoint folder")
+    p.set_defaults(run=_run_export)
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.models.export import TOLERANCE_M, export_onnx
+
+    files = export_onnx(load_checkpoint(args.model))
+    print(f"wrote {', '.join(str(f) for f in files)} (checked against PyTorch within {TOLERANCE_M * 1000:g} mm)")
+    return 0
+
+
+def _add_device(commands) -> None:
+    device = commands.add_parser("device", help="the wearable device").add_subparsers(title="device commands",
+                                                                                      metavar="COMMAND")
+    p = device.add_parser("simulate", help="stream simulated reaches through a pseudo-terminal at 60 Hz")
+    p.add_argument("--protocol", default="legacy", choices=("legacy", "framed"))
+    p.add_argument("--link", type=Path, default=DEFAULT_LINK, help=f"stable path to the port (default {DEFAULT_LINK})")
+    p.add_argument("--reaches", type=int, help="stop after this many reaches (default: until Ctrl-C)")
+    p.add_argument("--rest", type=float, default=1.0, help="seconds of rest before each reach (default 1)")
+    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--truth", type=Path, help="append each reach's true target here (JSON lines)")
+    p.set_defaults(run=_run_device_simulate)
+
+
+def _run_device_simulate(args: argparse.Namespace) -> int:
+    from imureach.stream.device import DeviceConfig, SimulatedDevice
+
+    device = SimulatedDevice(DeviceConfig(protocol=args.protocol, reaches=args.reaches, rest_s=args.rest,
+                                          seed=args.seed), link=args.link, truth=args.truth)
+    port = device.plug()
+    signal.signal(signal.SIGTERM, lambda *_: device.stop.set())
+    print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}, 60 Hz; Ctrl-C stops", flush=True)
+
+    def announce(reach: dict) -> None:
+        x, y, z = reach["target_m"]
+        print(f"reach {reach['reach']}: target {reach['target_cell']} ({x:+.3f}, {y:+.3f}, {z:+.3f}) m", flush=True)
+
+    try:
+        device.run(on_reach=announce)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        device.close()
+        print(f"sent {device.counters['samples_sent']} samples", flush=True)
+    return 0
+
+
+def _add_stream(commands) -> None:
+    p = commands.add_parser("stream", help="device or recording -> streaming predictor -> ZeroMQ / JSON lines / LSL")
+    p.add_argument("--source", required=True, help="serial:PORT (a device) or replay:DATASET (its test episodes)")
+    p.add_argument("--protocol", default="legacy", choices=("legacy", "framed"), help="serial protocol (default legacy)")
+    p.add_argument("--baud", type=int, default=57600)
+    p.add_argument("--legacy-units", default="deg/s,g,mG",
+                   help="units of the legacy stream's gyro, accel, mag values (default deg/s,g,mG)")
+    p.add_argument("--model", type=Path, required=True, help="target (or wrist) checkpoint folder")
+    p.add_argument("--runtime", default="torch", choices=("torch", "onnx"), help="onnx needs `imureach export` first")
+    p.add_argument("--sink", action="append", help="zmq[:ADDRESS] (default tcp://127.0.0.1:5556), jsonl[:FILE], "
+                                                   "lsl; repeat for several (default zmq)")
+    p.add_argument("--onset", default="detect", choices=("detect", "none"),
+                   help="start each reach at motion onset (default) or at the stream's start")
+    p.add_argument("--realtime", action="store_true", help="replay at the recording's rate (default: as fast as possible)")
+    p.add_argument("--count", type=int, help="stop after this many samples")
+    p.set_defaults(run=_run_stream)
+
+
+def _source(args: argparse.Namespace, stop):
+    from imureach.stream.protocol.legacy import LegacyUnits
+    from imureach.stream.sources import (
+        ReplayConfig,
+        ReplaySource,
+        SerialConfig,
+        SerialSource,
+    )
+
+    kind, _, where = args.source.partition(":")
+    if kind == "serial" and where:
+        options = {}
+        if args.protocol == "legacy":
+            gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]
+            options["units"] = LegacyUnits(gyro=gyro, accel=accel, mag=mag)
+        return SerialSource(SerialConfig(port=where, protocol=args.protocol, baud=args.baud, decoder_options=options),
+                            stop)
+    if kind == "replay" and where:
+        return ReplaySource(ReplayConfig(dataset=Path(where), realtime=args.realtime), stop)
+    raise ValueError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET_FOLDER")
+
+
+def _run_stream(args: argparse.Namespace) -> int:
+    from threading import Event
+
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.stream.pipeline import Pipeline, PipelineConfig
+    from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+    from imureach.stream.sinks import make_sink
+
+    stop = Event()
+    predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset))
+    source = _source(args, stop)
+    sinks = [make_sink(spec) for spec in (args.sink or ["zmq"])]
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    where = ", ".join(getattr(s, "address", type(s).__name__) for s in sinks)
+    print(f"streaming {source.description} through {args.model} ({args.runtime}) to {where}; Ctrl-C stops",
+          file=sys.stderr, flush=True)
+    pipeline = Pipeline(source, predictor, sinks, PipelineConfig(max_samples=args.count))
+    started = time.perf_counter()
+    try:
+        pipeline.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        source.close()
+        counters = pipeline.all_counters()
+        for sink in sinks:
+            sink.close()
+    elapsed = time.perf_counter() - started
+    shown = ", ".join(f"{k} {v}" for k, v in sorted(counters.items()) if v)
+    print(f"stream ended after {elapsed:.1f} s: {shown or 'nothing received'}", file=sys.stderr, flush=True)
+    return 0
+
+
+def _add_listen(commands) -> None:
+    p = commands.add_parser("listen", help="print the predictions published by `imureach stream`")
+    p.add_argument("--sub", default="tcp://127.0.0.1:5556", help="address to subscribe to (default tcp://127.0.0.1:5556)")
+    p.add_argument("--every", type=int, default=6, help="print every n-th prediction of a reach (default 6: 10 Hz)")
+    p.add_argument("--count", type=int, help="stop after this many predictions")
+    p.add_argument("--truth", type=Path, help="truth file of `imureach device simulate --truth`: print the error too")
+    p.add_argument("--json", action="store_true", help="print the raw messages")
+    p.set_defaults(run=_run_listen)
+
+
+def _run_listen(args: argparse.Namespace) -> int:
+    from imureach.stream.listen import Listener
+
+    listener = Listener(args.sub, truth=args.truth)
+    print(f"listening on {args.sub}; Ctrl-C stops", file=sys.stderr, flush=True)
+    received = 0
+    try:
+        for message in listener.messages():
+            received += 1
+            line = json.dumps(message) if args.json else listener.describe(message, args.every)
+            if line:
+                print(line, flush=True)
+            if args.count is not None and received >= args.count:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        listener.close()
+    return 0

@@ -1,0 +1,41 @@
+"""`imureach reproduce` and `imureach demo`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _add_reproduce(commands) -> None:
+    p = commands.add_parser("reproduce", help="the paper's whole study, as a report (tables, figures, paper values)")
+    p.add_argument("--profile", default="quick", help="quick (minutes) or full (the paper's protocol)")
+    p.add_argument("--out", type=Path, default=Path("report"), help="report folder (default report)")
+    p.add_argument("--data", type=Path, help="dataset folder (default: simulate the profile's dataset)")
+    p.add_argument("--seeds", type=int, default=1, help="repeat every run with this many seeds")
+    p.add_argument("--workers", type=int, help="parallel training processes (default: up to 2 cores)")
+    p.add_argument("--force", action="store_true", help="recompute runs already in the report's cache")
+    p.set_defaults(run=_run_reproduce)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from imureach.study.reproduce import reproduce
+
+    return reproduce(args.profile, args.out, args.data, args.seeds, args.workers, args.force, args.command_line)
+
+
+def _add_demo(commands) -> None:
+    p = commands.add_parser("demo", help="run every stage end to end on simulated data")
+    p.add_argument("--out", type=Path, default=Path("imureach-demo"), help="output folder (default imureach-demo)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    from imureach.demo import run_demo
+
+    return run_demo(args.out, seed=args.seed)
+
+
+def add_commands(commands) -> None:
+    _add_reproduce(commands)
+    _add_demo(commands)

@@ -1,0 +1,175 @@
+"""A simulated wearable on a pseudo-terminal: the whole serial path runs without hardware.
+
+Simulated reaches (each preceded by a rest) stream through a pty at the device's rate in either
+protocol. The port is also reachable through a stable link, so a reader can find it again after
+the device is unplugged and plugged back (a new pty behind the same link). The truth of every
+reach (its target, and when it was sent) goes to a JSON-lines file for listeners and tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import tty
+from collections import Counter
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from threading import Event, Lock
+
+import numpy as np
+
+from imureach.data.schema import IMU_CHANNELS
+from imureach.sim.config import ProtocolConfig, SimulatorConfig
+from imureach.sim.simulator import simulate_dataset
+from imureach.stream.protocol import make_encoder
+
+MAX_BACKLOG_BYTES = 16384  # what the pty holds for a reader that is away, beyond it bytes are dropped
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    protocol: str = "legacy"
+    sample_rate_hz: float = 60.0
+    rest_s: float = 1.0  # the arm rests this long before each reach
+    reaches: int | None = None  # stop after this many; None: until stopped
+    seed: int = 1000  # reaches differ from the default training campaign (seed 0)
+    encoder_options: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Reach:
+    """One simulated reach as the device plays it: (T, 18) values, SI units, and its truth."""
+
+    imu: np.ndarray
+    target_cell: str
+    target_m: np.ndarray
+    final_wrist_m: np.ndarray
+    onset_frame: int
+
+
+def simulated_reaches(seed: int) -> Iterator[Reach]:
+    """Endless reaches of the default participant, 42 per simulated campaign (one per cell)."""
+    campaign = seed
+    while True:
+        config = SimulatorConfig(seed=campaign, protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
+        dataset = simulate_dataset(config)
+        imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
+        target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
+        wrist = dataset.frames(("wrist_x", "wrist_y", "wrist_z"))[:, -1]
+        onset = dataset.frames(("onset_s",))[:, 0, 0]
+        cells = dataset.episodes().target_cell
+        for e in range(len(imu)):
+            yield Reach(imu[e], str(cells[e]), target[e], wrist[e], int(np.ceil(onset[e] * config.protocol.sample_rate_hz)))
+        campaign += 1
+
+
+class SimulatedDevice:
+    def __init__(self, config: DeviceConfig, link: Path | None = None, truth: Path | None = None) -> None:
+        self.config = config
+        self.link = link
+        self.truth_path = truth
+        self.encoder = make_encoder(config.protocol, **config.encoder_options)
+        self.counters: Counter[str] = Counter()
+        self.stop = Event()
+        self._master: int | None = None
+        self._slave: int | None = None
+        self.port: str | None = None
+        self._backlog = bytearray()
+        self._lock = Lock()  # plug/unplug may come from another thread than the one writing
+
+    def plug(self) -> str:
+        """Open a new pseudo-terminal (and point the link at it); returns the port's path."""
+        with self._lock:
+            return self._plug()
+
+    def _plug(self) -> str:
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # bytes pass untouched: no echo, no newline translation
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        if self.link is not None:
+            staging = self.link.with_name(self.link.name + ".new")
+            staging.unlink(missing_ok=True)
+            staging.symlink_to(self.port)
+            os.replace(staging, self.link)
+        return self.port
+
+    def unplug(self) -> None:
+        """Close the pty, as pulling the USB cable would: a reader's next read fails."""
+        with self._lock:
+            self._unplug()
+
+    def _unplug(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                os.close(fd)
+        self._master = self._slave = None
+        self._backlog.clear()
+        if self.link is not None:
+            self.link.unlink(missing_ok=True)
+
+    def write(self, data: bytes) -> None:
+        """Non-blocking: a reader that does not keep up loses the oldest bytes, as over USB."""
+        with self._lock:
+            self._write(data)
+
+    def _write(self, data: bytes) -> None:
+        if self._master is None:
+            self.counters["bytes_unplugged"] += len(data)
+            return
+        self._backlog += data
+        try:
+            written = os.write(self._master, self._backlog)
+        except BlockingIOError:
+            written = 0
+        except OSError:
+            written = 0
+        del self._backlog[:written]
+        if len(self._backlog) > MAX_BACKLOG_BYTES:
+            excess = len(self._backlog) - MAX_BACKLOG_BYTES
+            del self._backlog[:excess]
+            self.counters["bytes_dropped"] += excess
+
+    def run(self, on_reach: Callable[[dict], None] | None = None,
+            corrupt: Callable[[bytes], bytes] | None = None) -> None:
+        """Stream rest and reaches at the configured rate until ``stop`` or ``reaches`` are done.
+
+        ``corrupt`` may alter each encoded sample (fault injection in tests)."""
+        period = 1.0 / self.config.sample_rate_hz
+        rest = round(self.config.rest_s * self.config.sample_rate_hz)
+        truth = open(self.truth_path, "a", buffering=1) if self.truth_path else None
+        start, seq = time.perf_counter(), 0
+        unix_start = time.time()  # sample k is due at unix_start + k * period
+        try:
+            for number, reach in enumerate(simulated_reaches(self.config.seed)):
+                if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):
+                    break
+                frames = np.concatenate([np.repeat(reach.imu[:1], rest, axis=0), reach.imu])
+                record = {"reach": number, "first_seq": seq + rest, "onset_seq": seq + rest + reach.onset_frame,
+                          "target_cell": reach.target_cell, "target_m": [round(float(v), 6) for v in reach.target_m],
+                          "final_wrist_m": [round(float(v), 6) for v in reach.final_wrist_m],
+                          "start_unix_s": unix_start + (seq + rest) * period,
+                          "end_unix_s": unix_start + (seq + len(frames)) * period}
+                if truth is not None:
+                    truth.write(json.dumps(record) + "\n")
+                if on_reach is not None:
+                    on_reach(record)
+                for values in frames:
+                    if self.stop.is_set():
+                        break
+                    delay = start + seq * period - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    data = self.encoder.encode(values, seq, seq * period)
+                    self.write(corrupt(data) if corrupt else data)
+                    self.counters["samples_sent"] += 1
+                    seq += 1
+        finally:
+            if truth is not None:
+                truth.close()
+
+    def close(self) -> None:
+        self.stop.set()
+        self.unplug()

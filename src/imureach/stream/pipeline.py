@@ -1,0 +1,129 @@
+"""The streaming loop: source -> checks -> predictor -> sinks, counting every fault, never dying of one."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from imureach.data.schema import IMU_CHANNELS
+from imureach.stream.message import to_message
+from imureach.stream.predictor import StreamError, StreamingPredictor
+from imureach.stream.sample import ImuSample
+from imureach.stream.sinks import Sink
+from imureach.stream.sources import Boundary
+from imureach.stream.validate import sample_problem
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    counters_every_s: float = 1.0  # how often counters are published beside the predictions
+    max_samples: int | None = None  # stop after this many samples (None: until the source ends)
+    stale_after_s: float | None = None  # default: one sample period
+
+
+class Pipeline:
+    def __init__(self, source, predictor: StreamingPredictor, sinks: list[Sink],
+                 config: PipelineConfig = PipelineConfig(),
+                 on_message: Callable[[dict, dict], None] | None = None) -> None:
+        self.source, self.predictor, self.sinks, self.config = source, predictor, sinks, config
+        self.on_message = on_message  # (message, truth of the current episode) for callers that watch
+        self.counters: Counter[str] = Counter()
+        self._used = np.isin(np.array(IMU_CHANNELS), predictor.channels)
+        self._stale_after_s = config.stale_after_s or 1.0 / predictor.sample_rate_hz
+        self._checked_channels: tuple[str, ...] | None = None
+        self.truth: dict = {}
+
+    def run(self) -> Counter[str]:
+        """Until the source ends, ``max_samples`` or ``source.stop``; returns all counters."""
+        self._check_channels()
+        last_counters = time.perf_counter()
+        for item in self.source:
+            if isinstance(item, Boundary):
+                self._boundary(item)
+                continue
+            self._one(item)
+            if self.config.max_samples is not None and self.counters["samples_in"] >= self.config.max_samples:
+                break
+            if time.perf_counter() - last_counters >= self.config.counters_every_s:
+                self._publish_counters()
+                last_counters = time.perf_counter()
+        self._publish_counters()
+        return self.all_counters()
+
+    def _check_channels(self) -> None:
+        channels = tuple(self.source.channels)
+        if channels != self._checked_channels:  # at start, and if a framed device changes its mask
+            self.predictor.check_stream(channels, self.source.sample_rate_hz, self.source.description)
+            self._checked_channels = channels
+
+    def _boundary(self, boundary: Boundary) -> None:
+        self.counters[f"boundary_{boundary.reason}"] += 1
+        self.truth = boundary.truth
+        self._pending_lost = 0
+        self.predictor.reset()
+
+    _pending_lost = 0
+
+    def _one(self, sample: ImuSample) -> None:
+        self.counters["samples_in"] += 1
+        problem = sample_problem(sample.values, self._used)
+        if problem is not None:
+            self.counters[problem] += 1
+            self._pending_lost += 1 + sample.lost_before  # an unusable sample is a lost one
+            return
+        if self._pending_lost:
+            sample = dataclasses.replace(sample, lost_before=sample.lost_before + self._pending_lost)
+            self._pending_lost = 0
+        if sample.lost_before:
+            self.counters["gaps"] += 1
+        self._check_channels()
+        try:
+            prediction = self.predictor.step(sample)
+        except StreamError:
+            raise
+        except Exception:  # a model or runtime failure must not stop the loop: count, log once, go on
+            self.counters["predictor_errors"] += 1
+            if self.counters["predictor_errors"] == 1:
+                log.exception("predictor failed on a sample; counting further failures silently")
+            return
+        message = to_message(prediction, self.predictor.sample_rate_hz, self._stale_after_s)
+        self.counters["predictions"] += 1
+        if "stale" in message["flags"]:
+            self.counters["stale"] += 1
+        for sink in self.sinks:
+            try:
+                sink.publish(message)
+            except Exception:
+                self.counters["sink_errors"] += 1
+        if self.on_message is not None:
+            self.on_message(message, self.truth)
+
+    def all_counters(self) -> Counter[str]:
+        merged = Counter(self.counters)
+        merged.update(getattr(self.source, "counters", {}))
+        decoder = getattr(self.source, "decoder", None)
+        if decoder is not None:
+            merged.update({f"decoder_{k}": v for k, v in decoder.counters.items()})
+        for sink in self.sinks:
+            merged.update(sink.counters)
+        return merged
+
+    def _publish_counters(self) -> None:
+        counters = dict(self.all_counters())
+        for sink in self.sinks:
+            try:
+                sink.publish_counters(counters)
+            except Exception:
+                self.counters["sink_errors"] += 1
+
+
+def run_pipeline(source: Iterable, predictor: StreamingPredictor, sinks: list[Sink], **kwargs) -> Counter[str]:
+    return Pipeline(source, predictor, sinks, **kwargs).run()

@@ -1,0 +1,180 @@
+"""The streaming predictor: one IMU sample in, the current wrist estimate and (once a window of
+H samples of the current reach exists) the reach's target out.
+
+It runs the same models on the same inputs as batch evaluation (``imureach.models.inference``),
+one sample at a time: a reach's prediction at its frame t equals the batch prediction at t.
+Loads a checkpoint; imports no training code.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imureach.data.schema import IMU_CHANNELS
+from imureach.models.checkpoint import Checkpoint, CheckpointError
+from imureach.models.target import TargetModelConfig
+from imureach.stream.onset import OnsetConfig, OnsetDetector
+from imureach.stream.runtime import make_runtime
+from imureach.stream.sample import ImuSample
+
+ONSET_MODES = ("detect", "none")
+
+
+class StreamError(ValueError):
+    """A stream that this model cannot be used on; the message names the mismatch and the fix."""
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    runtime: str = "torch"  # "torch" | "onnx" (files from `imureach export`)
+    # "detect": a reach starts at motion onset found in the wrist gyroscope; "none": at the
+    # first sample after reset() (replayed episodes, or an external trigger calling reset())
+    onset: str = "detect"
+    onset_detector: OnsetConfig = field(default_factory=OnsetConfig)
+    pre_onset_s: float = 0.3  # the training episodes start 0.1-0.5 s before the motion does
+    max_fill_samples: int = 3  # gaps up to this are bridged by interpolation; longer ones end the reach
+
+    def __post_init__(self) -> None:
+        if self.onset not in ONSET_MODES:
+            raise ValueError(f"onset must be one of {ONSET_MODES}, got {self.onset!r}")
+        if self.pre_onset_s < 0 or self.max_fill_samples < 0:
+            raise ValueError("pre_onset_s and max_fill_samples must not be negative")
+
+
+@dataclass(frozen=True, slots=True)
+class Prediction:
+    """What one sample yields. Positions are (3,) float32, m, board frame."""
+
+    received_s: float  # host clock when the sample's last byte arrived (perf_counter)
+    seq: int | None
+    device_time_s: float | None
+    wrist_m: np.ndarray | None  # None for a plain-LSTM checkpoint without a wrist model
+    target_m: np.ndarray | None  # None until the current reach has H samples
+    reach: int  # reaches started since the last reset; -1 before the first
+    reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
+    compute_s: float  # model time for this sample
+    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled"
+
+
+class StreamingPredictor:
+    def __init__(self, checkpoint: Checkpoint, config: PredictorConfig = PredictorConfig()) -> None:
+        self.config = config
+        self.sample_rate_hz = checkpoint.sample_rate_hz
+        self.target_model, self.wrist_model = _split(checkpoint)
+        self._wrist = make_runtime(config.runtime, self.wrist_model) if self.wrist_model else None
+        self._target = make_runtime(config.runtime, self.target_model) if self.target_model else None
+        self.window = self.target_model.model.config.window if self.target_model else 1
+        target_config: TargetModelConfig | None = self.target_model.model.config if self.target_model else None
+        self._uses_positions = bool(target_config and target_config.uses_positions)
+        self._wrist_index = _indices(self.wrist_model.channels) if self.wrist_model else None
+        self._raw_index = _indices(self.target_model.channels) if target_config and target_config.uses_raw else None
+        self._pre_samples = round(config.pre_onset_s * self.sample_rate_hz)
+        n_inputs = int(self.target_model.model.input_mean.numel()) if self.target_model else 0
+        self._capacity = self.window + self._pre_samples + config.onset_detector.confirm_samples
+        self._ring = np.zeros((2 * self._capacity, n_inputs), dtype=np.float32)
+        self._detector = OnsetDetector(config.onset_detector, self.sample_rate_hz)
+        self.reset()
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The IMU channels the models read, in IMU_CHANNELS order."""
+        used = set(self.wrist_model.channels if self.wrist_model else ()) | set(
+            self.target_model.channels if self._raw_index is not None else ())
+        return tuple(c for c in IMU_CHANNELS if c in used)
+
+    def check_stream(self, channels: tuple[str, ...], sample_rate_hz: float, source: str = "the stream") -> None:
+        """Refuse, before the first prediction, a stream this model cannot be used on."""
+        missing = [c for c in self.channels if c not in channels]
+        if missing:
+            raise StreamError(f"the model reads channels {missing} that {source} does not send; use a model trained "
+                              "on a feature set the device provides (`imureach train ... --features`)")
+        if abs(sample_rate_hz - self.sample_rate_hz) > 0.01 * self.sample_rate_hz:
+            raise StreamError(f"the model was trained at {self.sample_rate_hz:g} Hz, {source} runs at "
+                              f"{sample_rate_hz:g} Hz; set the device to {self.sample_rate_hz:g} Hz or retrain")
+
+    def reset(self) -> None:
+        """Forget the history: the next sample starts a new reach (onset "none") or waits for one."""
+        self._count = 0  # samples taken since reset (filled ones included)
+        self._history_start = 0  # first sample of the contiguous history
+        self._reach_start: int | None = 0 if self.config.onset == "none" else None
+        self._reach = 0 if self.config.onset == "none" else -1
+        self._last_values: np.ndarray | None = None
+        self._detector.reset()
+
+    def step(self, sample: ImuSample) -> Prediction:
+        started = time.perf_counter()
+        flags: set[str] = set()
+        if sample.lost_before:
+            flags.add("gap")
+            if self._bridge(sample.values, sample.lost_before):
+                flags.add("filled")
+        wrist, onset = self._take(sample.values)
+        if onset:
+            flags.add("onset")
+        if self._detector.moving:
+            flags.add("moving")
+        target = self._predict_target()
+        return Prediction(
+            received_s=sample.received_s, seq=sample.seq, device_time_s=sample.device_time_s,
+            wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
+            compute_s=time.perf_counter() - started, flags=frozenset(flags),
+        )
+
+    def _bridge(self, values: np.ndarray, lost: int) -> bool:
+        """Interpolate short gaps (True); after a longer one the history is no longer contiguous."""
+        if self._last_values is not None and lost <= self.config.max_fill_samples:
+            for k in range(1, lost + 1):
+                self._take(self._last_values + (values - self._last_values) * (k / (lost + 1)))
+            return True
+        self._history_start = self._count
+        if self._reach_start is not None:
+            self._reach_start = self._count if self.config.onset == "none" else None
+        self._detector.reset()
+        return False
+
+    def _take(self, values: np.ndarray) -> tuple[np.ndarray | None, bool]:
+        """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
+        values = np.asarray(values, dtype=np.float32)
+        wrist = self._wrist(values[self._wrist_index][None])[0] if self._wrist is not None else None
+        if self._target is not None:
+            parts = []
+            if self._raw_index is not None:
+                parts.append(values[self._raw_index])
+            if self._uses_positions:
+                parts.append(wrist)
+            slot = self._count % self._capacity
+            self._ring[slot] = self._ring[slot + self._capacity] = np.concatenate(parts)
+        onset = False
+        if self.config.onset == "detect":
+            ago = self._detector.update(values)
+            if ago is not None:
+                onset = True
+                self._reach += 1
+                self._reach_start = max(self._history_start, self._count - ago - self._pre_samples)
+        self._count += 1
+        self._last_values = values
+        return wrist, onset
+
+    def _reach_samples(self) -> int:
+        return 0 if self._reach_start is None else self._count - self._reach_start
+
+    def _predict_target(self) -> np.ndarray | None:
+        if self._target is None or self._reach_samples() < self.window:
+            return None
+        end = (self._count - 1) % self._capacity + self._capacity + 1
+        return self._target(self._ring[None, end - self.window:end])[0]
+
+
+def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:
+    if checkpoint.kind == "wrist":
+        return None, checkpoint
+    if checkpoint.kind == "target":
+        return checkpoint, checkpoint.wrist
+    raise CheckpointError(f"{checkpoint.path}: unknown model kind {checkpoint.kind!r}")
+
+
+def _indices(channels: tuple[str, ...]) -> np.ndarray:
+    return np.array([IMU_CHANNELS.index(c) for c in channels])

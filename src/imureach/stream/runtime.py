@@ -1,0 +1,55 @@
+"""Inference runtimes for the streaming predictor: PyTorch, or ONNX Runtime on exported files.
+
+Both take float32 arrays in physical units and return metres; a runtime is built once per
+model and called on every sample, so each call avoids allocation beyond its output.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from imureach.models.checkpoint import Checkpoint, CheckpointError
+from imureach.models.export import INPUT_NAME, ONNX_FILE, WEIGHTS_KEY, onnx_session
+
+RUNTIMES = ("torch", "onnx")
+
+
+class ModelRuntime(Protocol):
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        """(B, ...) float32 model inputs -> (B, 3) float32 positions, m."""
+
+
+class TorchRuntime:
+    def __init__(self, checkpoint: Checkpoint) -> None:
+        self.model = checkpoint.model.eval()
+
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        with torch.inference_mode():
+            return self.model.predict(torch.from_numpy(inputs)).numpy()
+
+
+class OnnxRuntime:
+    def __init__(self, checkpoint: Checkpoint) -> None:
+        path = Path(checkpoint.path or ".") / ONNX_FILE
+        if not path.is_file():
+            raise CheckpointError(f"{path}: missing; export the model first with `imureach export {checkpoint.path}`")
+        self.session = onnx_session(path)
+        exported_from = self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
+        if exported_from != checkpoint.weights_hash:
+            raise CheckpointError(f"{path}: exported from other weights than {checkpoint.path}; "
+                                  f"re-export with `imureach export {checkpoint.path}`")
+
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        return self.session.run(None, {INPUT_NAME: inputs})[0]
+
+
+def make_runtime(name: str, checkpoint: Checkpoint) -> ModelRuntime:
+    if name == "torch":
+        return TorchRuntime(checkpoint)
+    if name == "onnx":
+        return OnnxRuntime(checkpoint)
+    raise ValueError(f"unknown runtime {name!r} (expected one of {', '.join(RUNTIMES)})")

@@ -1,0 +1,119 @@
+"""Where predictions go: ZeroMQ PUB, JSON lines, and a Lab Streaming Layer outlet.
+
+No sink may stall the loop: ZeroMQ sends without blocking (a slow subscriber loses messages,
+counted), files are line-buffered text, LSL pushes into its own buffer.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Protocol, TextIO
+
+from imureach.stream.message import encode
+
+DEFAULT_PUB = "tcp://127.0.0.1:5556"
+PREDICTION_TOPIC = b"imureach.prediction"
+COUNTERS_TOPIC = b"imureach.counters"
+
+
+class Sink(Protocol):
+    counters: Counter[str]
+
+    def publish(self, message: dict) -> None: ...
+
+    def publish_counters(self, counters: dict[str, int]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class ZmqSink:
+    """PUB socket; two frames per message: the topic, then the JSON payload."""
+
+    def __init__(self, address: str = DEFAULT_PUB, high_water_mark: int = 1000) -> None:
+        import zmq
+
+        self._zmq = zmq
+        self.counters: Counter[str] = Counter()
+        self.context = zmq.Context.instance()
+        self.socket = self.context.socket(zmq.PUB)
+        self.socket.setsockopt(zmq.SNDHWM, high_water_mark)  # per subscriber; beyond it PUB drops
+        self.socket.setsockopt(zmq.LINGER, 0)
+        try:
+            self.socket.bind(address)
+        except zmq.ZMQError as error:
+            self.socket.close()
+            raise ValueError(f"cannot publish on {address}: {error}; choose another with --pub") from None
+        self.address = address
+
+    def _send(self, topic: bytes, payload: bytes) -> None:
+        try:
+            self.socket.send_multipart([topic, payload], flags=self._zmq.NOBLOCK)
+        except self._zmq.Again:
+            self.counters["zmq_dropped"] += 1
+
+    def publish(self, message: dict) -> None:
+        self._send(PREDICTION_TOPIC, encode(message))
+
+    def publish_counters(self, counters: dict[str, int]) -> None:
+        self._send(COUNTERS_TOPIC, encode(counters))
+
+    def close(self) -> None:
+        self.socket.close()
+
+
+class JsonLinesSink:
+    """One JSON object per line, to stdout or a file (appended, flushed per line)."""
+
+    def __init__(self, path: Path | None = None, stream: TextIO | None = None) -> None:
+        self.counters: Counter[str] = Counter()
+        self._own = path is not None
+        self.stream = open(path, "a", buffering=1) if path is not None else (stream or sys.stdout)
+
+    def publish(self, message: dict) -> None:
+        self.stream.write(encode(message).decode() + "\n")
+        self.stream.flush()
+
+    def publish_counters(self, counters: dict[str, int]) -> None:
+        pass  # counters reach a file user through the summary at exit
+
+    def close(self) -> None:
+        if self._own:
+            self.stream.close()
+
+
+class LslSink:
+    """A Lab Streaming Layer outlet of 7 float channels: wrist xyz, target xyz (NaN before a
+    window is full), reach time; where ``pylsl`` is installed."""
+
+    def __init__(self, name: str = "imureach") -> None:
+        try:
+            import pylsl
+        except ImportError:
+            raise ValueError("the lsl sink needs pylsl: pip install pylsl") from None
+        info = pylsl.StreamInfo(name, "Position", 7, pylsl.IRREGULAR_RATE, pylsl.cf_float32, f"{name}-predictions")
+        self.outlet = pylsl.StreamOutlet(info)
+        self.counters: Counter[str] = Counter()
+
+    def publish(self, message: dict) -> None:
+        nan3 = [float("nan")] * 3
+        self.outlet.push_sample((message["wrist_m"] or nan3) + (message["target_m"] or nan3) + [message["reach_s"]])
+
+    def publish_counters(self, counters: dict[str, int]) -> None:
+        pass
+
+    def close(self) -> None:
+        del self.outlet
+
+
+def make_sink(spec: str) -> Sink:
+    """``zmq`` / ``zmq:ADDRESS``, ``jsonl`` (stdout) / ``jsonl:FILE``, ``lsl``."""
+    kind, _, argument = spec.partition(":")
+    if kind == "zmq":
+        return ZmqSink(argument or DEFAULT_PUB)
+    if kind == "jsonl":
+        return JsonLinesSink(Path(argument) if argument else None)
+    if kind == "lsl":
+        return LslSink(argument or "imureach")
+    raise ValueError(f"unknown sink {spec!r}: use zmq[:ADDRESS], jsonl[:FILE] or lsl")

@@ -1,0 +1,170 @@
+"""Where samples come from: a serial device (either protocol), or episodes of a dataset replayed.
+
+A source yields ``ImuSample``s and ``Boundary`` events (a replayed episode starts, the device
+came back after a disconnect): the pipeline resets the predictor on each boundary.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from threading import Event
+
+import numpy as np
+
+from imureach.data.dataset import read_dataset
+from imureach.data.schema import IMU_CHANNELS
+from imureach.stream.protocol import make_decoder
+from imureach.stream.protocol.framed import channels_of_blocks
+from imureach.stream.sample import ImuSample
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """The samples that follow start afresh; ``truth`` describes a replayed episode."""
+
+    reason: str  # "episode" | "reconnect"
+    truth: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    port: str
+    protocol: str = "legacy"
+    baud: int = 57600  # the original device's rate; ignored by pseudo-terminals
+    sample_rate_hz: float = 60.0
+    read_timeout_s: float = 0.05
+    reconnect_initial_s: float = 0.1  # backoff doubles up to the maximum while the port is absent
+    reconnect_max_s: float = 2.0
+    decoder_options: dict = field(default_factory=dict)  # e.g. {"units": LegacyUnits(...)}
+
+
+class SerialSource:
+    """Reads the port, decodes, and survives unplugging: reopens with backoff and carries on."""
+
+    def __init__(self, config: SerialConfig, stop: Event | None = None) -> None:
+        self.config = config
+        self.stop = stop or Event()
+        self.counters: Counter[str] = Counter()
+        self.description = f"serial:{config.port}"
+        self.sample_rate_hz = config.sample_rate_hz
+        self.decoder = make_decoder(config.protocol, **config.decoder_options)
+        self._port = None
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """What the device sends: a framed device says so in every frame, legacy sends all 18."""
+        blocks = getattr(self.decoder, "blocks", None)
+        return IMU_CHANNELS if blocks is None else channels_of_blocks(blocks)
+
+    def __iter__(self) -> Iterator[ImuSample | Boundary]:
+        import serial
+
+        first = True
+        while not self.stop.is_set():
+            if self._port is None:
+                if not self._open(serial, first):
+                    return
+                if not first:
+                    yield Boundary("reconnect")
+                first = False
+            try:
+                data = self._port.read(self._port.in_waiting or 1)
+            except (serial.SerialException, OSError, TypeError):
+                # TypeError: pyserial's read on a port closed under it (device gone mid-call)
+                self.counters["disconnects"] += 1
+                self._close()
+                continue
+            if data:
+                received = time.perf_counter()
+                yield from self.decoder.feed(data, received)
+
+    def _open(self, serial, first: bool) -> bool:
+        delay = self.config.reconnect_initial_s
+        while not self.stop.is_set():
+            try:
+                self._port = serial.Serial(self.config.port, self.config.baud, timeout=self.config.read_timeout_s)
+                if not first:
+                    self.counters["reconnects"] += 1
+                    self.decoder = _fresh_decoder(self.decoder, self.config)  # resume mid-stream
+                return True
+            except (serial.SerialException, OSError):
+                if first and self.counters["open_failures"] == 0 and not Path(self.config.port).exists():
+                    self.counters["open_failures"] += 1
+                self.stop.wait(delay)
+                delay = min(2 * delay, self.config.reconnect_max_s)
+        return False
+
+    def _close(self) -> None:
+        if self._port is not None:
+            try:
+                self._port.close()
+            except OSError:
+                pass
+        self._port = None
+
+    def close(self) -> None:
+        self.stop.set()
+        self._close()
+
+
+def _fresh_decoder(old, config: SerialConfig):
+    """A new decoder for the reconnected stream, keeping the counts of the old one."""
+    new = make_decoder(config.protocol, **config.decoder_options)
+    new.counters.update(old.counters)
+    return new
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    dataset: Path
+    split: str | None = "test"
+    episodes: int | None = None  # the first N episodes of the split; all when None
+    realtime: bool = False  # pace at the dataset's rate instead of as fast as possible
+
+
+class ReplaySource:
+    """Episodes of a dataset, one sample at a time, each after a Boundary that carries its truth."""
+
+    def __init__(self, config: ReplayConfig, stop: Event | None = None) -> None:
+        self.config = config
+        self.stop = stop or Event()
+        self.counters: Counter[str] = Counter()
+        dataset = read_dataset(config.dataset)
+        self.description = f"replay:{config.dataset}"
+        self.sample_rate_hz = dataset.meta.sample_rate_hz
+        self.channels = tuple(c for c in IMU_CHANNELS if c in dataset.meta.channels)
+        self._imu = dataset.frames(IMU_CHANNELS, config.split).astype(np.float32)
+        self._target = dataset.frames(("target_x", "target_y", "target_z"), config.split)[:, 0]
+        self._index = dataset.episodes(config.split)
+        if config.episodes is not None:
+            self._imu = self._imu[: config.episodes]
+
+    def __iter__(self) -> Iterator[ImuSample | Boundary]:
+        period = 1.0 / self.sample_rate_hz
+        start = time.perf_counter()
+        seq = 0
+        for episode, imu in enumerate(self._imu):
+            yield Boundary("episode", {"episode_index": int(self._index.episode_index[episode]),
+                                       "target_m": [float(v) for v in self._target[episode]],
+                                       "target_cell": str(self._index.target_cell[episode])})
+            for values in imu:
+                if self.stop.is_set():
+                    return
+                if self.config.realtime:
+                    _sleep_until(start + seq * period)
+                yield ImuSample(values=values, received_s=time.perf_counter(), seq=seq % 65536,
+                                device_time_s=seq * period)
+                seq += 1
+
+    def close(self) -> None:
+        self.stop.set()
+
+
+def _sleep_until(deadline: float) -> None:
+    remaining = deadline - time.perf_counter()
+    if remaining > 0:
+        time.sleep(remaining)

@@ -1,0 +1,156 @@
+"""The serial path over a real pseudo-terminal: simulated device -> pyserial -> decoder -> pipeline."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imureach.models.checkpoint import Checkpoint
+from imureach.stream.device import DeviceConfig, SimulatedDevice, simulated_reaches
+from imureach.stream.listen import Listener
+from imureach.stream.pipeline import Pipeline, PipelineConfig
+from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from imureach.stream.protocol.legacy import LegacyUnits
+from imureach.stream.sample import ImuSample
+from imureach.stream.sinks import ZmqSink
+from imureach.stream.sources import Boundary, SerialConfig, SerialSource
+
+FAST = 600.0  # Hz: the pty does not care, and the tests finish ten times sooner
+
+
+def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.2, rate: float = FAST):
+    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=rest_s, sample_rate_hz=rate),
+                             link=tmp_path / "device", truth=tmp_path / "truth.jsonl")
+    device.plug()
+    return device
+
+
+def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
+    rest = round(rest_s * rate)
+    frames = [np.concatenate([np.repeat(r.imu[:1], rest, 0), r.imu]) for _, r in zip(range(reaches), simulated_reaches(1000))]
+    return np.concatenate(frames)
+
+
+def collect(source: SerialSource, count: int, timeout_s: float = 30.0) -> list:
+    items, deadline = [], time.monotonic() + timeout_s
+    for item in source:
+        items.append(item)
+        if sum(isinstance(i, ImuSample) for i in items) >= count or time.monotonic() > deadline:
+            break
+    return items
+
+
+@pytest.mark.parametrize("protocol", ["legacy", "framed"])
+def test_every_sample_arrives_intact(tmp_path: Path, protocol: str) -> None:
+    device = start_device(tmp_path, protocol, reaches=2)
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol=protocol))
+    expected = sent_values(2, 0.2)
+    runner = threading.Thread(target=device.run)
+    items = []
+    try:
+        source_iter = iter(source)
+        runner.start()
+        items = collect(source_iter, len(expected))
+    finally:
+        device.close()
+        runner.join()
+        source.close()
+    samples = [i for i in items if isinstance(i, ImuSample)]
+    assert len(samples) == len(expected)
+    got = np.array([s.values for s in samples])
+    if protocol == "framed":
+        np.testing.assert_array_equal(got, expected)  # float32 on the wire, bit for bit
+        assert [s.seq for s in samples] == list(range(len(expected)))
+    else:
+        np.testing.assert_allclose(got, expected, rtol=1e-6, atol=1e-6)  # through deg/s, g and mG
+    assert source.decoder.counters["lost"] == 0 and source.decoder.counters["resyncs"] == 0
+
+
+def test_unplugged_device_is_found_again(tmp_path: Path) -> None:
+    device = start_device(tmp_path, "framed", reaches=None, rate=240.0)
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed", reconnect_initial_s=0.02))
+    runner = threading.Thread(target=device.run)
+    runner.start()
+    items: list = []
+    try:
+        stream = iter(source)
+        items += collect(stream, 50)
+        device.unplug()
+        time.sleep(0.3)
+        device.plug()  # a new pty behind the same link, as a replugged USB device gets a new node
+        items += collect(stream, 50)
+    finally:
+        device.close()
+        runner.join()
+        source.close()
+    boundaries = [i for i in items if isinstance(i, Boundary)]
+    assert [b.reason for b in boundaries] == ["reconnect"]
+    assert source.counters["disconnects"] == 1 and source.counters["reconnects"] == 1
+    after = [i for i in items[items.index(boundaries[0]):] if isinstance(i, ImuSample)]
+    assert len(after) == 50 and after[0].lost_before == 0  # a fresh decoder: no phantom gap
+
+
+def test_serial_path_predicts_what_direct_stepping_predicts(tmp_path: Path, tiny_target: Checkpoint) -> None:
+    """Device -> pty -> decoder -> pipeline -> ZeroMQ -> listener equals the predictor on the raw values."""
+    reaches, rest_s = 3, 0.5
+    device = start_device(tmp_path, "framed", reaches=reaches, rest_s=rest_s, rate=240.0)
+    address = "tcp://127.0.0.1:56791"
+    sink = ZmqSink(address)
+    listener = Listener(address)
+    time.sleep(0.2)  # let the subscription reach the publisher
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed"))
+    predictor = StreamingPredictor(tiny_target, PredictorConfig())
+    expected_values = sent_values(reaches, rest_s, 240.0)
+    pipeline = Pipeline(source, predictor, [sink], PipelineConfig(max_samples=len(expected_values)))
+    runner = threading.Thread(target=device.run)
+    streamer = threading.Thread(target=pipeline.run)
+    streamer.start()
+    runner.start()
+    messages = []
+    try:
+        for message in listener.messages(timeout_s=10.0):
+            messages.append(message)
+            if len(messages) == len(expected_values):
+                break
+    finally:
+        streamer.join(timeout=30)
+        device.close()
+        runner.join()
+        source.close()
+        sink.close()
+        listener.close()
+    direct = StreamingPredictor(tiny_target, PredictorConfig())
+    reference = [direct.step(ImuSample(v, 0.0)) for v in expected_values]
+    assert len(messages) == len(reference)
+    assert sum("onset" in m["flags"] for m in messages) == reaches
+    for message, want in zip(messages, reference):
+        assert message["reach"] == want.reach and set(message["flags"]) - {"stale"} == set(want.flags)
+        if want.target_m is None:
+            assert message["target_m"] is None
+        else:
+            np.testing.assert_allclose(message["target_m"], want.target_m, atol=2e-6)
+        np.testing.assert_allclose(message["wrist_m"], want.wrist_m, atol=2e-6)
+    assert [m["seq"] for m in messages] == list(range(len(messages)))
+
+
+def test_legacy_units_are_configurable(tmp_path: Path) -> None:
+    units = LegacyUnits(gyro="rad/s", accel="m/s^2", mag="uT")
+    device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=1, rest_s=0.0, sample_rate_hz=FAST,
+                                          encoder_options={"units": units}), link=tmp_path / "device")
+    device.plug()
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="legacy",
+                                       decoder_options={"units": units}))
+    runner = threading.Thread(target=device.run)
+    try:
+        stream = iter(source)
+        runner.start()
+        samples = [i for i in collect(stream, 120) if isinstance(i, ImuSample)]
+    finally:
+        device.close()
+        runner.join()
+        source.close()
+    np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0))
