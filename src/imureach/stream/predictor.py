@@ -64,8 +64,9 @@ class StreamingPredictor:
         self.config = config
         self.sample_rate_hz = checkpoint.sample_rate_hz
         self.target_model, self.wrist_model = _split(checkpoint)
-        self._wrist = make_runtime(config.runtime, self.wrist_model) if self.wrist_model else None
-        self._target = make_runtime(config.runtime, self.target_model) if self.target_model else None
+        top = checkpoint.path
+        self._target = make_runtime(config.runtime, self.target_model, top) if self.target_model else None
+        self._wrist = make_runtime(config.runtime, self.wrist_model, top) if self.wrist_model else None
         self.window = self.target_model.model.config.window if self.target_model else 1
         target_config: TargetModelConfig | None = self.target_model.model.config if self.target_model else None
         self._uses_positions = bool(target_config and target_config.uses_positions)

@@ -33,23 +33,25 @@ class TorchRuntime:
 
 
 class OnnxRuntime:
-    def __init__(self, checkpoint: Checkpoint) -> None:
+    def __init__(self, checkpoint: Checkpoint, exported_with: Path | None = None) -> None:
+        """``exported_with``: the checkpoint folder to name in the fix (a target model's, for its wrist model)."""
         path = Path(checkpoint.path or ".") / ONNX_FILE
+        exported_with = exported_with or checkpoint.path
         if not path.is_file():
-            raise CheckpointError(f"{path}: missing; export the model first with `imureach export {checkpoint.path}`")
+            raise CheckpointError(f"{path}: missing; export the model first with `imureach export {exported_with}`")
         self.session = onnx_session(path)
         exported_from = self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
         if exported_from != checkpoint.weights_hash:
             raise CheckpointError(f"{path}: exported from other weights than {checkpoint.path}; "
-                                  f"re-export with `imureach export {checkpoint.path}`")
+                                  f"re-export with `imureach export {exported_with}`")
 
     def __call__(self, inputs: np.ndarray) -> np.ndarray:
         return self.session.run(None, {INPUT_NAME: inputs})[0]
 
 
-def make_runtime(name: str, checkpoint: Checkpoint) -> ModelRuntime:
+def make_runtime(name: str, checkpoint: Checkpoint, exported_with: Path | None = None) -> ModelRuntime:
     if name == "torch":
         return TorchRuntime(checkpoint)
     if name == "onnx":
-        return OnnxRuntime(checkpoint)
+        return OnnxRuntime(checkpoint, exported_with)
     raise ValueError(f"unknown runtime {name!r} (expected one of {', '.join(RUNTIMES)})")

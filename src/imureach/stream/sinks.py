@@ -44,7 +44,7 @@ class ZmqSink:
             self.socket.bind(address)
         except zmq.ZMQError as error:
             self.socket.close()
-            raise ValueError(f"cannot publish on {address}: {error}; choose another with --pub") from None
+            raise ValueError(f"cannot publish on {address}: {error}; choose another with --sink zmq:ADDRESS") from None
         self.address = address
 
     def _send(self, topic: bytes, payload: bytes) -> None:
