@@ -84,11 +84,63 @@ def _evaluate(ctx: DemoContext) -> None:
     ctx.results += ["test errors (mm):", *table, f"evaluation: {out}"]
 
 
+def _stream(ctx: DemoContext, reaches: int = 4) -> None:
+    """Simulated reaches through the simulated serial device (legacy protocol, a real pty, 60 Hz)
+    and the streaming predictor on ONNX Runtime; how the prediction converges, and the latency."""
+    import threading
+
+    import numpy as np
+
+    from imureach.models.export import export_onnx
+    from imureach.stream.device import DeviceConfig, SimulatedDevice
+    from imureach.stream.pipeline import Pipeline
+    from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+    from imureach.stream.sources import SerialConfig, SerialSource
+
+    model = ctx.out / "models" / "lstm_pos"
+    export_onnx(load_checkpoint(model))
+    truths: list[dict] = []
+    device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000),
+                             link=ctx.out / "device")
+    port = device.plug()
+    source = SerialSource(SerialConfig(port=str(ctx.out / "device"), protocol="legacy"))
+    errors: dict[int, dict[float, float]] = {}
+    latencies: list[float] = []
+
+    def watch(message: dict, _truth: dict) -> None:
+        latencies.append(message["published_s"] - message["received_s"])
+        reach = message["reach"]
+        if message["target_m"] is not None and 0 <= reach < len(truths):
+            error = 1000 * float(np.linalg.norm(np.subtract(message["target_m"], truths[reach]["final_wrist_m"])))
+            errors.setdefault(reach, {})[round(message["reach_s"], 2)] = error
+
+    predictor = StreamingPredictor(load_checkpoint(model), PredictorConfig(runtime="onnx"))
+    pipeline = Pipeline(source, predictor, [], on_message=watch)
+    player = threading.Thread(target=lambda: (device.run(on_reach=truths.append), source.close()))
+    print(f"    device on {port}: {reaches} reaches, legacy protocol, 60 Hz")
+    player.start()
+    counters = pipeline.run()
+    player.join()
+    device.close()
+    times = (1.0, 1.33, 1.65, 2.0)
+    print("    target error (mm) at " + ", ".join(f"{t:g} s" for t in times) + " into the reach:")
+    for reach, truth in enumerate(truths):
+        seen = errors.get(reach, {})
+        row = [min(seen.items(), key=lambda kv: abs(kv[0] - t))[1] if seen else float("nan") for t in times]
+        print(f"      reach {reach} to {truth['target_cell']}: " + "  ".join(f"{e:6.0f}" for e in row))
+    warm = np.array(latencies[60:]) * 1000
+    line = (f"streaming: {counters['predictions']} predictions, {counters['decoder_lost']} samples lost, latency "
+            f"(last byte read to prediction) p50 {np.percentile(warm, 50):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms")
+    print("    " + line)
+    ctx.results.append(line)
+
+
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches)", _simulate),
     ("draw the dataset's figures", _figures),
     ("train the wrist MLP and LSTM-Pos (quick profile)", _train),
     ("evaluate them against the baselines on the test split", _evaluate),
+    ("stream simulated reaches through the simulated serial device and the predictor", _stream),
 ]
 
 

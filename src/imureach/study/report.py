@@ -174,7 +174,7 @@ def findings(results: Results, profile: StudyProfile) -> list[str]:
 
 
 def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, board: Board, out: Path,
-                 command: str, dataset_hash: str) -> Path:
+                 command: str, dataset_hash: str, wall_s: float | None = None) -> Path:
     results = Results(results_list)
     out.mkdir(parents=True, exist_ok=True)
     figures = make_figures(results, profile, board, out / "figures")
@@ -188,9 +188,11 @@ def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, boar
     seeds = sorted({r["job"]["seed"] for r in results_list})
     header = (f"Profile `{profile.name}`, seeds {seeds}, dataset {dataset_hash[:19]}; command: `{command}`. "
               "Errors: mean over all test frames or windows ± standard deviation across test episodes.")
+    if wall_s is not None:
+        header += f" Study wall time {wall_s / 60:.1f} min (runs reused from the cache take none)."
     failures = [f"{r['name']}: {r.get('error')}" for r in results.failures]
     (out / "results.json").write_text(json.dumps({"profile": profile.name, "seeds": seeds, "command": command,
-                                                  "dataset": dataset_hash, "runs": results_list,
+                                                  "dataset": dataset_hash, "wall_s": wall_s, "runs": results_list,
                                                   "tables": tables, "findings": notes, "failures": failures},
                                                  indent=1) + "\n")
     (out / "report.md").write_text(_markdown(header, tables, figures, notes, failures, out))

@@ -45,7 +45,8 @@ def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int
     print(f"reproduce: profile {profile_name}, {len(jobs)} runs on {workers} worker(s), dataset {data_path}")
     started = time.perf_counter()
     results = run_jobs(jobs, data_path, cache / "runs", profile, dataset.meta.content_hash, workers, force)
-    index = write_report(results, profile, dataset.meta.board, out, command, dataset.meta.content_hash)
+    index = write_report(results, profile, dataset.meta.board, out, command, dataset.meta.content_hash,
+                         time.perf_counter() - started)
     failed = [r for r in results if r["status"] == "failed"]
     print(f"report: {index} ({time.perf_counter() - started:.0f} s; {len(results) - len(failed)} runs ok, "
           f"{len(failed)} failed)")
