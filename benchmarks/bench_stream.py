@@ -75,7 +75,7 @@ def device_process(link: str, protocol: str, rate_hz: float, seconds: float, rea
                 "dropped_bytes": device.counters["bytes_dropped"]})
 
 
-def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds: float) -> dict:
+def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds: float, poll: str = "block") -> dict:
     """Latency (last byte read -> published) of every sample of one run, and the loss counts."""
     link = str(Path(tempfile.mkdtemp()) / "device")
     context = mp.get_context("spawn")
@@ -85,7 +85,7 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
     child.start()
     ready.wait(60)
     predictor = StreamingPredictor(load_checkpoint(model), PredictorConfig(runtime=runtime))
-    source = SerialSource(SerialConfig(port=link, protocol=protocol))
+    source = SerialSource(SerialConfig(port=link, protocol=protocol, poll=poll))
     latencies, computes = [], []
 
     def watch(message: dict, truth: dict) -> None:
@@ -100,7 +100,7 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
     sink.close()
     outcome = result.get(timeout=10)
     warm = np.array(latencies[int(rate_hz):]) * 1000  # the first second: caches and first-call set-up
-    return {"runtime": runtime, "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(warm, 50),
+    return {"runtime": runtime, "poll": poll, "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(warm, 50),
             "p99_ms": np.percentile(warm, 99), "max_ms": warm.max(), "compute_p50_ms": np.median(computes) * 1000,
             "decoded": counters["decoder_samples"], "lost": counters["decoder_lost"] + counters["decoder_resyncs"],
             **outcome}
@@ -137,34 +137,39 @@ def main() -> None:
     os.sched_setaffinity(0, {0})
     torch.set_num_threads(1)
     model = args.model or default_models(Path(tempfile.mkdtemp()) / "target")
-    runs = [serial_run(model, runtime, "legacy", 60.0, args.seconds) for runtime in ("torch", "onnx")]
+    runs = [serial_run(model, runtime, "legacy", 60.0, args.seconds, poll)
+            for poll in ("block", "spin") for runtime in ("torch", "onnx")]
     for run in runs:
         print(run)
     rates = {runtime: throughput(model, runtime) for runtime in ("torch", "onnx")}
     print(rates)
     fast = serial_run(model, "onnx", "framed", 600.0, 20.0)
     print(fast)
-    sustained = serial_run(model, "onnx", "legacy", 60.0, args.sustained_minutes * 60) if args.sustained_minutes else None
+    sustained = (serial_run(model, "onnx", "legacy", 60.0, args.sustained_minutes * 60, "spin")
+                 if args.sustained_minutes else None)
     print(sustained)
     write_section("stream", "python benchmarks/bench_stream.py", report(runs, rates, fast, sustained))
 
 
 def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) -> str:
-    torch_run, onnx_run = runs
+    torch_run, onnx_run, torch_spin, onnx_spin = runs
     rows = "\n".join(
-        f"| {r['runtime']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | "
+        f"| {r['runtime']} | {r['poll']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | "
         f"{r['sent']} | {r['decoded']} | {r['received']} | {r['lost']} |" for r in runs)
     lines = [
         "Latency per sample from the frame's last byte read to its prediction published (wrist MLP on every sample, "
         f"LSTM-Pos on every sample once a window is full), legacy protocol through the pseudo-terminal at 60 Hz, "
         f"{torch_run['seconds']:.0f} s per runtime, the streaming loop alone on one core:",
         "",
-        "| runtime | p50 ms | p99 ms | max ms | model time p50 ms | sent | decoded | received by subscriber | lost |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| runtime | port read | p50 ms | p99 ms | max ms | model time p50 ms | sent | decoded | received by subscriber | lost |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
         rows,
         "",
         f"ONNX Runtime / PyTorch, same run: p50 {onnx_run['p50_ms'] / torch_run['p50_ms']:.2f}, "
-        f"p99 {onnx_run['p99_ms'] / torch_run['p99_ms']:.2f}.",
+        f"p99 {onnx_run['p99_ms'] / torch_run['p99_ms']:.2f}; spinning / blocking reads with ONNX Runtime: p50 "
+        f"{onnx_spin['p50_ms'] / onnx_run['p50_ms']:.2f}, p99 {onnx_spin['p99_ms'] / onnx_run['p99_ms']:.2f}. "
+        "A blocking read lets the core sleep for most of each 16.7 ms period, and the next sample then finds "
+        "caches and clocks cold: the same inference costs several times what it costs back to back.",
         "",
         f"Highest rate the loop keeps up with (samples back to back, one core): PyTorch {rates['torch']:.0f} /s, "
         f"ONNX Runtime {rates['onnx']:.0f} /s (ratio {rates['onnx'] / rates['torch']:.2f}). Through the pty at "
@@ -172,7 +177,7 @@ def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) ->
         f"{fast['decoded']} decoded, {fast['lost']} lost, p99 {fast['p99_ms']:.3f} ms.",
     ]
     if sustained:
-        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime): "
+        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime, spinning reads): "
                       f"{sustained['sent']} samples sent, {sustained['decoded']} decoded, {sustained['received']} "
                       f"predictions received by the subscriber, {sustained['lost']} lost; latency p50 "
                       f"{sustained['p50_ms']:.3f} ms, p99 {sustained['p99_ms']:.3f} ms, max {sustained['max_ms']:.3f} ms."]

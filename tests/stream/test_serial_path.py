@@ -44,10 +44,10 @@ def collect(source: SerialSource, count: int, timeout_s: float = 30.0) -> list:
     return items
 
 
-@pytest.mark.parametrize("protocol", ["legacy", "framed"])
-def test_every_sample_arrives_intact(tmp_path: Path, protocol: str) -> None:
+@pytest.mark.parametrize("protocol, poll", [("legacy", "block"), ("framed", "block"), ("legacy", "spin")])
+def test_every_sample_arrives_intact(tmp_path: Path, protocol: str, poll: str) -> None:
     device = start_device(tmp_path, protocol, reaches=2)
-    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol=protocol))
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol=protocol, poll=poll))
     expected = sent_values(2, 0.2)
     runner = threading.Thread(target=device.run)
     items = []
@@ -70,9 +70,11 @@ def test_every_sample_arrives_intact(tmp_path: Path, protocol: str) -> None:
     assert source.decoder.counters["lost"] == 0 and source.decoder.counters["resyncs"] == 0
 
 
-def test_unplugged_device_is_found_again(tmp_path: Path) -> None:
+@pytest.mark.parametrize("poll", ["block", "spin"])
+def test_unplugged_device_is_found_again(tmp_path: Path, poll: str) -> None:
     device = start_device(tmp_path, "framed", reaches=None, rate=240.0)
-    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed", reconnect_initial_s=0.02))
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed", reconnect_initial_s=0.02,
+                                       poll=poll))
     runner = threading.Thread(target=device.run)
     runner.start()
     items: list = []

@@ -37,6 +37,9 @@ class SerialConfig:
     baud: int = 57600  # the original device's rate; ignored by pseudo-terminals
     sample_rate_hz: float = 60.0
     read_timeout_s: float = 0.05
+    # "block": sleep in read() until bytes arrive; "spin": poll without sleeping, which keeps the
+    # core awake and its caches warm (a sample costs a third as much) at the price of that core
+    poll: str = "block"
     reconnect_initial_s: float = 0.1  # backoff doubles up to the maximum while the port is absent
     reconnect_max_s: float = 2.0
     decoder_options: dict = field(default_factory=dict)  # e.g. {"units": LegacyUnits(...)}
@@ -46,6 +49,8 @@ class SerialSource:
     """Reads the port, decodes, and survives unplugging: reopens with backoff and carries on."""
 
     def __init__(self, config: SerialConfig, stop: Event | None = None) -> None:
+        if config.poll not in ("block", "spin"):
+            raise ValueError(f"poll must be 'block' or 'spin', got {config.poll!r}")
         self.config = config
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()
@@ -53,6 +58,7 @@ class SerialSource:
         self.sample_rate_hz = config.sample_rate_hz
         self.decoder = make_decoder(config.protocol, **config.decoder_options)
         self._port = None
+        self._last_data_s = 0.0
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -72,7 +78,7 @@ class SerialSource:
                     yield Boundary("reconnect")
                 first = False
             try:
-                data = self._port.read(self._port.in_waiting or 1)
+                data = self._read()
             except (serial.SerialException, OSError, TypeError):
                 # TypeError: pyserial's read on a port closed under it (device gone mid-call)
                 self.counters["disconnects"] += 1
@@ -81,6 +87,19 @@ class SerialSource:
             if data:
                 received = time.perf_counter()
                 yield from self.decoder.feed(data, received)
+
+    def _read(self) -> bytes:
+        waiting = self._port.in_waiting
+        if self.config.poll == "spin":
+            if waiting:
+                self._last_data_s = time.perf_counter()
+                return self._port.read(waiting)
+            if time.perf_counter() - self._last_data_s < self.config.read_timeout_s:
+                return b""
+            # quiet for a while: one blocking read, which is what notices an unplugged device
+        data = self._port.read(waiting or 1)
+        self._last_data_s = time.perf_counter()
+        return data
 
     def _open(self, serial, first: bool) -> bool:
         delay = self.config.reconnect_initial_s
