@@ -100,34 +100,41 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
     model = ctx.out / "models" / "lstm_pos"
     export_onnx(load_checkpoint(model))
     truths: list[dict] = []
-    device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000),
+    device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000,
+                                          device_seed=ctx.seed),
                              link=ctx.out / "device")
     port = device.plug()
     source = SerialSource(SerialConfig(port=str(ctx.out / "device"), protocol="legacy"))
-    errors: dict[int, dict[float, float]] = {}
+    predictions: list[list[float] | None] = []  # index = the device's sample number (nothing is lost on a pty)
     latencies: list[float] = []
 
     def watch(message: dict, _truth: dict) -> None:
         latencies.append(message["published_s"] - message["received_s"])
-        reach = message["reach"]
-        if message["target_m"] is not None and 0 <= reach < len(truths):
-            error = 1000 * float(np.linalg.norm(np.subtract(message["target_m"], truths[reach]["final_wrist_m"])))
-            errors.setdefault(reach, {})[round(message["reach_s"], 2)] = error
+        predictions.append(message["target_m"])
 
     predictor = StreamingPredictor(load_checkpoint(model), PredictorConfig(runtime="onnx"))
     pipeline = Pipeline(source, predictor, [], on_message=watch)
-    player = threading.Thread(target=lambda: (device.run(on_reach=truths.append), source.close()))
+    def play() -> None:
+        device.run(on_reach=truths.append)
+        time.sleep(0.3)  # the last bytes are still on their way through the pty
+        source.close()
+
+    player = threading.Thread(target=play)
     print(f"    device on {port}: {reaches} reaches, legacy protocol, 60 Hz")
     player.start()
     counters = pipeline.run()
     player.join()
     device.close()
-    times = (1.0, 1.33, 1.65, 2.0)
-    print("    target error (mm) at " + ", ".join(f"{t:g} s" for t in times) + " into the reach:")
+    frames = (60, 80, 99, 119)  # t = 1, 1.33, 1.65, 2 s after the episode's first frame, as in evaluation
+    print("    target error (mm) at t = 1, 1.33, 1.65, 2 s of each reach (-- before the first window is full):")
     for reach, truth in enumerate(truths):
-        seen = errors.get(reach, {})
-        row = [min(seen.items(), key=lambda kv: abs(kv[0] - t))[1] if seen else float("nan") for t in times]
-        print(f"      reach {reach} to {truth['target_cell']}: " + "  ".join(f"{e:6.0f}" for e in row))
+        cells = []
+        for frame in frames:
+            index = truth["first_seq"] + frame
+            target = predictions[index] if index < len(predictions) else None
+            error = None if target is None else 1000 * np.linalg.norm(np.subtract(target, truth["final_wrist_m"]))
+            cells.append("    --" if error is None else f"{error:6.0f}")
+        print(f"      reach {reach} to {truth['target_cell']}: " + "  ".join(cells))
     warm = np.array(latencies[60:]) * 1000
     line = (f"streaming: {counters['predictions']} predictions, {counters['decoder_lost']} samples lost, latency "
             f"(last byte read to prediction) p50 {np.percentile(warm, 50):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms")

@@ -143,3 +143,14 @@ def test_right_arm_reaches_with_the_elbow_on_the_right() -> None:
     elbow_out = np.sum((arm.elbow[:, -1] - arm.shoulder[:, -1]) * torso_right, axis=1)
     assert np.median(elbow_out) > 0
     assert np.linalg.norm(arm.wrist[:, -1] - plan.target, axis=1).max() < 0.006
+
+
+def test_device_seed_keeps_the_band_and_changes_the_reaches() -> None:
+    first = run_simulation(small_config(seed=1, device_seed=7))
+    second = run_simulation(small_config(seed=2, device_seed=7))
+    own = run_simulation(small_config(seed=1))
+    for band in first.device:
+        assert first.device[band].to_dict() == second.device[band].to_dict()
+        assert first.device[band].to_dict() != own.device[band].to_dict()
+    assert not np.allclose(first.markers["wrist"], second.markers["wrist"])
+    np.testing.assert_array_equal(first.markers["wrist"], own.markers["wrist"])  # only the band changed

@@ -148,6 +148,9 @@ class FieldConfig:
 @dataclass(frozen=True)
 class SimulatorConfig:
     seed: int = 0
+    # the physical band's sensor errors are drawn from this seed (None: from ``seed``), so
+    # campaigns with other seeds can be recorded with the same band, as a lab would
+    device_seed: int | None = None
     participants: tuple[Participant, ...] = (PAPER_PARTICIPANTS["p1"],)
     heldout_participants: tuple[Participant, ...] = ()  # test split only, never in training
     board: Board = field(default_factory=Board)

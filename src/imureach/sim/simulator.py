@@ -78,7 +78,8 @@ def run_simulation(config: SimulatorConfig) -> Simulation:
     }
     gravity = np.array([0.0, 0.0, -config.gravity_m_s2])
     field = earth_field_uT(config.magnetic_field)
-    device = {band: sample_device(config.imu, rng["device"]) for band in BAND_NAMES}
+    device_rng = rng["device"] if config.device_seed is None else streams(config.device_seed)["device"]
+    device = {band: sample_device(config.imu, device_rng) for band in BAND_NAMES}
     imu: dict[str, np.ndarray] = {}
     sensor_rotation: dict[str, np.ndarray] = {}
     for band in BAND_NAMES:

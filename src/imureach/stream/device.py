@@ -34,7 +34,8 @@ class DeviceConfig:
     sample_rate_hz: float = 60.0
     rest_s: float = 1.0  # the arm rests this long before each reach
     reaches: int | None = None  # stop after this many; None: until stopped
-    seed: int = 1000  # reaches differ from the default training campaign (seed 0)
+    seed: int = 1000  # reaches differ from the default training campaign (seed 0)...
+    device_seed: int = 0  # ...but the band is the one it was recorded with (its sensor errors)
     encoder_options: dict = field(default_factory=dict)
 
 
@@ -49,11 +50,13 @@ class Reach:
     onset_frame: int
 
 
-def simulated_reaches(seed: int) -> Iterator[Reach]:
-    """Endless reaches of the default participant, 42 per simulated campaign (one per cell)."""
+def simulated_reaches(seed: int, device_seed: int = 0) -> Iterator[Reach]:
+    """Endless reaches of the default participant, 42 per simulated campaign (one per cell), all
+    with the band of the campaign seeded ``device_seed``."""
     campaign = seed
     while True:
-        config = SimulatorConfig(seed=campaign, protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
+        config = SimulatorConfig(seed=campaign, device_seed=device_seed,
+                                 protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
         dataset = simulate_dataset(config)
         imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
         target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
@@ -143,7 +146,7 @@ class SimulatedDevice:
         start, seq = time.perf_counter(), 0
         unix_start = time.time()  # sample k is due at unix_start + k * period
         try:
-            for number, reach in enumerate(simulated_reaches(self.config.seed)):
+            for number, reach in enumerate(simulated_reaches(self.config.seed, self.config.device_seed)):
                 if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):
                     break
                 frames = np.concatenate([np.repeat(reach.imu[:1], rest, axis=0), reach.imu])
