@@ -87,6 +87,7 @@ def _add_stream(commands) -> None:
     p.add_argument("--realtime", action="store_true", help="replay at the recording's rate (default: as fast as possible)")
     p.add_argument("--poll", default="block", choices=("block", "spin"),
                    help="serial reads: block (default) or spin, which spends a core to cut latency by a third")
+    p.add_argument("--cpu", type=int, help="run the loop on this CPU only")
     p.add_argument("--count", type=int, help="stop after this many samples")
     p.set_defaults(run=_run_stream)
 
@@ -122,6 +123,9 @@ def _run_stream(args: argparse.Namespace) -> int:
     from imureach.stream.predictor import PredictorConfig, StreamingPredictor
     from imureach.stream.sinks import make_sink
 
+    from imureach.stream.scheduling import pin
+
+    pin(args.cpu)
     stop = Event()
     predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset))
     source = _source(args, stop)
