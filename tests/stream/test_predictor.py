@@ -117,3 +117,17 @@ def test_refuses_a_stream_without_the_models_channels(tiny_target: Checkpoint) -
                                 "trained on a feature set the device provides (`imureach train ... --features`)")
     with pytest.raises(StreamError, match="the model was trained at 60 Hz, the stream runs at 100 Hz"):
         predictor.check_stream(IMU_CHANNELS, 100.0)
+
+
+def test_warming_the_models_changes_no_prediction(tiny_target: Checkpoint, test_imu: np.ndarray) -> None:
+    plain, warmed = StreamingPredictor(tiny_target, REPLAY), StreamingPredictor(tiny_target, REPLAY)
+    warmed.warm()  # before any sample: nothing to warm, nothing happens
+    for t, values in enumerate(test_imu[0]):
+        a = plain.step(ImuSample(values, float(t)))
+        warmed.warm()
+        b = warmed.step(ImuSample(values, float(t)))
+        warmed.warm()
+        assert (a.target_m is None) == (b.target_m is None) and a.reach_samples == b.reach_samples
+        np.testing.assert_array_equal(a.wrist_m, b.wrist_m)
+        if a.target_m is not None:
+            np.testing.assert_array_equal(a.target_m, b.target_m)

@@ -134,6 +134,47 @@ def _run_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_import(commands) -> None:
+    imports = commands.add_parser("import", help="bring existing recordings into the dataset format").add_subparsers(
+        title="formats", metavar="FORMAT")
+    p = imports.add_parser("legacy", help="the original lab's TRAIN/ and TEST/ folders of per-episode pickles")
+    p.add_argument("folder", type=Path)
+    p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
+    p.add_argument("--units", default="deg/s,g,mG", help="units of imu_data's gyro, accel, mag rows (default deg/s,g,mG)")
+    p.add_argument("--participant", default="p1", help="participant name (default p1)")
+    p.add_argument("--upper-arm", type=float, default=0.29, help="upper-arm length, m (default 0.29)")
+    p.add_argument("--forearm", type=float, default=0.285, help="forearm length, m (default 0.285)")
+    p.add_argument("--arm", default="left", choices=("left", "right"))
+    p.add_argument("--train-sessions", type=int, default=2,
+                   help="cut the TRAIN files, in name order, into this many sessions (default 2)")
+    p.add_argument("--board-fit", default="cells", choices=("cells", "none"),
+                   help="fit the board frame from the cells' final wrist positions (default), or only subtract "
+                        "the board's position")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(run=_run_import_legacy)
+
+
+def _run_import_legacy(args: argparse.Namespace) -> int:
+    from imureach.data.dataset import read_dataset, write_dataset
+    from imureach.data.legacy import LegacyImportConfig, import_legacy
+    from imureach.data.legacy_units import LegacyUnits
+    from imureach.data.meta import Participant
+    from imureach.data.summary import summarize
+
+    gyro, accel, mag = (args.units.split(",") + ["", "", ""])[:3]
+    config = LegacyImportConfig(units=LegacyUnits(gyro=gyro, accel=accel, mag=mag),
+                                participant=Participant(args.participant, args.upper_arm, args.forearm, arm=args.arm),
+                                train_sessions=args.train_sessions, board_fit=args.board_fit)
+    dataset = import_legacy(args.folder, config)
+    write_dataset(dataset, args.out, overwrite=args.overwrite)
+    fit = dataset.meta.source["board_fit"]
+    if fit["rms_m"] is not None:
+        print(f"board frame fitted from the cells' final wrist positions: RMS residual {1000 * fit['rms_m']:.1f} mm")
+    print("\n".join(summarize(read_dataset(args.out), str(args.out))))
+    return 0
+
+
 def add_commands(commands) -> None:
     _add_simulate(commands)
     _add_data(commands)
+    _add_import(commands)

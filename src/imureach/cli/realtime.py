@@ -121,9 +121,8 @@ def _run_stream(args: argparse.Namespace) -> int:
     from imureach.models.checkpoint import load_checkpoint
     from imureach.stream.pipeline import Pipeline, PipelineConfig
     from imureach.stream.predictor import PredictorConfig, StreamingPredictor
-    from imureach.stream.sinks import make_sink
-
     from imureach.stream.scheduling import pin
+    from imureach.stream.sinks import make_sink
 
     pin(args.cpu)
     stop = Event()

@@ -124,6 +124,17 @@ class StreamingPredictor:
             compute_s=time.perf_counter() - started, flags=frozenset(flags),
         )
 
+    def warm(self) -> None:
+        """Run the models once on the latest inputs and discard the result: no state changes, but
+        the next sample finds the weights in cache."""
+        if self._last_values is None:
+            return
+        if self._wrist is not None:
+            self._wrist(self._last_values[self._wrist_index][None])
+        if self._target is not None:
+            end = (self._count - 1) % self._capacity + self._capacity + 1
+            self._target(self._ring[None, end - self.window:end])
+
     def _bridge(self, values: np.ndarray, lost: int) -> bool:
         """Interpolate short gaps (True); after a longer one the history is no longer contiguous."""
         if self._last_values is not None and lost <= self.config.max_fill_samples:

@@ -30,6 +30,13 @@ class Boundary:
     truth: dict = field(default_factory=dict)
 
 
+class Idle:
+    """Yielded by a spinning source while no bytes arrive: the loop may use the time."""
+
+
+IDLE = Idle()
+
+
 @dataclass(frozen=True)
 class SerialConfig:
     port: str
@@ -66,7 +73,7 @@ class SerialSource:
         blocks = getattr(self.decoder, "blocks", None)
         return IMU_CHANNELS if blocks is None else channels_of_blocks(blocks)
 
-    def __iter__(self) -> Iterator[ImuSample | Boundary]:
+    def __iter__(self) -> Iterator[ImuSample | Boundary | Idle]:
         import serial
 
         first = True
@@ -87,6 +94,8 @@ class SerialSource:
             if data:
                 received = time.perf_counter()
                 yield from self.decoder.feed(data, received)
+            elif self.config.poll == "spin":
+                yield IDLE
 
     def _read(self) -> bytes:
         waiting = self._port.in_waiting

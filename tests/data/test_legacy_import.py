@@ -1,0 +1,137 @@
+"""Import of the original lab's per-episode pickles: round trip, board frame, refusals."""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from imureach.cli import main
+from imureach.data.dataset import Dataset, read_dataset
+from imureach.data.errors import DatasetError
+from imureach.data.legacy import LegacyImportConfig, import_legacy
+from imureach.data.legacy_units import LegacyUnits
+from imureach.data.safe_pickle import UnsafePickleError, load_data_pickle
+from imureach.data.schema import IMU_CHANNELS
+
+MOCAP_ROTATION = Rotation.from_euler("xyz", [-90.0, 0.0, 20.0], degrees=True)  # a y-up system, turned
+BOARD_IN_MOCAP = np.array([1.2, 0.8, -0.4])
+
+
+def to_mocap(points_board: np.ndarray) -> np.ndarray:
+    return MOCAP_ROTATION.apply(points_board.reshape(-1, 3)).reshape(points_board.shape) + BOARD_IN_MOCAP
+
+
+def write_legacy_folder(dataset: Dataset, folder: Path, rotate: bool = True, protocol: int = 4) -> None:
+    """The original layout, from a dataset: raw units deg/s, g, mG; positions in a mocap frame."""
+    raw = 1.0 / LegacyUnits().to_si()
+    for split, name in (("train", "TRAIN"), ("test", "TEST")):
+        (folder / name).mkdir(parents=True)
+        imu = dataset.frames(IMU_CHANNELS, split).astype(np.float64) * raw
+        index = dataset.episodes(split)
+        for e in range(len(imu)):
+            markers = {}
+            for body in ("shoulder", "elbow", "wrist"):
+                board = dataset.frames(tuple(f"{body}_{a}" for a in "xyz"), split)[e].astype(np.float64)
+                markers[f"{body}_position"] = [tuple(p) for p in (to_mocap(board) if rotate else board + BOARD_IN_MOCAP)]
+                markers[f"{body}_rotation"] = [(0.0, 0.0, 0.0)] * len(board)
+            markers["matrix_position"] = [tuple(BOARD_IN_MOCAP)] * imu.shape[1]
+            markers["matrix_rotation"] = [(0.0, 0.0, 0.0)] * imu.shape[1]
+            cell = index.target_cell[e]
+            path = folder / name / f"{index.episode_index[e]:04d}_('{cell[0]}', {cell[1:]}).pkl"
+            path.write_bytes(pickle.dumps({"imu_data": imu[e].T.copy(), "marker_data": markers}, protocol=protocol))
+
+
+@pytest.fixture(scope="module")
+def legacy_folder(written_dataset: Dataset, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("legacy") / "recordings"
+    write_legacy_folder(written_dataset, folder)
+    return folder
+
+
+def test_round_trip_of_signals_and_labels(written_dataset: Dataset, legacy_folder: Path) -> None:
+    imported = import_legacy(legacy_folder)
+    for split in ("train", "test"):
+        np.testing.assert_allclose(imported.frames(IMU_CHANNELS, split), written_dataset.frames(IMU_CHANNELS, split),
+                                   rtol=1e-5, atol=1e-4)
+        assert list(imported.episodes(split).target_cell) == list(written_dataset.episodes(split).target_cell)
+    assert imported.meta.splits == written_dataset.meta.splits
+    final = imported.frames(("wrist_x", "wrist_y", "wrist_z"))[:, -1]
+    np.testing.assert_allclose(imported.frames(("target_x", "target_y", "target_z"))[:, 0], final, atol=1e-6)
+
+
+def test_the_board_frame_is_recovered_from_the_cells(written_dataset: Dataset, legacy_folder: Path) -> None:
+    imported = import_legacy(legacy_folder)
+    fit = np.array(imported.meta.source["board_fit"]["rotation"])
+    angle_deg = np.degrees((Rotation.from_matrix(fit) * MOCAP_ROTATION).magnitude())
+    assert angle_deg < 2.0  # the fitted rotation undoes the motion-capture system's
+    wrist, original = (d.frames(("wrist_x", "wrist_y", "wrist_z")) for d in (imported, written_dataset))
+    assert np.abs(wrist - original).max() < 0.06  # within the hand's offset from the cell centres
+    assert imported.meta.source["board_fit"]["rms_m"] < 0.03
+
+
+def test_without_the_fit_markers_are_relative_to_the_board(written_dataset: Dataset, tmp_path: Path) -> None:
+    write_legacy_folder(written_dataset, tmp_path / "plain", rotate=False, protocol=2)
+    imported = import_legacy(tmp_path / "plain", LegacyImportConfig(board_fit="none"))
+    for body in ("shoulder", "elbow", "wrist"):
+        names = tuple(f"{body}_{a}" for a in "xyz")
+        np.testing.assert_allclose(imported.frames(names), written_dataset.frames(names), atol=1e-6)
+
+
+def test_cli_import_writes_a_dataset(legacy_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["import", "legacy", str(legacy_folder), "--out", str(tmp_path / "ds")]) == 0
+    assert "RMS residual" in capsys.readouterr().out
+    dataset = read_dataset(tmp_path / "ds")
+    assert dataset.meta.source["kind"] == "legacy-import" and len(set(dataset.episodes("train").session)) == 2
+
+
+class _Payload:
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_malicious_pickle_is_refused_without_running_it(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    path = tmp_path / "TRAIN" / "('A', 0).pkl"
+    path.parent.mkdir()
+    path.write_bytes(pickle.dumps({"imu_data": _Payload(marker), "marker_data": {}}))
+    with pytest.raises(UnsafePickleError) as error:
+        import_legacy(tmp_path)
+    assert f"{path}: refusing to load posix.system" in str(error.value)
+    assert not marker.exists()
+
+
+def test_data_pickles_load(tmp_path: Path) -> None:
+    data = {"a": [1, 2.5, "x", (None, True)], "b": np.arange(6, dtype=np.float32).reshape(2, 3),
+            "c": np.float64(3.5), "d": {1, 2}, "e": np.array(["s", "t"])}
+    for protocol in range(2, 6):
+        path = tmp_path / f"p{protocol}.pkl"
+        path.write_bytes(pickle.dumps(data, protocol=protocol))
+        loaded = load_data_pickle(path)
+        np.testing.assert_array_equal(loaded["b"], data["b"])
+        assert loaded["a"] == data["a"] and loaded["c"] == 3.5 and loaded["d"] == {1, 2}
+
+
+def test_bad_files_name_the_problem(legacy_folder: Path, tmp_path: Path) -> None:
+    bad = tmp_path / "bad"
+    (bad / "TRAIN").mkdir(parents=True)
+    (bad / "TRAIN" / "episode.pkl").write_bytes(pickle.dumps({"imu_data": np.zeros((18, 4)), "marker_data": {}}))
+    with pytest.raises(DatasetError, match=r"marker_data lacks \['shoulder_position'"):
+        import_legacy(bad)
+    (bad / "TRAIN" / "episode.pkl").write_bytes(pickle.dumps({"imu_data": np.zeros((17, 4)), "marker_data": {}}))
+    with pytest.raises(DatasetError, match=r"imu_data has shape \(17, 4\), expected \(18, T\)"):
+        import_legacy(bad)
+    with pytest.raises(DatasetError, match="not a folder; expected the original recordings' folder"):
+        import_legacy(tmp_path / "missing")
+    (bad / "TRAIN" / "episode.pkl").unlink()
+    good = next((legacy_folder / "TRAIN").iterdir())
+    (bad / "TRAIN" / "episode.pkl").write_bytes(good.read_bytes())
+    with pytest.raises(DatasetError, match=r"episode.pkl: no target cell in the file name; expected e.g. \"\('A', 0\)\""):
+        import_legacy(bad)
