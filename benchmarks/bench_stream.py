@@ -75,7 +75,8 @@ def device_process(link: str, protocol: str, rate_hz: float, seconds: float, rea
                 "dropped_bytes": device.counters["bytes_dropped"]})
 
 
-def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds: float, poll: str = "block") -> dict:
+def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds: float, poll: str = "block",
+               warm: bool = True) -> dict:
     """Latency (last byte read -> published) of every sample of one run, and the loss counts."""
     link = str(Path(tempfile.mkdtemp()) / "device")
     context = mp.get_context("spawn")
@@ -92,7 +93,8 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
         latencies.append(message["published_s"] - message["received_s"])
         computes.append(message["compute_ms"] / 1000)
 
-    pipeline = Pipeline(source, predictor, [sink], PipelineConfig(), on_message=watch)
+    config = PipelineConfig() if warm else PipelineConfig(warm_lead_s=None)
+    pipeline = Pipeline(source, predictor, [sink], config, on_message=watch)
     stopper = threading.Thread(target=lambda: (child.join(), source.close()))
     stopper.start()
     counters = pipeline.run()
@@ -100,7 +102,7 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
     sink.close()
     outcome = result.get(timeout=10)
     warm = np.array(latencies[int(rate_hz):]) * 1000  # the first second: caches and first-call set-up
-    return {"runtime": runtime, "poll": poll, "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(warm, 50),
+    return {"runtime": runtime, "poll": poll + (", warm" if warm and poll == "spin" else ""), "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(warm, 50),
             "p99_ms": np.percentile(warm, 99), "max_ms": warm.max(), "compute_p50_ms": np.median(computes) * 1000,
             "decoded": counters["decoder_samples"], "lost": counters["decoder_lost"] + counters["decoder_resyncs"],
             **outcome}
@@ -137,8 +139,9 @@ def main() -> None:
     os.sched_setaffinity(0, {0})
     torch.set_num_threads(1)
     model = args.model or default_models(Path(tempfile.mkdtemp()) / "target")
-    runs = [serial_run(model, runtime, "legacy", 60.0, args.seconds, poll)
-            for poll in ("block", "spin") for runtime in ("torch", "onnx")]
+    variants = [("torch", "block", False), ("onnx", "block", False), ("torch", "spin", True), ("onnx", "spin", False),
+                ("onnx", "spin", True)]
+    runs = [serial_run(model, runtime, "legacy", 60.0, args.seconds, poll, warm) for runtime, poll, warm in variants]
     for run in runs:
         print(run)
     rates = {runtime: throughput(model, runtime) for runtime in ("torch", "onnx")}
@@ -152,7 +155,7 @@ def main() -> None:
 
 
 def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) -> str:
-    torch_run, onnx_run, torch_spin, onnx_spin = runs
+    torch_run, onnx_run, torch_spin, onnx_spin, onnx_warm = runs
     rows = "\n".join(
         f"| {r['runtime']} | {r['poll']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | "
         f"{r['sent']} | {r['decoded']} | {r['received']} | {r['lost']} |" for r in runs)
@@ -167,7 +170,9 @@ def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) ->
         "",
         f"ONNX Runtime / PyTorch, same run: p50 {onnx_run['p50_ms'] / torch_run['p50_ms']:.2f}, "
         f"p99 {onnx_run['p99_ms'] / torch_run['p99_ms']:.2f}; spinning / blocking reads with ONNX Runtime: p50 "
-        f"{onnx_spin['p50_ms'] / onnx_run['p50_ms']:.2f}, p99 {onnx_spin['p99_ms'] / onnx_run['p99_ms']:.2f}. "
+        f"{onnx_spin['p50_ms'] / onnx_run['p50_ms']:.2f}, p99 {onnx_spin['p99_ms'] / onnx_run['p99_ms']:.2f}; "
+        f"warming the models 2.5 ms before each sample is due / not: p50 {onnx_warm['p50_ms'] / onnx_spin['p50_ms']:.2f}, "
+        f"p99 {onnx_warm['p99_ms'] / onnx_spin['p99_ms']:.2f}. "
         "A blocking read lets the core sleep for most of each 16.7 ms period, and the next sample then finds "
         "caches and clocks cold: the same inference costs several times what it costs back to back.",
         "",
@@ -177,7 +182,7 @@ def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) ->
         f"{fast['decoded']} decoded, {fast['lost']} lost, p99 {fast['p99_ms']:.3f} ms.",
     ]
     if sustained:
-        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime, spinning reads): "
+        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime, spinning reads, warmed): "
                       f"{sustained['sent']} samples sent, {sustained['decoded']} decoded, {sustained['received']} "
                       f"predictions received by the subscriber, {sustained['lost']} lost; latency p50 "
                       f"{sustained['p50_ms']:.3f} ms, p99 {sustained['p99_ms']:.3f} ms, max {sustained['max_ms']:.3f} ms."]
