@@ -101,9 +101,9 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
     stopper.join()
     sink.close()
     outcome = result.get(timeout=10)
-    warm = np.array(latencies[int(rate_hz):]) * 1000  # the first second: caches and first-call set-up
-    return {"runtime": runtime, "poll": poll + (", warm" if warm and poll == "spin" else ""), "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(warm, 50),
-            "p99_ms": np.percentile(warm, 99), "max_ms": warm.max(), "compute_p50_ms": np.median(computes) * 1000,
+    steady = np.array(latencies[int(rate_hz):]) * 1000  # the first second: caches and first-call set-up
+    return {"runtime": runtime, "poll": poll + (", warm" if warm and poll == "spin" else ""), "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(steady, 50),
+            "p99_ms": np.percentile(steady, 99), "max_ms": steady.max(), "compute_p50_ms": np.median(computes) * 1000,
             "decoded": counters["decoder_samples"], "lost": counters["decoder_lost"] + counters["decoder_resyncs"],
             **outcome}
 

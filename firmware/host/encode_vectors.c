@@ -3,7 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "../frame_encoder.h"
+#include "../imureach_band/frame_encoder.h"
 
 static int read_values(float values[IMUREACH_N_VALUES]) {
     for (int i = 0; i < IMUREACH_N_VALUES; i++) {

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.skipif(COMPILER is None, reason="no C compiler on this 
 def encoder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     binary = tmp_path_factory.mktemp("firmware") / "encode_vectors"
     subprocess.run([COMPILER, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-o", str(binary),
-                    str(FIRMWARE / "frame_encoder.c"), str(FIRMWARE / "host" / "encode_vectors.c")], check=True)
+                    str(FIRMWARE / "imureach_band" / "frame_encoder.c"), str(FIRMWARE / "host" / "encode_vectors.c")], check=True)
     return binary
 
 

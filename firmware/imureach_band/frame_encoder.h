@@ -6,6 +6,14 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {  /* the sketch is C++ */
+#ifdef __cplusplus
+}
+#endif
+
+#endif
+
 #define IMUREACH_N_VALUES 18
 #define IMUREACH_ALL_BLOCKS 0x3F
 #define IMUREACH_PACKET_BYTES 82  /* header 8, values 72, crc 2 */
@@ -22,5 +30,9 @@ size_t imureach_encode_frame(const float values[IMUREACH_N_VALUES], uint16_t seq
 
 /* One sample of the original device's stream: raw values in its own units. */
 size_t imureach_encode_legacy(const float raw[IMUREACH_N_VALUES], uint8_t out[IMUREACH_LEGACY_BYTES]);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif
