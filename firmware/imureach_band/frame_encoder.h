@@ -8,10 +8,6 @@
 
 #ifdef __cplusplus
 extern "C" {  /* the sketch is C++ */
-#ifdef __cplusplus
-}
-#endif
-
 #endif
 
 #define IMUREACH_N_VALUES 18
