@@ -131,3 +131,15 @@ def test_warming_the_models_changes_no_prediction(tiny_target: Checkpoint, test_
         np.testing.assert_array_equal(a.wrist_m, b.wrist_m)
         if a.target_m is not None:
             np.testing.assert_array_equal(a.target_m, b.target_m)
+
+
+def test_the_target_is_held_after_the_trained_episode_length(tiny_target: Checkpoint, test_imu: np.ndarray) -> None:
+    predictor = StreamingPredictor(tiny_target, dataclasses.replace(REPLAY, hold_after_s=1.0))
+    episode = np.concatenate([test_imu[0], test_imu[1]])  # a reach that runs on past 1 s
+    predictions = stream_episode(predictor, episode)
+    assert all("held" not in p.flags for p in predictions[:60])
+    assert all("held" in p.flags for p in predictions[60:])
+    for p in predictions[60:]:
+        np.testing.assert_array_equal(p.target_m, predictions[59].target_m)
+    unheld = stream_episode(StreamingPredictor(tiny_target, dataclasses.replace(REPLAY, hold_after_s=None)), episode)
+    assert not np.allclose(unheld[-1].target_m, predictions[-1].target_m)

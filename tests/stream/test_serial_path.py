@@ -17,7 +17,7 @@ from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.protocol.legacy import LegacyUnits
 from imureach.stream.sample import ImuSample
 from imureach.stream.sinks import ZmqSink
-from imureach.stream.sources import Boundary, SerialConfig, SerialSource
+from imureach.stream.sources import Boundary, Idle, SerialConfig, SerialSource
 
 FAST = 600.0  # Hz: the pty does not care, and the tests finish ten times sooner
 
@@ -35,11 +35,16 @@ def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
     return np.concatenate(frames)
 
 
-def collect(source: SerialSource, count: int, timeout_s: float = 30.0) -> list:
-    items, deadline = [], time.monotonic() + timeout_s
+def collect(source: SerialSource, count: int, timeout_s: float = 30.0, after_boundary: bool = False) -> list:
+    """Items up to ``count`` samples (counted from the first Boundary if ``after_boundary``); no Idle."""
+    items, samples, counting, deadline = [], 0, not after_boundary, time.monotonic() + timeout_s
     for item in source:
+        if isinstance(item, Idle):
+            continue
         items.append(item)
-        if sum(isinstance(i, ImuSample) for i in items) >= count or time.monotonic() > deadline:
+        counting = counting or isinstance(item, Boundary)
+        samples += counting and isinstance(item, ImuSample)
+        if samples >= count or time.monotonic() > deadline:
             break
     return items
 
@@ -84,7 +89,7 @@ def test_unplugged_device_is_found_again(tmp_path: Path, poll: str) -> None:
         device.unplug()
         time.sleep(0.3)
         device.plug()  # a new pty behind the same link, as a replugged USB device gets a new node
-        items += collect(stream, 50)
+        items += collect(stream, 50, after_boundary=True)
     finally:
         device.close()
         runner.join()

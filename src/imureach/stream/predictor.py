@@ -36,12 +36,17 @@ class PredictorConfig:
     onset_detector: OnsetConfig = field(default_factory=OnsetConfig)
     pre_onset_s: float = 0.3  # the training episodes start 0.1-0.5 s before the motion does
     max_fill_samples: int = 3  # gaps up to this are bridged by interpolation; longer ones end the reach
+    # the models learnt from 2 s episodes: later in a reach the target is held at its last value
+    # (flag "held") rather than predicted from windows unlike any seen in training; None: never hold
+    hold_after_s: float | None = 2.0
 
     def __post_init__(self) -> None:
         if self.onset not in ONSET_MODES:
             raise ValueError(f"onset must be one of {ONSET_MODES}, got {self.onset!r}")
         if self.pre_onset_s < 0 or self.max_fill_samples < 0:
             raise ValueError("pre_onset_s and max_fill_samples must not be negative")
+        if self.hold_after_s is not None and self.hold_after_s <= 0:
+            raise ValueError("hold_after_s must be positive (or None)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +61,7 @@ class Prediction:
     reach: int  # reaches started since the last reset; -1 before the first
     reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
     compute_s: float  # model time for this sample
-    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled"
+    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled", "held"
 
 
 class StreamingPredictor:
@@ -73,6 +78,7 @@ class StreamingPredictor:
         self._wrist_index = _indices(self.wrist_model.channels) if self.wrist_model else None
         self._raw_index = _indices(self.target_model.channels) if target_config and target_config.uses_raw else None
         self._pre_samples = round(config.pre_onset_s * self.sample_rate_hz)
+        self._hold_after = None if config.hold_after_s is None else round(config.hold_after_s * self.sample_rate_hz)
         n_inputs = int(self.target_model.model.input_mean.numel()) if self.target_model else 0
         self._capacity = self.window + self._pre_samples + config.onset_detector.confirm_samples
         self._ring = np.zeros((2 * self._capacity, n_inputs), dtype=np.float32)
@@ -103,6 +109,8 @@ class StreamingPredictor:
         self._reach_start: int | None = 0 if self.config.onset == "none" else None
         self._reach = 0 if self.config.onset == "none" else -1
         self._last_values: np.ndarray | None = None
+        self._held: np.ndarray | None = None
+        self._last_target: np.ndarray | None = None
         self._detector.reset()
 
     def step(self, sample: ImuSample) -> Prediction:
@@ -117,7 +125,11 @@ class StreamingPredictor:
             flags.add("onset")
         if self._detector.moving:
             flags.add("moving")
+        if onset:
+            self._held = self._last_target = None
         target = self._predict_target()
+        if self._held is not None:
+            flags.add("held")
         return Prediction(
             received_s=sample.received_s, seq=sample.seq, device_time_s=sample.device_time_s,
             wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
@@ -142,6 +154,7 @@ class StreamingPredictor:
                 self._take(self._last_values + (values - self._last_values) * (k / (lost + 1)))
             return True
         self._history_start = self._count
+        self._held = self._last_target = None
         if self._reach_start is not None:
             self._reach_start = self._count if self.config.onset == "none" else None
         self._detector.reset()
@@ -176,8 +189,14 @@ class StreamingPredictor:
     def _predict_target(self) -> np.ndarray | None:
         if self._target is None or self._reach_samples() < self.window:
             return None
+        if self._held is not None:
+            return self._held
+        if self._hold_after is not None and self._reach_samples() > self._hold_after and self._last_target is not None:
+            self._held = self._last_target
+            return self._held
         end = (self._count - 1) % self._capacity + self._capacity + 1
-        return self._target(self._ring[None, end - self.window:end])[0]
+        self._last_target = self._target(self._ring[None, end - self.window:end])[0]
+        return self._last_target
 
 
 def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:
