@@ -143,3 +143,21 @@ def test_the_target_is_held_after_the_trained_episode_length(tiny_target: Checkp
         np.testing.assert_array_equal(p.target_m, predictions[59].target_m)
     unheld = stream_episode(StreamingPredictor(tiny_target, dataclasses.replace(REPLAY, hold_after_s=None)), episode)
     assert not np.allclose(unheld[-1].target_m, predictions[-1].target_m)
+
+
+def test_a_stream_joined_mid_reach_finds_every_later_reach(tiny_target: Checkpoint, test_imu: np.ndarray,
+                                                          written_dataset: Dataset) -> None:
+    """The first sample is mid-motion: it must not be taken for the resting offset."""
+    onset_s = written_dataset.frames(("onset_s",), "test")[:3, 0, 0]
+    rest = 60
+    pieces, onsets = [test_imu[0, 40:]], []  # joined 0.67 s into a reach
+    for episode in (1, 2):
+        pieces.append(np.repeat(test_imu[episode, :1], rest, axis=0))
+        onsets.append(sum(len(p) for p in pieces) + int(np.ceil(onset_s[episode] * 60)))
+        pieces.append(test_imu[episode])
+    predictor = StreamingPredictor(tiny_target, PredictorConfig())
+    predictions = stream_episode(predictor, np.concatenate(pieces))
+    detected = [t for t, p in enumerate(predictions) if "onset" in p.flags]
+    assert len(detected) == 2
+    for found, true in zip(detected, onsets):
+        assert true <= found <= true + 12

@@ -6,6 +6,7 @@ threshold applies to the rotation rate itself: robust to offsets of several deg/
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,42 +20,59 @@ WRIST_GYRO = [IMU_CHANNELS.index(f"wrist_gyro_{axis}") for axis in "xyz"]
 class OnsetConfig:
     threshold_rad_s: float = 0.5  # reaches turn the wrist by several rad/s; tremor and sway by < 0.1
     confirm_samples: int = 3  # samples above the threshold before a motion counts
+    still_window_s: float = 0.17  # the arm is still when the rate varies this little over this long
+    still_spread_rad_s: float = 0.2
     rest_s: float = 0.4  # still this long: the reach is over and the detector re-arms
-    offset_time_constant_s: float = 2.0  # how fast the resting offset estimate follows drift
 
     def __post_init__(self) -> None:
-        if self.threshold_rad_s <= 0 or self.confirm_samples < 1 or self.rest_s <= 0:
-            raise ValueError("onset: threshold_rad_s and rest_s must be positive and confirm_samples at least 1")
+        if self.threshold_rad_s <= 0 or self.confirm_samples < 1 or self.rest_s <= 0 or self.still_window_s <= 0:
+            raise ValueError("onset: threshold_rad_s, still_window_s and rest_s must be positive and "
+                             "confirm_samples at least 1")
 
 
 class OnsetDetector:
     """Per sample: ``update`` returns how many samples ago the motion started, on the sample
-    that confirms an onset, else None. ``moving`` is True from onset until the arm rests again."""
+    that confirms an onset, else None. ``moving`` is True from onset until the arm rests again.
+
+    Stillness is judged from how little the rate varies, not from its value, so the resting offset
+    is learnt only from still stretches: a stream joined in the middle of a motion waits for the
+    next rest before it can see an onset, instead of taking a moving sample for the offset.
+    """
 
     def __init__(self, config: OnsetConfig, sample_rate_hz: float) -> None:
         self.config = config
         self._rest_samples = max(1, round(config.rest_s * sample_rate_hz))
-        self._alpha = 1.0 / max(1.0, config.offset_time_constant_s * sample_rate_hz)
+        self._window = max(2, round(config.still_window_s * sample_rate_hz))
         self.reset()
 
     def reset(self) -> None:
         self._offset_rad_s: np.ndarray | None = None
+        self._recent: deque[np.ndarray] = deque(maxlen=self._window)
         self._above = 0
         self._still = 0
         self.moving = False
 
+    def _still_now(self) -> bool:
+        if len(self._recent) < self._window:
+            return False
+        recent = np.array(self._recent)
+        return float(np.ptp(recent, axis=0).max()) < self.config.still_spread_rad_s
+
     def update(self, values: np.ndarray) -> int | None:
         gyro = values[WRIST_GYRO].astype(np.float64)
-        if self._offset_rad_s is None:
-            self._offset_rad_s = gyro.copy()
-        fast = float(np.linalg.norm(gyro - self._offset_rad_s)) > self.config.threshold_rad_s
+        self._recent.append(gyro)
+        still = self._still_now()
         if self.moving:
-            self._still = 0 if fast else self._still + 1
+            self._still = self._still + 1 if still else 0
             if self._still >= self._rest_samples:
                 self.moving, self._above = False, 0
+                self._offset_rad_s = np.mean(self._recent, axis=0)
             return None
-        if not fast:
-            self._offset_rad_s += self._alpha * (gyro - self._offset_rad_s)
+        if still:
+            self._offset_rad_s = np.mean(self._recent, axis=0)
+        if self._offset_rad_s is None:
+            return None  # no rest seen yet: nothing to measure a motion against
+        if float(np.linalg.norm(gyro - self._offset_rad_s)) <= self.config.threshold_rad_s:
             self._above = 0
             return None
         self._above += 1
