@@ -120,7 +120,8 @@ def test_a_subscriber_that_never_reads_does_not_block(tiny_target: Checkpoint, e
 
 
 def test_sink_specs() -> None:
-    with pytest.raises(ValueError, match=r"unknown sink 'udp:1': use zmq\[:ADDRESS\], jsonl\[:FILE\] or lsl"):
+    with pytest.raises(ValueError, match=r"unknown sink 'udp:1': use zmq\[:ADDRESS\], zmq\+msgpack\[:ADDRESS\], "
+                                         r"jsonl\[:FILE\] or lsl"):
         make_sink("udp:1")
     first = make_sink("zmq:tcp://127.0.0.1:56793")
     try:
@@ -128,3 +129,21 @@ def test_sink_specs() -> None:
             make_sink("zmq:tcp://127.0.0.1:56793")
     finally:
         first.close()
+
+
+@pytest.mark.parametrize("spec", ["zmq:tcp://127.0.0.1:56794", "zmq+msgpack:tcp://127.0.0.1:56795"])
+def test_both_encodings_reach_the_listener_unchanged(tiny_target: Checkpoint, episode: np.ndarray, spec: str) -> None:
+    from imureach.stream.listen import Listener
+
+    sink = make_sink(spec)
+    listener = Listener(spec.split(":", 1)[1])
+    time.sleep(0.2)
+    out = io.StringIO()
+    Pipeline(ListSource(samples_of(episode)), StreamingPredictor(tiny_target, REPLAY),
+             [sink, JsonLinesSink(stream=out)]).run()
+    try:
+        received = [m for _, m in zip(range(len(episode)), listener.messages(timeout_s=5.0))]
+    finally:
+        sink.close()
+        listener.close()
+    assert received == [json.loads(line) for line in out.getvalue().splitlines()]

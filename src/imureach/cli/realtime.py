@@ -80,8 +80,8 @@ def _add_stream(commands) -> None:
                    help="units of the legacy stream's gyro, accel, mag values (default deg/s,g,mG)")
     p.add_argument("--model", type=Path, required=True, help="target (or wrist) checkpoint folder")
     p.add_argument("--runtime", default="torch", choices=("torch", "onnx"), help="onnx needs `imureach export` first")
-    p.add_argument("--sink", action="append", help="zmq[:ADDRESS] (default tcp://127.0.0.1:5556), jsonl[:FILE], "
-                                                   "lsl; repeat for several (default zmq)")
+    p.add_argument("--sink", action="append", help="zmq[:ADDRESS] (default tcp://127.0.0.1:5556), zmq+msgpack[:ADDRESS], "
+                                                   "jsonl[:FILE], lsl; repeat for several (default zmq)")
     p.add_argument("--onset", default="detect", choices=("detect", "none"),
                    help="start each reach at motion onset (default) or at the stream's start")
     p.add_argument("--realtime", action="store_true", help="replay at the recording's rate (default: as fast as possible)")

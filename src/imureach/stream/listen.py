@@ -8,7 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from imureach.stream.sinks import COUNTERS_TOPIC, PREDICTION_TOPIC
+from imureach.stream.sinks import (
+    COUNTERS_TOPIC,
+    MSGPACK_SUFFIX,
+    PREDICTION_TOPIC,
+    _msgpack,
+)
 
 
 class Listener:
@@ -35,7 +40,10 @@ class Listener:
             if not poller.poll(None if timeout_s is None else timeout_s * 1000):
                 return
             topic, payload = self.socket.recv_multipart()
-            message = json.loads(payload)
+            if topic.endswith(MSGPACK_SUFFIX):
+                topic, message = topic[: -len(MSGPACK_SUFFIX)], _msgpack().unpackb(payload)
+            else:
+                message = json.loads(payload)
             if topic == COUNTERS_TOPIC:
                 message = {"topic": "counters", **message}
             yield message

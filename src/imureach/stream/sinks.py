@@ -28,11 +28,28 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
-class ZmqSink:
-    """PUB socket; two frames per message: the topic, then the JSON payload."""
+MSGPACK_SUFFIX = b".msgpack"  # topic suffix of msgpack payloads; JSON topics have none
 
-    def __init__(self, address: str = DEFAULT_PUB, high_water_mark: int = 1000) -> None:
+
+def _msgpack():
+    try:
+        import msgpack
+    except ImportError:
+        raise ValueError("msgpack encoding needs the msgpack package: pip install msgpack") from None
+    return msgpack
+
+
+class ZmqSink:
+    """PUB socket; two frames per message: the topic, then the payload (JSON, or msgpack with the
+    topic suffix ``.msgpack``)."""
+
+    def __init__(self, address: str = DEFAULT_PUB, high_water_mark: int = 1000, encoding: str = "json") -> None:
         import zmq
+
+        if encoding not in ("json", "msgpack"):
+            raise ValueError(f"zmq sink encoding must be 'json' or 'msgpack', got {encoding!r}")
+        self._pack = _msgpack().packb if encoding == "msgpack" else encode
+        self._suffix = MSGPACK_SUFFIX if encoding == "msgpack" else b""
 
         self._zmq = zmq
         self.counters: Counter[str] = Counter()
@@ -54,10 +71,10 @@ class ZmqSink:
             self.counters["zmq_dropped"] += 1
 
     def publish(self, message: dict) -> None:
-        self._send(PREDICTION_TOPIC, encode(message))
+        self._send(PREDICTION_TOPIC + self._suffix, self._pack(message))
 
     def publish_counters(self, counters: dict[str, int]) -> None:
-        self._send(COUNTERS_TOPIC, encode(counters))
+        self._send(COUNTERS_TOPIC + self._suffix, self._pack(counters))
 
     def close(self) -> None:
         self.socket.close()
@@ -108,12 +125,12 @@ class LslSink:
 
 
 def make_sink(spec: str) -> Sink:
-    """``zmq`` / ``zmq:ADDRESS``, ``jsonl`` (stdout) / ``jsonl:FILE``, ``lsl``."""
+    """``zmq`` / ``zmq:ADDRESS`` (JSON), ``zmq+msgpack[:ADDRESS]``, ``jsonl`` (stdout) / ``jsonl:FILE``, ``lsl``."""
     kind, _, argument = spec.partition(":")
-    if kind == "zmq":
-        return ZmqSink(argument or DEFAULT_PUB)
+    if kind in ("zmq", "zmq+msgpack"):
+        return ZmqSink(argument or DEFAULT_PUB, encoding="msgpack" if kind == "zmq+msgpack" else "json")
     if kind == "jsonl":
         return JsonLinesSink(Path(argument) if argument else None)
     if kind == "lsl":
         return LslSink(argument or "imureach")
-    raise ValueError(f"unknown sink {spec!r}: use zmq[:ADDRESS], jsonl[:FILE] or lsl")
+    raise ValueError(f"unknown sink {spec!r}: use zmq[:ADDRESS], zmq+msgpack[:ADDRESS], jsonl[:FILE] or lsl")
