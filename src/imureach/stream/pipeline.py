@@ -42,6 +42,9 @@ class Pipeline:
         self._used = np.isin(np.array(IMU_CHANNELS), predictor.channels)
         self._stale_after_s = config.stale_after_s or 1.0 / predictor.sample_rate_hz
         self._checked_channels: tuple[str, ...] | None = None
+        self._pending_lost = 0  # unusable samples since the last good one: lost, for the gap policy
+        self._last_received_s = 0.0
+        self._warmed = True  # the models ran since the last sample (nothing to warm before the first)
         self.truth: dict = {}
 
     def run(self) -> Counter[str]:
@@ -64,9 +67,6 @@ class Pipeline:
         self._publish_counters()
         return self.all_counters()
 
-    _last_received_s = 0.0
-    _warmed = True
-
     def _maybe_warm(self) -> None:
         lead = self.config.warm_lead_s
         if lead is None or self._warmed:
@@ -86,8 +86,6 @@ class Pipeline:
         self.truth = boundary.truth
         self._pending_lost = 0
         self.predictor.reset()
-
-    _pending_lost = 0
 
     def _one(self, sample: ImuSample) -> None:
         self.counters["samples_in"] += 1
