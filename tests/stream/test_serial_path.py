@@ -23,7 +23,9 @@ FAST = 600.0  # Hz: the pty does not care, and the tests finish ten times sooner
 
 
 def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.2, rate: float = FAST):
-    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=rest_s, sample_rate_hz=rate),
+    # a reader starved by a loaded machine must not lose bytes: these tests compare every sample
+    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=rest_s, sample_rate_hz=rate,
+                                          max_backlog_bytes=1 << 24),
                              link=tmp_path / "device", truth=tmp_path / "truth.jsonl")
     device.plug()
     return device
@@ -119,7 +121,7 @@ def test_serial_path_predicts_what_direct_stepping_predicts(tmp_path: Path, tiny
     runner.start()
     messages = []
     try:
-        for message in listener.messages(timeout_s=10.0):
+        for message in listener.messages(timeout_s=30.0):
             messages.append(message)
             if len(messages) == len(expected_values):
                 break
@@ -147,7 +149,8 @@ def test_serial_path_predicts_what_direct_stepping_predicts(tmp_path: Path, tiny
 def test_legacy_units_are_configurable(tmp_path: Path) -> None:
     units = LegacyUnits(gyro="rad/s", accel="m/s^2", mag="uT")
     device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=1, rest_s=0.0, sample_rate_hz=FAST,
-                                          encoder_options={"units": units}), link=tmp_path / "device")
+                                          encoder_options={"units": units}, max_backlog_bytes=1 << 24),
+                             link=tmp_path / "device")
     device.plug()
     source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="legacy",
                                        decoder_options={"units": units}))

@@ -25,7 +25,6 @@ from imureach.sim.config import ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.stream.protocol import make_encoder
 
-MAX_BACKLOG_BYTES = 16384  # what the pty holds for a reader that is away, beyond it bytes are dropped
 
 
 @dataclass(frozen=True)
@@ -37,6 +36,8 @@ class DeviceConfig:
     seed: int = 1000  # reaches differ from the default training campaign (seed 0)...
     device_seed: int = 0  # ...but the band is the one it was recorded with (its sensor errors)
     encoder_options: dict = field(default_factory=dict)
+    # bytes kept for a reader that is away or slow, beyond the pty's own buffer; older ones are dropped
+    max_backlog_bytes: int = 16384
 
 
 @dataclass(frozen=True)
@@ -130,8 +131,8 @@ class SimulatedDevice:
         except OSError:
             written = 0
         del self._backlog[:written]
-        if len(self._backlog) > MAX_BACKLOG_BYTES:
-            excess = len(self._backlog) - MAX_BACKLOG_BYTES
+        if len(self._backlog) > self.config.max_backlog_bytes:
+            excess = len(self._backlog) - self.config.max_backlog_bytes
             del self._backlog[:excess]
             self.counters["bytes_dropped"] += excess
 
