@@ -69,11 +69,20 @@ class Board:
         z = (row + 0.5) * self.cell_size_m - self.height_m / 2
         return np.array([x, 0.0, z])
 
-    def cell_of(self, x_m: np.ndarray, z_m: np.ndarray) -> np.ndarray:
-        """Cell names (object array) of points given by their board x and z (m); '' off the board."""
+    def _column_row(self, x_m, z_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Column, row and whether on the board, of points given by their board x and z (m)."""
         column = np.floor((np.asarray(x_m) + self.width_m / 2) / self.cell_size_m).astype(int)
         row = np.floor((np.asarray(z_m) + self.height_m / 2) / self.cell_size_m).astype(int)
-        inside = (column >= 0) & (column < self.columns) & (row >= 0) & (row < self.rows)
+        return column, row, (column >= 0) & (column < self.columns) & (row >= 0) & (row < self.rows)
+
+    def cell_at(self, x_m: float, z_m: float) -> str:
+        """The cell name of one point (board x and z, m); '' off the board. For per-sample use."""
+        column, row, inside = self._column_row(x_m, z_m)
+        return f"{chr(65 + int(column))}{int(row)}" if inside else ""
+
+    def cell_of(self, x_m: np.ndarray, z_m: np.ndarray) -> np.ndarray:
+        """Cell names (object array) of points given by their board x and z (m); '' off the board."""
+        column, row, inside = self._column_row(x_m, z_m)
         names = np.array([f"{chr(65 + c)}{r}" for c, r in zip(column.ravel(), row.ravel())], dtype=object)
         names = names.reshape(column.shape)
         names[~inside] = ""

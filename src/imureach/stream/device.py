@@ -26,7 +26,6 @@ from imureach.sim.simulator import simulate_dataset
 from imureach.stream.protocol import make_encoder
 
 
-
 @dataclass(frozen=True)
 class DeviceConfig:
     protocol: str = "legacy"

@@ -58,8 +58,8 @@ class Listener:
         return started[-1] if started else None
 
     def _read_truth(self) -> None:
-        if not self.truth_path.exists():
-            return
+        if not self.truth_path.exists() or self.truth_path.stat().st_size <= self._truth_offset:
+            return  # nothing new: no need to open the file for every printed line
         with open(self.truth_path) as file:
             file.seek(self._truth_offset)
             for line in file:

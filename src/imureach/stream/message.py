@@ -34,7 +34,7 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
         "unix_time_s": time.time(),
         "wrist_m": _xyz(prediction.wrist_m),
         "target_m": _xyz(target),
-        "target_cell": None if target is None else (_BOARD.cell_of(target[0], target[2]).item() or None),
+        "target_cell": None if target is None else (_BOARD.cell_at(target[0], target[2]) or None),
         "reach": prediction.reach,
         "reach_s": max(prediction.reach_samples - 1, 0) / sample_rate_hz,
         "compute_ms": round(prediction.compute_s * 1000.0, 4),

@@ -6,7 +6,7 @@ import dataclasses
 import logging
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -140,6 +140,3 @@ class Pipeline:
             except Exception:
                 self.counters["sink_errors"] += 1
 
-
-def run_pipeline(source: Iterable, predictor: StreamingPredictor, sinks: list[Sink], **kwargs) -> Counter[str]:
-    return Pipeline(source, predictor, sinks, **kwargs).run()

@@ -123,10 +123,9 @@ class StreamingPredictor:
         wrist, onset = self._take(sample.values)
         if onset:
             flags.add("onset")
+            self._held = self._last_target = None
         if self._detector.moving:
             flags.add("moving")
-        if onset:
-            self._held = self._last_target = None
         target = self._predict_target()
         if self._held is not None:
             flags.add("held")
@@ -144,8 +143,7 @@ class StreamingPredictor:
         if self._wrist is not None:
             self._wrist(self._last_values[self._wrist_index][None])
         if self._target is not None:
-            end = (self._count - 1) % self._capacity + self._capacity + 1
-            self._target(self._ring[None, end - self.window:end])
+            self._target(self._window())
 
     def _bridge(self, values: np.ndarray, lost: int) -> bool:
         """Interpolate short gaps (True); after a longer one the history is no longer contiguous."""
@@ -194,9 +192,13 @@ class StreamingPredictor:
         if self._hold_after is not None and self._reach_samples() > self._hold_after and self._last_target is not None:
             self._held = self._last_target
             return self._held
-        end = (self._count - 1) % self._capacity + self._capacity + 1
-        self._last_target = self._target(self._ring[None, end - self.window:end])[0]
+        self._last_target = self._target(self._window())[0]
         return self._last_target
+
+    def _window(self) -> np.ndarray:
+        """(1, H, n_in) view of the last H step inputs, oldest first: the ring holds each row twice."""
+        end = (self._count - 1) % self._capacity + self._capacity + 1
+        return self._ring[None, end - self.window:end]
 
 
 def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:

@@ -120,8 +120,7 @@ class SerialSource:
                     self.decoder = _fresh_decoder(self.decoder, self.config)  # resume mid-stream
                 return True
             except (serial.SerialException, OSError):
-                if first and self.counters["open_failures"] == 0 and not Path(self.config.port).exists():
-                    self.counters["open_failures"] += 1
+                self.counters["open_failures"] += 1
                 self.stop.wait(delay)
                 delay = min(2 * delay, self.config.reconnect_max_s)
         return False
