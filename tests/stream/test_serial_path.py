@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from imureach.models.checkpoint import Checkpoint
-from imureach.stream.device import DeviceConfig, SimulatedDevice, simulated_reaches
+from imureach.stream.device import DeviceConfig, SimulatedDevice, played_frames, simulated_reaches
 from imureach.stream.listen import Listener
 from imureach.stream.pipeline import Pipeline, PipelineConfig
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
@@ -32,8 +32,9 @@ def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.
 
 
 def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
-    rest = round(rest_s * rate)
-    frames = [np.concatenate([np.repeat(r.imu[:1], rest, 0), r.imu]) for _, r in zip(range(reaches), simulated_reaches(1000))]
+    rest, hold = round(rest_s * rate), round(DeviceConfig().hold_s * rate)
+    frames = [played_frames(r.imu, rest, hold + (rest if n + 1 == reaches else 0))
+              for n, r in zip(range(reaches), simulated_reaches(1000))]
     return np.concatenate(frames)
 
 
@@ -163,4 +164,4 @@ def test_legacy_units_are_configurable(tmp_path: Path) -> None:
         device.close()
         runner.join()
         source.close()
-    np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0))
+    np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0)[:120])

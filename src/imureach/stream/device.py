@@ -20,9 +20,10 @@ from threading import Event, Lock
 
 import numpy as np
 
-from imureach.data.schema import IMU_CHANNELS
+from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
 from imureach.sim.config import ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
+from imureach.record.simulated_mocap import MocapExportConfig, MocapRecorder
 from imureach.stream.protocol import make_encoder
 
 
@@ -31,12 +32,15 @@ class DeviceConfig:
     protocol: str = "legacy"
     sample_rate_hz: float = 60.0
     rest_s: float = 1.0  # the arm rests this long before each reach
+    hold_s: float = 0.5  # and stays at the target this long after it (beyond the episode's 2 s)
     reaches: int | None = None  # stop after this many; None: until stopped
     seed: int = 1000  # reaches differ from the default training campaign (seed 0)...
     device_seed: int = 0  # ...but the band is the one it was recorded with (its sensor errors)
     encoder_options: dict = field(default_factory=dict)
     # bytes kept for a reader that is away or slow, beyond the pty's own buffer; older ones are dropped
     max_backlog_bytes: int = 16384
+    plan: tuple[str, ...] | None = None  # reach these cells in this order (a guided session); None: any
+    mocap: MocapExportConfig | None = None  # also export what a motion-capture system saw
 
 
 @dataclass(frozen=True)
@@ -48,24 +52,44 @@ class Reach:
     target_m: np.ndarray
     final_wrist_m: np.ndarray
     onset_frame: int
+    markers_m: np.ndarray  # (T, 9) shoulder, elbow, wrist (x, y, z), m, board frame, as mocap saw them
 
 
-def simulated_reaches(seed: int, device_seed: int = 0) -> Iterator[Reach]:
-    """Endless reaches of the default participant, 42 per simulated campaign (one per cell), all
-    with the band of the campaign seeded ``device_seed``."""
+def _campaign_reaches(campaign: int, device_seed: int) -> list[Reach]:
+    """One simulated campaign of the default participant: a reach to every cell, one donning."""
+    config = SimulatorConfig(seed=campaign, device_seed=device_seed,
+                             protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
+    dataset = simulate_dataset(config)
+    imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
+    markers = dataset.frames(MARKER_COLUMNS)
+    target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
+    onset = dataset.frames(("onset_s",))[:, 0, 0]
+    cells = dataset.episodes().target_cell
+    rate = config.protocol.sample_rate_hz
+    return [Reach(imu[e], str(cells[e]), target[e], markers[e, -1, 6:9], int(np.ceil(onset[e] * rate)), markers[e])
+            for e in range(len(imu))]
+
+
+def simulated_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | None = None) -> Iterator[Reach]:
+    """Reaches of the default participant, all with the band of the campaign seeded ``device_seed``:
+    endless, 42 per simulated campaign (one per cell); or, with a ``plan``, to its cells in order."""
     campaign = seed
-    while True:
-        config = SimulatorConfig(seed=campaign, device_seed=device_seed,
-                                 protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
-        dataset = simulate_dataset(config)
-        imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
-        target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
-        wrist = dataset.frames(("wrist_x", "wrist_y", "wrist_z"))[:, -1]
-        onset = dataset.frames(("onset_s",))[:, 0, 0]
-        cells = dataset.episodes().target_cell
-        for e in range(len(imu)):
-            yield Reach(imu[e], str(cells[e]), target[e], wrist[e], int(np.ceil(onset[e] * config.protocol.sample_rate_hz)))
-        campaign += 1
+    if plan is None:
+        while True:
+            yield from _campaign_reaches(campaign, device_seed)
+            campaign += 1
+    waiting: dict[str, list[Reach]] = {}
+    for cell in plan:
+        while not waiting.get(cell):
+            for reach in _campaign_reaches(campaign, device_seed):
+                waiting.setdefault(reach.target_cell, []).append(reach)
+            campaign += 1
+        yield waiting[cell].pop(0)
+
+
+def played_frames(frames: np.ndarray, rest: int, hold: int) -> np.ndarray:
+    """The reach's first frame ``rest`` times, the reach, then its last frame ``hold`` times."""
+    return np.concatenate([np.repeat(frames[:1], rest, axis=0), frames, np.repeat(frames[-1:], hold, axis=0)])
 
 
 class SimulatedDevice:
@@ -142,14 +166,21 @@ class SimulatedDevice:
         ``corrupt`` may alter each encoded sample (fault injection in tests)."""
         period = 1.0 / self.config.sample_rate_hz
         rest = round(self.config.rest_s * self.config.sample_rate_hz)
+        hold = round(self.config.hold_s * self.config.sample_rate_hz)
         truth = open(self.truth_path, "a", buffering=1) if self.truth_path else None
         start, seq = time.perf_counter(), 0
         unix_start = time.time()  # sample k is due at unix_start + k * period
+        mocap = MocapRecorder(self.config.mocap, unix_start, period) if self.config.mocap else None
+        reaches = simulated_reaches(self.config.seed, self.config.device_seed, self.config.plan)
         try:
-            for number, reach in enumerate(simulated_reaches(self.config.seed, self.config.device_seed)):
+            for number, reach in enumerate(reaches):
                 if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):
                     break
-                frames = np.concatenate([np.repeat(reach.imu[:1], rest, axis=0), reach.imu])
+                # after the last reach the arm rests a while longer, as a person would, before the link closes
+                after = hold + (rest if number + 1 == self._reach_count() else 0)
+                frames = played_frames(reach.imu, rest, after)
+                if mocap is not None:
+                    mocap.add(seq, played_frames(reach.markers_m, rest, after))
                 record = {"reach": number, "first_seq": seq + rest, "onset_seq": seq + rest + reach.onset_frame,
                           "target_cell": reach.target_cell, "target_m": [round(float(v), 6) for v in reach.target_m],
                           "final_wrist_m": [round(float(v), 6) for v in reach.final_wrist_m],
@@ -172,6 +203,13 @@ class SimulatedDevice:
         finally:
             if truth is not None:
                 truth.close()
+            if mocap is not None:
+                mocap.write(seq)
+
+    def _reach_count(self) -> int | None:
+        if self.config.reaches is not None:
+            return self.config.reaches
+        return None if self.config.plan is None else len(self.config.plan)
 
     def close(self) -> None:
         self.stop.set()

@@ -1,0 +1,168 @@
+"""`imureach record` and `imureach import mocap`: labelled episodes from the real band."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def add_commands(commands) -> None:
+    p = commands.add_parser("record", help="a guided recording session with the band (and its motion capture)")
+    p.add_argument("--source", help="serial:PORT, the band (e.g. serial:/dev/ttyACM0)")
+    p.add_argument("--protocol", default="framed", choices=("legacy", "framed"), help="serial protocol (default framed)")
+    p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--legacy-units", default="deg/s,g,mG", help="units of a legacy stream (default deg/s,g,mG)")
+    p.add_argument("--out", type=Path, required=True, help="recording folder (created; --resume to continue one)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted session where it stopped")
+    _participant_options(p)
+    p.add_argument("--repeats", type=int, default=2, help="reaches to each cell per block (default 2)")
+    p.add_argument("--blocks", type=int, default=1, help="blocks, with the bands re-donned between them (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the prompts' random order")
+    p.add_argument("--plan", type=Path, help="use this plan file instead (from --write-plan)")
+    p.add_argument("--write-plan", action="store_true", help="only write the session's plan to --out and exit")
+    p.add_argument("--split", default="train", choices=("train", "test"), help="split of the episodes (default train)")
+    p.add_argument("--countdown", type=float, default=1.0, help="seconds from prompt to 'go' (default 1)")
+    p.add_argument("--timeout", type=float, default=15.0, help="prompt again after this many seconds (default 15)")
+    p.add_argument("--yes", action="store_true", help="do not wait for Enter between blocks")
+    _mocap_options(p, required=False)
+    p.add_argument("--dataset", type=Path, help="with --mocap: write the labelled dataset here when done")
+    p.set_defaults(run=_run_record)
+
+
+def add_import_mocap(imports) -> None:
+    p = imports.add_parser("mocap", help="a recording plus its motion-capture export (generic CSV or OptiTrack "
+                                         "Motive) as a labelled dataset")
+    p.add_argument("recording", type=Path, help="folder written by `imureach record`")
+    _mocap_options(p, required=True)
+    p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
+    p.add_argument("--split", choices=("train", "test"), help="split of the episodes (default: the recording's)")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(run=_run_import_mocap)
+
+
+def _participant_options(p) -> None:
+    p.add_argument("--participant", default="p1", help="participant name (default p1)")
+    p.add_argument("--upper-arm", type=float, default=0.29, help="upper-arm length, m (default 0.29)")
+    p.add_argument("--forearm", type=float, default=0.285, help="forearm length, m (default 0.285)")
+    p.add_argument("--height", type=float, default=1.75, help="height, m (default 1.75)")
+    p.add_argument("--arm", default="left", choices=("left", "right"), help="the arm wearing the bands")
+
+
+def _mocap_options(p, required: bool) -> None:
+    p.add_argument("--mocap", type=Path, nargs="+", required=required,
+                   help="motion-capture export(s): generic CSV or Motive CSV, one per take")
+    p.add_argument("--markers", help="names in the export, e.g. shoulder=LSHO,elbow=LELB,wrist=LWRA "
+                                     "(default shoulder, elbow, wrist)")
+    p.add_argument("--board-body", default="board",
+                   help="Motive rigid body of the board (default board); 'none': markers already in the board frame")
+    p.add_argument("--episodes", default="events", choices=("events", "onsets"),
+                   help="the recorder's episodes (default), or every motion onset in the stream")
+    p.add_argument("--clock-offset", type=float,
+                   help="seconds from mocap to Unix time, from a shared sync; skips the cross-correlation")
+
+
+def _run_record(args: argparse.Namespace) -> int:
+    from imureach.record.plan import write_plan
+
+    header, prompts = _header_and_plan(args)
+    if args.write_plan:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_plan(list(header.plan), args.out / "plan.json")
+        print(f"wrote {args.out / 'plan.json'}: {len(header.plan)} prompts in {header.plan[-1].block + 1} block(s)")
+        return 0
+    if args.source is None:
+        raise ValueError("--source is needed: serial:PORT, e.g. serial:/dev/ttyACM0")
+    summary = _record(args, header, prompts)
+    print(f"\n{summary.recorded} episodes recorded this run, {summary.remaining} to go; {summary.lost_samples} samples "
+          f"lost, {summary.reconnects} reconnects, {summary.too_early} early starts, {summary.repeated} prompts "
+          f"repeated -> {args.out}")
+    if summary.remaining:
+        print(f"continue with: imureach record --out {args.out} --resume --source {args.source}")
+    if args.mocap and args.dataset:
+        _build(args.out, args, args.dataset, split=None, overwrite=False)
+    return 130 if summary.interrupted else 0
+
+
+def _header_and_plan(args: argparse.Namespace):
+    from imureach.data.meta import Participant
+    from imureach.record.plan import PlanConfig, make_plan, read_plan
+    from imureach.record.recording import HEADER_FILE, RecordingHeader, read_recording
+
+    if args.resume:
+        recording = read_recording(args.out)
+        done = recording.done_prompts()
+        return recording.header, [p for p in recording.header.plan if p.number not in done]
+    if (args.out / HEADER_FILE).exists() and not args.write_plan:
+        raise ValueError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
+    from imureach.data.board import Board
+
+    board = Board()
+    prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed))
+    header = RecordingHeader(participant=Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm),
+                             protocol=args.protocol, sample_rate_hz=60.0, plan=tuple(prompts), board=board,
+                             split=args.split, created_unix_s=time.time())
+    return header, prompts
+
+
+def _record(args: argparse.Namespace, header, prompts):
+    import signal
+    from threading import Event
+
+    from imureach.record.recording import RecordingWriter
+    from imureach.record.session import GuidedSession, SessionConfig
+    from imureach.stream.protocol.legacy import LegacyUnits
+    from imureach.stream.sources import SerialConfig, SerialSource
+
+    kind, _, port = args.source.partition(":")
+    if kind != "serial" or not port:
+        raise ValueError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0)")
+    options = {}
+    if header.protocol == "legacy":
+        gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]
+        options["units"] = LegacyUnits(gyro=gyro, accel=accel, mag=mag)
+    stop = Event()
+    source = SerialSource(SerialConfig(port=port, protocol=header.protocol, baud=args.baud, decoder_options=options),
+                          stop)
+    writer = RecordingWriter(args.out, header, resume=args.resume)
+    writer.log("resumed" if args.resume else "started", prompts_left=len(prompts))
+    session = GuidedSession(writer, prompts, SessionConfig(countdown_s=args.countdown, prompt_timeout_s=args.timeout,
+                                                           wait_for_enter=not args.yes))
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"recording {args.source} ({header.protocol}) into {args.out}: {len(prompts)} prompts; Ctrl-C stops and "
+          "keeps every finished episode", flush=True)
+    try:
+        return session.run(source)
+    finally:
+        source.close()
+
+
+def _run_import_mocap(args: argparse.Namespace) -> int:
+    _build(args.recording, args, args.out, split=args.split, overwrite=args.overwrite)
+    return 0
+
+
+def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None, overwrite: bool) -> None:
+    from imureach.data.dataset import read_dataset, write_dataset
+    from imureach.data.summary import summarize
+    from imureach.record.build import BuildConfig, build_dataset
+    from imureach.record.mocap import MarkerNames, read_mocap
+    from imureach.record.recording import read_recording
+
+    board_body = None if args.board_body == "none" else args.board_body
+    names = MarkerNames.parse(args.markers, board_body)
+    takes = [read_mocap(path, names) for path in args.mocap]
+    config = BuildConfig(episodes=args.episodes, clock_offset_s=args.clock_offset, split=split)
+    dataset, report = build_dataset(read_recording(folder), takes, config)
+    for clock in report.clocks:
+        if clock["episodes_used"]:
+            print(f"{clock['take']}: clock aligned on {clock['episodes_used']} episodes, drift {clock['drift_ppm']:+.1f} "
+                  f"ppm, residual {clock['residual_ms']:.1f} ms (motion correlation {clock['correlation']:.2f})")
+    for rejected in report.rejected:
+        print(f"left out {rejected['episode']}: {rejected['reason']}", file=sys.stderr)
+    if report.prompted_elsewhere:
+        print(f"{report.prompted_elsewhere} episodes ended in another cell than prompted (labelled where the hand was)",
+              file=sys.stderr)
+    write_dataset(dataset, out, overwrite=overwrite)
+    print("\n".join(summarize(read_dataset(out), str(out))))

@@ -1,0 +1,217 @@
+"""A dataset from a recording and its motion capture: align the clocks, cut the episodes, label them.
+
+Each episode is the recorder's window around a detected onset (``EpisodeWindow``); its IMU
+samples are taken as recorded, and the markers are resampled at the samples' times (mapped onto
+the mocap clock by the fitted ``ClockFit``). The target is where the wrist ends; the cell is the
+board cell in front of it. Episodes that cannot be labelled truthfully are left out, each with
+its reason in the dataset's ``source.rejected``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import imureach
+from imureach.data.dataset import Dataset
+from imureach.data.meta import DatasetMeta
+from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS
+from imureach.record.align import AlignConfig, ClockFit, bridge_gaps, fit_clock, imu_activity, mocap_activity
+from imureach.record.mocap import MocapTake
+from imureach.record.recording import Recording, StreamPart
+from imureach.record.segment import detect_onsets
+
+
+@dataclass(frozen=True)
+class BuildConfig:
+    align: AlignConfig = field(default_factory=AlignConfig)
+    episodes: str = "events"  # "events": the recorder's episodes; "onsets": every onset in the stream
+    clock_offset_s: float | None = None  # Unix minus mocap time, when a shared sync gives it: no search
+    moving_speed_m_s: float = 0.05  # the wrist moves faster than this during a reach (onset_s, motion_end_s)
+    max_final_speed_m_s: float = 0.15  # at the episode's end the hand rests at the target
+    split: str | None = None  # None: the recording's own
+
+    def __post_init__(self) -> None:
+        if self.episodes not in ("events", "onsets"):
+            raise ValueError(f"episodes must be 'events' or 'onsets', got {self.episodes!r}")
+        if self.split is not None and self.split not in SPLITS:
+            raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {self.split!r}")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Where one episode lies in the recording."""
+
+    segment: int
+    start_counter: int
+    block: int
+    prompted_cell: str | None
+    label: str  # how to name it in messages
+
+
+@dataclass
+class BuildReport:
+    built: int = 0
+    rejected: list[dict] = field(default_factory=list)
+    clocks: list[dict] = field(default_factory=list)
+    prompted_elsewhere: int = 0  # episodes whose hand ended in another cell than the one prompted
+
+
+def sample_times(segment: StreamPart) -> np.ndarray:
+    """(N,) s, Unix clock: each sample's time, from a straight line through the arrival times
+    against the sample counter (arrivals jitter with the USB link; the device's clock does not)."""
+    counter = segment.counter.astype(np.float64)
+    if len(counter) < 2:
+        return segment.host_unix_s.copy()
+    keep = np.ones(len(counter), dtype=bool)
+    for _ in range(2):  # late arrivals (a busy host) are outliers, not clock
+        slope, intercept = np.polyfit(counter[keep] - counter[0], segment.host_unix_s[keep], 1)
+        residual = segment.host_unix_s - (intercept + slope * (counter - counter[0]))
+        keep = residual <= np.percentile(residual[keep], 90) + 1e-4
+    return intercept + slope * (counter - counter[0])
+
+
+def recorded_episodes(recording: Recording, config: BuildConfig) -> list[Episode]:
+    if config.episodes == "events":
+        return [Episode(int(e["segment"]), int(e["start_counter"]), int(e["block"]), str(e["cell"]),
+                        f"prompt {e['prompt']} ({e['cell']})") for e in recording.episodes()]
+    found = []
+    header = recording.header
+    for number, segment in recording.segments().items():
+        for onset in detect_onsets(segment, header.window, header.sample_rate_hz):
+            found.append(Episode(number, onset.start_counter, 0, None, f"segment {number} sample {onset.start_counter}"))
+    return found
+
+
+def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildConfig = BuildConfig()
+                  ) -> tuple[Dataset, BuildReport]:
+    report = BuildReport()
+    segments = recording.segments()
+    times = {number: sample_times(segment) for number, segment in segments.items()}
+    episodes = recorded_episodes(recording, config)
+    if not episodes:
+        raise ValueError(f"{recording.folder}: no episodes recorded (use --episodes onsets to cut the stream at "
+                         "every motion onset)")
+    clocks = [_clock(segments, times, take, episodes, recording, config) for take in takes]
+    report.clocks = [{"take": take.source, **clock.to_dict()} for take, clock in zip(takes, clocks)]
+    tracks = [{m: bridge_gaps(t.time_s, t.markers[m], config.align.max_marker_gap_s) for m in MARKERS} for t in takes]
+    built = []
+    for episode in episodes:
+        result = _label(episode, segments[episode.segment], times[episode.segment], takes, tracks, clocks,
+                        recording, config)
+        if isinstance(result, str):
+            report.rejected.append({"episode": episode.label, "reason": result})
+            continue
+        if episode.prompted_cell is not None and result["cell"] != episode.prompted_cell:
+            report.prompted_elsewhere += 1
+        built.append((episode, result))
+    if not built:
+        reasons = "; ".join(sorted({r["reason"] for r in report.rejected}))
+        raise ValueError(f"{recording.folder}: no episode could be labelled ({reasons})")
+    report.built = len(built)
+    return _dataset(built, recording, config, takes, report), report
+
+
+def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording: Recording,
+           config: BuildConfig) -> ClockFit:
+    if config.clock_offset_s is not None:
+        return ClockFit(config.clock_offset_s, 0.0, 1.0, float("nan"), 0.0, 0)
+    order = sorted(segments)
+    unix = np.concatenate([times[s] for s in order])
+    activity = np.concatenate([imu_activity(segments[s].values) for s in order])
+    sort = np.argsort(unix)
+    length = recording.header.window.length / recording.header.sample_rate_hz
+    windows = [(_start_time(e, segments, times), _start_time(e, segments, times) + length) for e in episodes]
+    windows = [w for w in windows if np.isfinite(w[0])]
+    take_activity = mocap_activity(take.time_s, take.markers["elbow"], take.markers["wrist"],
+                                   config.align.max_marker_gap_s)
+    nominal = None if take.start_unix_s is None else take.start_unix_s - take.time_s[0]
+    return fit_clock(unix[sort], activity[sort], take.time_s, take_activity, windows, config.align, nominal)
+
+
+def _start_time(episode: Episode, segments, times) -> float:
+    segment = segments[episode.segment]
+    index = int(np.searchsorted(segment.counter, episode.start_counter))
+    return float(times[episode.segment][index]) if index < len(segment.counter) else float("nan")
+
+
+def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, tracks, clocks,
+           recording: Recording, config: BuildConfig) -> dict | str:
+    """The episode's arrays and labels, or why it cannot be labelled."""
+    header = recording.header
+    length = header.window.length
+    first = int(np.searchsorted(segment.counter, episode.start_counter))
+    counters = segment.counter[first:first + length]
+    expected = episode.start_counter + np.arange(length)
+    if len(counters) < length or (counters != expected).any():
+        missing = len(np.setdiff1d(expected, segment.counter))
+        return f"{missing} of its {length} samples were lost on the link or not recorded"
+    values = segment.values[first:first + length]
+    if np.isnan(values).any():
+        return "the device sent no value for some channels"
+    unix = times[first:first + length]
+    for take, track, clock in zip(takes, tracks, clocks):
+        mocap_s = clock.to_mocap(unix)
+        if mocap_s[0] >= take.time_s[0] and mocap_s[-1] <= take.time_s[-1]:
+            return _labelled(values, mocap_s, take.time_s, track, header, config)
+    return "no motion-capture take covers it"
+
+
+def _labelled(values: np.ndarray, mocap_s: np.ndarray, take_time_s: np.ndarray, track: dict[str, np.ndarray],
+              header, config: BuildConfig) -> dict | str:
+    """Markers resampled at the samples' mocap times (``track``: the take's gap-bridged markers)."""
+    markers = {}
+    for name in MARKERS:
+        markers[name] = np.stack([np.interp(mocap_s, take_time_s, track[name][:, i]) for i in range(3)], axis=1)
+        if np.isnan(markers[name]).any():
+            return f"the {name} marker was hidden longer than {config.align.max_marker_gap_s:g} s"
+    rate = header.sample_rate_hz
+    speed = np.linalg.norm(np.gradient(markers["wrist"], 1.0 / rate, axis=0), axis=1)
+    if speed[-6:].mean() > config.max_final_speed_m_s:
+        return (f"the hand still moved at {speed[-6:].mean():.2f} m/s when the episode ended (the reach took "
+                f"longer than the {header.window.length / rate:g} s window)")
+    target = markers["wrist"][-1]
+    cell = header.board.cell_at(target[0], target[2])
+    if not cell:
+        return f"the hand ended off the board, at x {target[0]:+.2f} m, z {target[2]:+.2f} m"
+    moving = np.flatnonzero(speed > config.moving_speed_m_s)
+    onset = moving[0] / rate if len(moving) else np.nan
+    end = (moving[-1] + 1) / rate if len(moving) else np.nan
+    return {"imu": values, "markers": markers, "target": target, "cell": cell, "onset_s": onset, "end_s": end}
+
+
+def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: BuildConfig,
+             takes: list[MocapTake], report: BuildReport) -> Dataset:
+    header = recording.header
+    count, frames = len(built), header.window.length
+    imu = np.stack([r["imu"] for _, r in built])
+    per_frame: dict[str, np.ndarray] = {
+        "frame_index": np.broadcast_to(np.arange(frames), (count, frames)),
+        "timestamp": np.broadcast_to(np.arange(frames) / header.sample_rate_hz, (count, frames)),
+        **{name: imu[..., i] for i, name in enumerate(IMU_CHANNELS)},
+    }
+    for name in MARKERS:
+        positions = np.stack([r["markers"][name] for _, r in built])
+        per_frame.update({f"{name}_{axis}": positions[..., i] for i, axis in enumerate(AXES)})
+    targets = np.stack([r["target"] for _, r in built])
+    split = config.split or header.split
+    per_episode = {
+        "episode_index": np.arange(count),
+        "split": np.array([split] * count, dtype=object),
+        "participant": np.array([header.participant.name] * count, dtype=object),
+        "session": np.array([e.block for e, _ in built], dtype=np.int32),
+        "target_cell": np.array([r["cell"] for _, r in built], dtype=object),
+        "onset_s": np.array([r["onset_s"] for _, r in built]),
+        "motion_end_s": np.array([r["end_s"] for _, r in built]),
+        **{f"target_{axis}": targets[:, i] for i, axis in enumerate(AXES)},
+    }
+    meta = DatasetMeta(
+        sample_rate_hz=header.sample_rate_hz, episode_length=frames, participants=(header.participant,),
+        board=header.board, splits={split: count},
+        source={"kind": "recording", "imureach_version": imureach.__version__, "recording": recording.folder.name,
+                "protocol": header.protocol, "mocap": [t.source for t in takes], "clocks": report.clocks,
+                "episodes": config.episodes, "rejected": report.rejected,
+                "labels": "onset_s and motion_end_s from the wrist marker's speed; target = wrist at the last frame"},
+    )
+    return Dataset.from_arrays(meta, per_frame, per_episode)

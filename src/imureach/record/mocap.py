@@ -1,0 +1,256 @@
+"""Motion-capture exports: the generic CSV layout and OptiTrack Motive's CSV export (docs/recording.md).
+
+Both give the shoulder, elbow and wrist markers over time, in the board frame (m). A file in the
+lab's frame carries the board's pose: Motive as a rigid body (default name ``board``, pivot at the
+board centre, axes along the board frame's), the generic layout as ``board_*`` columns.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from scipy.spatial.transform import Rotation
+
+from imureach.data.schema import MARKERS
+
+GENERIC_TIME = "time_s"
+BOARD_POSE_COLUMNS = ("board_qw", "board_qx", "board_qy", "board_qz", "board_x", "board_y", "board_z")
+MOTIVE_UNITS = {"Meters": 1.0, "Centimeters": 0.01, "Millimeters": 0.001}
+
+
+@dataclass(frozen=True)
+class MocapTake:
+    """One take: (N,) times (s, the mocap system's clock, from the take's start) and per marker
+    (N, 3) positions (m, board frame; NaN where the marker was not seen)."""
+
+    time_s: np.ndarray
+    markers: dict[str, np.ndarray]
+    source: str
+    start_unix_s: float | None = None  # the mocap computer's clock at the take's start, if the file says
+
+    @property
+    def rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.time_s)))
+
+
+@dataclass(frozen=True)
+class MarkerNames:
+    """Which names in the export are the shoulder, elbow and wrist markers."""
+
+    shoulder: str = "shoulder"
+    elbow: str = "elbow"
+    wrist: str = "wrist"
+    board_body: str | None = "board"  # Motive rigid body giving the board's pose; None: already in the board frame
+
+    @classmethod
+    def parse(cls, text: str | None, board_body: str | None = "board") -> "MarkerNames":
+        """From ``shoulder=LSHO,elbow=LELB,wrist=LWRA`` (any subset)."""
+        names: dict[str, str] = {}
+        for item in filter(None, (text or "").split(",")):
+            key, _, value = item.partition("=")
+            if key not in MARKERS or not value:
+                raise ValueError(f"--markers: {item!r} is not MARKER=NAME with MARKER one of {', '.join(MARKERS)} "
+                                 "(e.g. wrist=LWRA)")
+            names[key] = value
+        return cls(**names, board_body=board_body)
+
+
+def read_mocap(path: str | Path, names: MarkerNames = MarkerNames()) -> MocapTake:
+    """Read a generic or Motive CSV export (told apart by its first line)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"motion-capture file {path} not found")
+    with open(path, newline="", encoding="utf-8-sig") as handle:
+        rows = list(csv.reader(handle))
+    if rows and rows[0] and rows[0][0] == "Format Version":
+        return _read_motive(rows, path, names)
+    return _read_generic(rows, path)
+
+
+# --- generic ---------------------------------------------------------------------------------
+
+
+def generic_columns(with_board_pose: bool = False) -> list[str]:
+    columns = [GENERIC_TIME] + [f"{m}_{a}" for m in MARKERS for a in "xyz"]
+    return columns + list(BOARD_POSE_COLUMNS) if with_board_pose else columns
+
+
+def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
+    rows = [r for r in rows if r and not r[0].startswith("#")]
+    if not rows:
+        raise ValueError(f"{path}: empty motion-capture file")
+    header, body = rows[0], rows[1:]
+    missing = [c for c in generic_columns() if c not in header]
+    if missing:
+        raise ValueError(f"{path}: columns {', '.join(missing)} missing; the generic layout is "
+                         f"{','.join(generic_columns())} (m, board frame), plus {','.join(BOARD_POSE_COLUMNS)} "
+                         "when the markers are in the lab's frame, or a Motive CSV export")
+    table = _numbers([[r[header.index(c)] if header.index(c) < len(r) else "" for c in header] for r in body], path, 2)
+    column = {name: table[:, i] for i, name in enumerate(header)}
+    markers = {m: np.stack([column[f"{m}_{a}"] for a in "xyz"], axis=1) for m in MARKERS}
+    if all(c in column for c in BOARD_POSE_COLUMNS):
+        rotation, translation = _board_pose(np.stack([column[c] for c in BOARD_POSE_COLUMNS], axis=1), path)
+        markers = {m: (p - translation) @ rotation for m, p in markers.items()}
+    return _checked(MocapTake(column[GENERIC_TIME], markers, path.name), path)
+
+
+def write_generic(take: MocapTake, path: Path, board_pose: np.ndarray | None = None) -> None:
+    """Write ``take`` in the generic layout; with ``board_pose`` ((N, 7) qw qx qy qz x y z, the
+    board in the lab frame) the markers are written in the lab frame."""
+    markers = take.markers
+    if board_pose is not None:
+        rotations = quat_to_matrix(board_pose[:, :4])
+        markers = {m: np.einsum("nij,nj->ni", rotations, p) + board_pose[:, 4:] for m, p in markers.items()}
+    columns = [take.time_s] + [markers[m][:, i] for m in MARKERS for i in range(3)]
+    if board_pose is not None:
+        columns += [board_pose[:, i] for i in range(7)]
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(generic_columns(board_pose is not None))
+        for row in np.stack(columns, axis=1):
+            writer.writerow(["" if math.isnan(v) else f"{v:.6f}" for v in row])
+
+
+# --- OptiTrack Motive --------------------------------------------------------------------------
+# Motive's CSV export (format 1.2x): line 1 the take's settings as key, value pairs; line 2 empty;
+# lines 3-7 column headers: type (Rigid Body, Rigid Body Marker, Marker), name, ID, quantity
+# (Rotation, Position, Mean Marker Error...), axis (X Y Z W); then one line per frame starting
+# with the frame number and its time in seconds. Occluded values are empty.
+
+
+def _read_motive(rows: list[list[str]], path: Path, names: MarkerNames) -> MocapTake:
+    settings = dict(zip(rows[0][::2], rows[0][1::2]))
+    if len(rows) < 8:
+        raise ValueError(f"{path}: a Motive export needs 7 header lines and frames; this one has {len(rows)} lines")
+    if settings.get("Rotation Type", "Quaternion") != "Quaternion":
+        raise ValueError(f"{path}: rotations are {settings['Rotation Type']!r}; export again with Rotation Type "
+                         "'Quaternion'")
+    units = settings.get("Length Units", "Meters")
+    if units not in MOTIVE_UNITS:
+        raise ValueError(f"{path}: Length Units {units!r} not understood (expected one of {', '.join(MOTIVE_UNITS)})")
+    kinds, labels, quantities, axes = rows[2], rows[3], rows[5], rows[6]
+    table = _numbers(rows[7:], path, 8)
+    scale = MOTIVE_UNITS[units]
+
+    def columns(label: str, kind_prefix: str, quantity: str, want: str) -> np.ndarray:
+        found = {axes[i]: i for i in range(len(labels))
+                 if _same_name(labels[i], label) and kinds[i].startswith(kind_prefix) and quantities[i] == quantity}
+        if any(a not in found for a in want):
+            have = sorted({labels[i] for i in range(2, len(labels)) if kinds[i].startswith(kind_prefix)})
+            raise ValueError(f"{path}: no {kind_prefix.lower()} {label!r} with {quantity} {'/'.join(want)} "
+                             f"(have {', '.join(have) or 'none'}); name it with --markers or --board-body")
+        return table[:, [found[a] for a in want]]
+
+    markers = {m: columns(getattr(names, m), "Marker", "Position", "XYZ") * scale for m in MARKERS}
+    if names.board_body is not None:
+        pose = np.concatenate([columns(names.board_body, "Rigid Body", "Rotation", "WXYZ"),
+                               columns(names.board_body, "Rigid Body", "Position", "XYZ") * scale], axis=1)
+        rotation, translation = _board_pose(pose, path)
+        markers = {m: (p - translation) @ rotation for m, p in markers.items()}
+    start = _motive_start(settings.get("Capture Start Time"))
+    return _checked(MocapTake(table[:, 1], markers, path.name, start), path)
+
+
+def _same_name(label: str, wanted: str) -> bool:
+    """Motive qualifies marker names by their asset (``Skeleton:LWRA``); either form matches."""
+    return label == wanted or label.rsplit(":", 1)[-1] == wanted
+
+
+def _motive_start(text: str | None) -> float | None:
+    """Motive writes e.g. ``2026-12-14 07.12.03.511 PM`` (local time of the mocap computer)."""
+    import datetime
+
+    if not text:
+        return None
+    for pattern in ("%Y-%m-%d %I.%M.%S.%f %p", "%Y-%m-%d %H.%M.%S.%f"):
+        try:
+            return datetime.datetime.strptime(text, pattern).timestamp()
+        except ValueError:
+            continue
+    return None
+
+
+def motive_start_text(unix_s: float) -> str:
+    import datetime
+
+    moment = datetime.datetime.fromtimestamp(unix_s)
+    return moment.strftime("%Y-%m-%d %I.%M.%S.") + f"{moment.microsecond // 1000:03d} " + moment.strftime("%p")
+
+
+def write_motive(take: MocapTake, path: Path, board_pose: np.ndarray, names: MarkerNames = MarkerNames(),
+                 units: str = "Meters") -> None:
+    """Write ``take`` as a Motive 1.23 export: markers in the lab frame given by ``board_pose``
+    ((N, 7) qw qx qy qz x y z of the board rigid body in the lab frame, m)."""
+    scale = 1.0 / MOTIVE_UNITS[units]
+    rotations = quat_to_matrix(board_pose[:, :4])
+    lab = {m: (np.einsum("nij,nj->ni", rotations, p) + board_pose[:, 4:]) * scale for m, p in take.markers.items()}
+    settings = ["Format Version", "1.23", "Take Name", path.stem, "Capture Frame Rate", f"{take.rate_hz:.6f}",
+                "Export Frame Rate", f"{take.rate_hz:.6f}", "Capture Start Time",
+                motive_start_text(take.start_unix_s or 0.0), "Total Exported Frames", str(len(take.time_s)),
+                "Rotation Type", "Quaternion", "Length Units", units, "Coordinate Space", "Global"]
+    body = names.board_body or "board"
+    kinds = ["", ""] + ["Rigid Body"] * 7 + ["Marker"] * 9
+    labels = ["", ""] + [body] * 7 + [getattr(names, m) for m in MARKERS for _ in range(3)]
+    ids = ["", ""] + ["1"] * 7 + [f"{i + 1}" for i in range(len(MARKERS)) for _ in range(3)]
+    quantities = ["", ""] + ["Rotation"] * 4 + ["Position"] * 3 + ["Position"] * 9
+    axes = ["Frame", "Time (Seconds)", "X", "Y", "Z", "W", "X", "Y", "Z"] + ["X", "Y", "Z"] * 3
+    pose = np.concatenate([board_pose[:, [1, 2, 3, 0]], board_pose[:, 4:] * scale], axis=1)  # Motive: X Y Z W
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        for row in (settings, [], kinds, labels, ids, quantities, axes):
+            writer.writerow(row)
+        values = np.concatenate([pose] + [lab[m] for m in MARKERS], axis=1)
+        for frame, (t, row) in enumerate(zip(take.time_s, values)):
+            writer.writerow([frame, f"{t:.6f}"] + ["" if math.isnan(v) else f"{v:.6f}" for v in row])
+
+
+# --- shared ----------------------------------------------------------------------------------
+
+
+def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations of (..., 4) quaternions, scalar first."""
+    wxyz = np.asarray(wxyz, dtype=float)
+    return Rotation.from_quat(wxyz.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(wxyz.shape[:-1] + (3, 3))
+
+
+def _numbers(rows: list[list[str]], path: Path, first_line: int) -> np.ndarray:
+    width = max((len(r) for r in rows), default=0)
+    table = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        for j, text in enumerate(row):
+            if text.strip():
+                try:
+                    table[i, j] = float(text)
+                except ValueError:
+                    raise ValueError(f"{path}:{first_line + i}: {text!r} is not a number") from None
+    return table
+
+
+def _board_pose(pose: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(3, 3) rotation and (3,) translation of the board in the lab frame: the median of the
+    frames where the board was seen (it does not move)."""
+    seen = pose[~np.isnan(pose).any(axis=1)]
+    if not len(seen):
+        raise ValueError(f"{path}: the board's pose is never given; track the board rigid body in the take")
+    quats = seen[:, :4] * np.sign(seen[:, :1] + 1e-12)  # one hemisphere, so the median is meaningful
+    quat = np.median(quats, axis=0)
+    return quat_to_matrix(quat / np.linalg.norm(quat)), np.median(seen[:, 4:], axis=0)
+
+
+def _checked(take: MocapTake, path: Path) -> MocapTake:
+    time_s = take.time_s
+    if len(time_s) < 2 or np.isnan(time_s).any() or (np.diff(time_s) <= 0).any():
+        raise ValueError(f"{path}: times must be present and increase from frame to frame")
+    wrist = take.markers["wrist"]
+    seen = wrist[~np.isnan(wrist).any(axis=1)]
+    if not len(seen):
+        raise ValueError(f"{path}: the wrist marker is never seen")
+    if np.abs(seen).max() > 20.0:
+        raise ValueError(f"{path}: wrist positions up to {np.abs(seen).max():.0f} m from the board; the generic "
+                         "layout is in metres (convert from millimetres by dividing by 1000)")
+    return take

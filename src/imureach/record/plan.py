@@ -1,0 +1,74 @@
+"""The session plan: which cell to reach next (the paper's protocol: every cell, several times,
+in random order, with the bands taken off and put on again between blocks)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imureach.data.board import Board
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    repeats_per_cell: int = 2  # reaches to each cell in every block
+    blocks: int = 1  # donning sessions; the bands are re-donned between blocks
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.repeats_per_cell < 1 or self.blocks < 1:
+            raise ValueError(f"plan: repeats_per_cell and blocks must be at least 1, got "
+                             f"{self.repeats_per_cell} and {self.blocks}")
+
+
+@dataclass(frozen=True)
+class Prompt:
+    number: int  # 0-based position in the session
+    block: int
+    cell: str
+
+
+def make_plan(board: Board, config: PlanConfig) -> list[Prompt]:
+    """Every cell ``repeats_per_cell`` times per block, shuffled within each block."""
+    rng = np.random.default_rng(config.seed)
+    cells = board.cell_names() * config.repeats_per_cell
+    prompts: list[Prompt] = []
+    for block in range(config.blocks):
+        for index in rng.permutation(len(cells)):
+            prompts.append(Prompt(len(prompts), block, cells[index]))
+    return prompts
+
+
+def plan_to_json(prompts: list[Prompt]) -> list[dict]:
+    return [asdict(p) for p in prompts]
+
+
+def plan_from_json(items: list, where: str) -> list[Prompt]:
+    try:
+        prompts = [Prompt(int(p["number"]), int(p["block"]), str(p["cell"])) for p in items]
+    except (TypeError, KeyError, ValueError):
+        raise ValueError(f"{where}: plan entries must be objects with number, block and cell, e.g. "
+                         '{"number": 0, "block": 0, "cell": "C3"}') from None
+    if [p.number for p in prompts] != list(range(len(prompts))):
+        raise ValueError(f"{where}: plan numbers must run 0, 1, 2, ... in order")
+    return prompts
+
+
+def write_plan(prompts: list[Prompt], path: Path) -> None:
+    path.write_text(json.dumps({"plan": plan_to_json(prompts)}, indent=1) + "\n")
+
+
+def read_plan(path: Path) -> list[Prompt]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record plan --out {path}`)") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: not valid JSON ({error})") from None
+    items = data.get("plan") if isinstance(data, dict) else None
+    if not isinstance(items, list) or not items:
+        raise ValueError(f'{path}: expected {{"plan": [{{"number": 0, "block": 0, "cell": "C3"}}, ...]}}')
+    return plan_from_json(items, str(path))
