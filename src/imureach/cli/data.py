@@ -7,6 +7,7 @@ import json
 import time
 from pathlib import Path
 
+from imureach.cli import record
 from imureach.config import from_dict, to_dict
 
 
@@ -152,6 +153,7 @@ def _add_import(commands) -> None:
                         "the board's position")
     p.add_argument("--overwrite", action="store_true")
     p.set_defaults(run=_run_import_legacy)
+    record.add_import_mocap(imports)
 
 
 def _run_import_legacy(args: argparse.Namespace) -> int:

@@ -45,14 +45,22 @@ def _add_device(commands) -> None:
     p.add_argument("--rest", type=float, default=1.0, help="seconds of rest before each reach (default 1)")
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--truth", type=Path, help="append each reach's true target here (JSON lines)")
+    p.add_argument("--plan", type=Path, help="reach the cells of this plan in order (`imureach record --write-plan`)")
+    p.add_argument("--mocap", type=Path, help="on exit, write what a motion-capture system saw to this CSV file")
+    p.add_argument("--mocap-format", default="motive", choices=("motive", "generic"))
     p.set_defaults(run=_run_device_simulate)
 
 
 def _run_device_simulate(args: argparse.Namespace) -> int:
+    from imureach.record.plan import read_plan
+    from imureach.record.simulated_mocap import MocapExportConfig
     from imureach.stream.device import DeviceConfig, SimulatedDevice
 
-    device = SimulatedDevice(DeviceConfig(protocol=args.protocol, reaches=args.reaches, rest_s=args.rest,
-                                          seed=args.seed), link=args.link, truth=args.truth)
+    plan = tuple(p.cell for p in read_plan(args.plan)) if args.plan else None
+    mocap = MocapExportConfig(path=args.mocap, format=args.mocap_format) if args.mocap else None
+    reaches = args.reaches if args.reaches is not None or plan is None else len(plan)
+    device = SimulatedDevice(DeviceConfig(protocol=args.protocol, reaches=reaches, rest_s=args.rest, seed=args.seed,
+                                          plan=plan, mocap=mocap), link=args.link, truth=args.truth)
     port = device.plug()
     signal.signal(signal.SIGTERM, lambda *_: device.stop.set())
     print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}, 60 Hz; Ctrl-C stops", flush=True)
