@@ -1,0 +1,1 @@
+"""Hyper-parameter search: Optuna studies over the models' search spaces, local or across machines."""

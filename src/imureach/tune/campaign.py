@@ -1,0 +1,38 @@
+"""What a study trains on when no dataset is given: the quick profile's campaign, simulated into
+the output folder (and, for the target model, a wrist model trained on it)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from imureach.data.dataset import Dataset, read_dataset, write_dataset
+from imureach.data.summary import summarize
+from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from imureach.models.wrist import WristModelConfig
+from imureach.sim.simulator import simulate_dataset
+from imureach.study.profiles import quick
+from imureach.train.wrist import train_wrist
+
+
+def default_dataset(out: Path, seed: int) -> Path:
+    """``out/dataset``: simulated once, then reused (a restarted study trains on the same data)."""
+    path = out / "dataset"
+    if not (path / "dataset.json").exists():
+        config = dataclasses.replace(quick().simulator, seed=seed)
+        print(f"simulating the quick profile's campaign into {path} (seed {seed}) ...")
+        write_dataset(simulate_dataset(config), path)
+        print("\n".join("    " + line for line in summarize(read_dataset(path), str(path))))
+    return path
+
+
+def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True) -> Path:
+    """``out/wrist``: the default wrist MLP on the quick profile's training, for tuning the target model."""
+    path = out / "wrist"
+    if not (path / "checkpoint.json").exists():
+        print(f"training the default wrist model into {path} (the target model reads its estimates) ...")
+        config = dataclasses.replace(quick().wrist_train, seed=seed)
+        checkpoint: Checkpoint = train_wrist(dataset, WristModelConfig(), config, progress=progress)
+        save_checkpoint(checkpoint, path)
+    load_checkpoint(path)  # refuse a damaged one now rather than in every worker
+    return path

@@ -1,0 +1,58 @@
+"""`imureach tune`: create (or resume) a study, run local workers on it, export the best trial."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from optuna.trial import TrialState
+from tqdm import tqdm
+
+from imureach.tune.export import Exported, export_best
+from imureach.tune.queue import FINISHED, count, create_or_resume, load
+from imureach.tune.spec import TuneSpec, spec_of
+from imureach.tune.storage import open_storage, redact
+from imureach.tune.worker import load_setup, spawn_workers
+
+
+def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress: bool = True) -> Exported:
+    """Run ``workers`` processes until the study has ``spec.trials`` finished trials; export the best."""
+    if workers < 1:
+        raise ValueError(f"tune: --workers must be at least 1, got {workers}")
+    storage = open_storage(url)
+    _, created = create_or_resume(storage, name, spec)
+    done = sum(count(storage, name, FINISHED).values())
+    print(f"{'created' if created else 'resuming'} study {name!r} in {redact(url)}: {done} of {spec.trials} trials "
+          f"finished; {workers} worker(s) on this machine")
+    run_local_workers(url, name, out, workers, spec.trials, progress)
+    return export_best(load(storage, name), load_setup(spec_of(load(storage, name)), out), out)
+
+
+def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int, progress: bool = True,
+                      data: Path | None = None, wrist: Path | None = None) -> None:
+    """Spawn the workers and show the study's progress until they have all exited."""
+    storage = open_storage(url)
+    processes = spawn_workers(workers, url, name, out, data, wrist)
+    bar = tqdm(total=trials, desc=f"tune {name}", unit="trial", disable=not progress)
+    try:
+        while any(p.is_alive() for p in processes):
+            _update(bar, count(storage, name))
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        for process in processes:  # they were interrupted too: let them hand their trials back
+            process.join(timeout=30)
+        raise
+    finally:
+        _update(bar, count(storage, name))
+        bar.close()
+    broken = [f"{p.name} (exit code {p.exitcode})" for p in processes if p.exitcode != 0]
+    if broken:
+        raise ValueError(f"worker(s) {', '.join(broken)} stopped with an error (printed above); fix it and rerun "
+                         "the same command to resume the study")
+
+
+def _update(bar: tqdm, counts: dict[TrialState, int]) -> None:
+    bar.n = counts[TrialState.COMPLETE] + counts[TrialState.PRUNED]
+    bar.set_postfix(running=counts[TrialState.RUNNING], pruned=counts[TrialState.PRUNED],
+                    failed=counts[TrialState.FAIL], refresh=False)
+    bar.refresh()

@@ -1,0 +1,161 @@
+"""Workers: take waiting trials from a study until none is left, on this machine or any other.
+
+Every trial gets its own sampler seed, derived from the study's seed and the trial's number
+(unique in the study), so a study's draws do not depend on which worker ran which trial, and
+workers on different machines never repeat each other's random start.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import optuna
+import torch
+from optuna.exceptions import UpdateFinishedTrialError
+from optuna.storages import BaseStorage
+from optuna.trial import TrialState
+
+from imureach.data.dataset import read_dataset
+from imureach.models.checkpoint import check_compatible, load_checkpoint
+from imureach.tune.objective import TrialSetup, run_trial
+from imureach.tune.queue import HEARTBEAT, count, load, pop_waiting, recover_stale, retry
+from imureach.tune.spec import TuneSpec, spec_of
+from imureach.tune.storage import open_storage
+
+POLL_S = 1.0  # how often an idle worker looks for retried trials while others still run
+
+
+def sampler_for(spec: TuneSpec, trial_number: int) -> optuna.samplers.TPESampler:
+    seed = int(np.random.SeedSequence([spec.seed, trial_number]).generate_state(1)[0])
+    startup = min(10, max(3, spec.trials // 3))  # random draws before TPE models the results
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=startup)
+
+
+def pruner_for(spec: TuneSpec) -> optuna.pruners.MedianPruner:
+    # no pruning within a trial's first curriculum stage: every trial gets that stage's budget
+    warmup = spec.train_config().curriculum.max_epochs_per_stage
+    return optuna.pruners.MedianPruner(n_startup_trials=4, n_warmup_steps=warmup)
+
+
+def load_setup(spec: TuneSpec, out: Path, data: Path | None = None, wrist: Path | None = None) -> TrialSetup:
+    """The study's dataset (and wrist model) on this machine, checked against the study's hashes."""
+    folder = Path(data or spec.data)
+    if not folder.exists():
+        raise FileNotFoundError(f"{folder}: the study's dataset is not on this machine; copy it here and pass "
+                                f"--data DIR (content hash {spec.data_hash})")
+    dataset = read_dataset(folder)
+    if dataset.meta.content_hash != spec.data_hash:
+        raise ValueError(f"{folder}: content hash {dataset.meta.content_hash} differs from the study's dataset "
+                         f"({spec.data_hash}); pass the same dataset with --data DIR")
+    checkpoint = None
+    if spec.wrist:
+        checkpoint = load_checkpoint(wrist or spec.wrist)
+        if checkpoint.weights_hash != spec.wrist_hash:
+            raise ValueError(f"{wrist or spec.wrist}: not the study's wrist model (weights {spec.wrist_hash}); "
+                             "pass the same one with --wrist CKPT")
+        check_compatible(checkpoint, dataset.meta)
+    return TrialSetup(spec, dataset, checkpoint, Path(out))
+
+
+class Heartbeat:
+    """While a trial runs, a thread writes the time into it every ``interval_s``."""
+
+    def __init__(self, storage: BaseStorage, trial_id: int, interval_s: float) -> None:
+        self.storage, self.trial_id, self.interval_s = storage, trial_id, interval_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+
+    def __enter__(self) -> "Heartbeat":
+        self.storage.set_trial_system_attr(self.trial_id, HEARTBEAT, time.time())
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                self.storage.set_trial_system_attr(self.trial_id, HEARTBEAT, time.time())
+            except UpdateFinishedTrialError:  # failed as stale by another worker: nothing to keep alive
+                return
+
+
+def run_worker(storage: BaseStorage, name: str, setup: TrialSetup, poll_s: float = POLL_S) -> int:
+    """Run waiting trials until the study has none waiting or running; returns how many this worker ran."""
+    study = load(storage, name)
+    ran = 0
+    while True:
+        recover_stale(study, storage)
+        trial_id = pop_waiting(storage, name)
+        if trial_id is None:
+            if not count(storage, name, (TrialState.RUNNING,))[TrialState.RUNNING]:
+                return ran
+            time.sleep(poll_s)  # another worker's trial may still fail and come back
+            continue
+        _run_one(storage, name, setup, trial_id)
+        ran += 1
+
+
+def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) -> None:
+    number = storage.get_trial_number_from_id(trial_id)
+    study = load(storage, name, sampler=sampler_for(setup.spec, number), pruner=pruner_for(setup.spec))
+    with Heartbeat(storage, trial_id, setup.spec.heartbeat_s):
+        trial = optuna.Trial(study, trial_id)
+        try:
+            value = run_trial(trial, setup)
+        except optuna.TrialPruned:
+            study.tell(trial, state=TrialState.PRUNED, skip_if_finished=True)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM: give the trial back, to be run again
+            _fail(study, trial, requeue=True)
+            raise
+        except Exception:
+            _fail(study, trial, requeue=False)  # a trial that raises would raise again
+            raise
+        else:
+            study.tell(trial, value, skip_if_finished=True)
+
+
+def _fail(study: optuna.Study, trial: optuna.Trial, requeue: bool) -> None:
+    frozen = study.tell(trial, state=TrialState.FAIL, skip_if_finished=True)
+    if requeue and frozen.state is TrialState.FAIL:
+        retry(study, frozen)
+
+
+# --- worker processes on this machine ------------------------------------------------------------
+
+
+def worker_process(url: str, name: str, out: str, data: str | None, wrist: str | None) -> None:
+    """Entry point of a spawned worker: one torch thread (N workers share the cores)."""
+    torch.set_num_threads(1)
+    optuna.logging.set_verbosity(logging.WARNING)
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        storage = open_storage(url)
+        study = load(storage, name)
+        setup = load_setup(spec_of(study), Path(out), Path(data) if data else None, Path(wrist) if wrist else None)
+        run_worker(storage, name, setup)
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None
+
+
+def _interrupt(_signum, _frame) -> None:
+    raise KeyboardInterrupt
+
+
+def spawn_workers(n: int, url: str, name: str, out: Path, data: Path | None = None,
+                  wrist: Path | None = None) -> list[multiprocessing.process.BaseProcess]:
+    """Start ``n`` worker processes on the study (spawned: no forked torch or storage state)."""
+    context = multiprocessing.get_context("spawn")
+    args = (url, name, str(out), str(data) if data else None, str(wrist) if wrist else None)
+    processes = [context.Process(target=worker_process, args=args, name=f"imureach-tune-{i}") for i in range(n)]
+    for process in processes:
+        process.start()
+    return processes

@@ -1,0 +1,71 @@
+"""The curriculum-aware objective: ordering of scores, and one trial trained for real."""
+
+from __future__ import annotations
+
+import math
+
+import optuna
+import pytest
+
+from imureach.models.checkpoint import load_checkpoint
+from imureach.train.curriculum import CurriculumConfig
+from imureach.tune.models import tunable
+from imureach.tune.objective import STALL_MM, TrialSetup, decode, run_trial, score
+from tests.tune.helpers import tiny_spec
+
+
+def test_every_complete_trial_beats_every_stalled_one():
+    complete = score("complete", 1.0, 500.0)  # a poor model that completed the curriculum
+    stalled = score("disqualified", 0.75, 40.0)  # a better error, but three quarters of the curriculum
+    assert complete < stalled
+    assert score("incomplete", 0.99, 900.0) < score("disqualified", 0.5, 10.0)  # further in the curriculum first
+    assert score("disqualified", 0.5, 60.0) < score("disqualified", 0.5, 70.0)  # then the error
+    assert score("complete", 1.0, 60.0) < score("complete", 1.0, 70.0)
+
+
+def test_diverged_runs_score_worst_in_their_class():
+    assert score("complete", 1.0, math.nan) == STALL_MM
+    assert score("complete", 1.0, math.inf) > score("complete", 1.0, 1e5)
+    assert score("disqualified", 0.25, math.nan) > score("disqualified", 0.25, 1e5)
+
+
+@pytest.mark.parametrize("status,fraction,error", [("complete", 1.0, 73.25), ("disqualified", 0.25, 151.5),
+                                                   ("incomplete", 0.75, 99.0)])
+def test_decode_inverts_score(status, fraction, error):
+    assert decode(score(status, fraction, error)) == pytest.approx((fraction, error))
+
+
+def _one_trial(spec, dataset, out, params):
+    study = optuna.create_study()
+    study.enqueue_trial(params)
+    trial = study.ask()
+    value = run_trial(trial, TrialSetup(spec, dataset, None, out))
+    study.tell(trial, value)
+    return study.trials[0]
+
+
+def test_a_disqualified_trial_scores_behind_a_complete_one(small_dataset_dir, written_dataset, tmp_path):
+    params = dict(tunable("wrist").default, layers=1, width=32)
+    direct = tiny_spec(small_dataset_dir, written_dataset, 1, curriculum=CurriculumConfig(enabled=False))
+    complete = _one_trial(direct, written_dataset, tmp_path / "a", params)
+    assert complete.user_attrs["status"] == "complete"
+    impossible = CurriculumConfig(block=30, threshold_mm=0.001, max_epochs_per_stage=2)  # no stage can pass
+    spec = tiny_spec(small_dataset_dir, written_dataset, 1, epochs=6, curriculum=impossible)
+    stalled = _one_trial(spec, written_dataset, tmp_path / "b", params)
+    assert stalled.user_attrs["status"] == "disqualified" and stalled.user_attrs["epochs"] == 2  # stopped early
+    assert stalled.user_attrs["fraction_reached"] == 0.25
+    assert stalled.value == score("disqualified", 0.25, stalled.user_attrs["val_mm"]) > complete.value
+    assert sorted(stalled.intermediate_values) == [1, 2]
+
+
+def test_the_trial_checkpoint_holds_the_reported_error(small_dataset_dir, written_dataset, tmp_path):
+    spec = tiny_spec(small_dataset_dir, written_dataset, 1, epochs=3)
+    trial = _one_trial(spec, written_dataset, tmp_path, dict(tunable("wrist").default, layers=2, width=64))
+    checkpoint = load_checkpoint(trial.user_attrs["checkpoint"])
+    assert checkpoint.weights_hash == trial.user_attrs["weights_hash"]
+    assert checkpoint.metrics["val_mm"] == trial.user_attrs["val_mm"]
+    assert [h["epoch"] for h in checkpoint.history] == [1, 2, 3]  # resumed epoch by epoch, one history
+    assert checkpoint.model.config.hidden_sizes == (64, 64)
+    assert trial.value == score(checkpoint.metrics["status"], checkpoint.metrics["fraction_reached"],
+                                checkpoint.metrics["val_mm"])
+    assert not list((tmp_path / "trials").glob(".*training"))  # the resumable state is cleaned up
