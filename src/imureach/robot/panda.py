@@ -100,3 +100,11 @@ class Panda:
         if np.linalg.norm(self.tcp(q) - position_m) > 1e-3:
             return None
         return q
+
+
+def link_points(panda: Panda, q: np.ndarray) -> np.ndarray:
+    """(L, 3) m, board frame: the base, each joint's frame origin and the hand, for drawing."""
+    frames = panda.model.fkine_all(q)
+    local = np.array([frame.t for frame in frames])
+    return np.vstack([np.asarray(panda.mount.base_m), local @ panda.mount.rotation.T + np.asarray(panda.mount.base_m),
+                      panda.tcp(q)])

@@ -138,6 +138,17 @@ class RendezvousPlanner:
                 return False
         return True
 
+    def go_home(self) -> bool:
+        """Drive back to the home posture (a new reach begins); False if that trajectory is refused."""
+        previous = self._input.target_position
+        self._input.target_position = self.panda.home_q
+        if not self._trajectory_is_safe():
+            self._input.target_position = previous
+            self.counters["unsafe"] += 1
+            return False
+        self._goal_q, self.goal_m = self.panda.home_q, None
+        return True
+
     def step(self) -> RobotState:
         """One control cycle along the current trajectory."""
         result = self._ruckig.update(self._input, self._output)

@@ -1,0 +1,91 @@
+"""`imureach rendezvous` (the success-rate study) and `imureach robot` (the live planner)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+
+def add_commands(commands) -> None:
+    _add_rendezvous(commands)
+    _add_robot(commands)
+
+
+def _planner_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--speed-scale", type=float, default=0.5,
+                   help="fraction of the Panda's velocity/acceleration/jerk limits (default 0.5)")
+    p.add_argument("--handover-offset", type=float, default=0.02,
+                   help="meet the hand this far in front of the wrist, towards the palm, m (default 0.02)")
+
+
+def _planner_config(args: argparse.Namespace):
+    from imureach.robot.planner import PlannerConfig
+
+    return PlannerConfig(speed_scale=args.speed_scale, handover_offset_m=args.handover_offset)
+
+
+def _add_rendezvous(commands) -> None:
+    p = commands.add_parser("rendezvous", help="success-rate study: the Panda meets the hand, predictive vs reactive")
+    p.add_argument("--model", type=Path, help="target checkpoint (default: the demo's, or quick models trained now)")
+    p.add_argument("--reaches", type=int, default=15, help="reaches per participant (default 15, the paper's)")
+    p.add_argument("--participants", default="p1,p2,p3", help="of p1 (trained), p2, p3 (unseen); default all")
+    p.add_argument("--out", type=Path, default=Path("rendezvous"), help="folder for results.json and figures")
+    p.add_argument("--window", type=float, default=1.0, help="success window after the motion ends, s (default 1)")
+    p.add_argument("--runtime", default="torch", choices=("torch", "onnx"))
+    p.add_argument("--seed", type=int, default=2000)
+    _planner_options(p)
+    p.set_defaults(run=_run_rendezvous)
+
+
+def _run_rendezvous(args: argparse.Namespace) -> int:
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.robot.models import default_model
+    from imureach.robot.rendezvous import run_study
+    from imureach.robot.study import StudyConfig
+
+    config = StudyConfig(reaches=args.reaches, participants=tuple(args.participants.split(",")), seed=args.seed,
+                         window_s=args.window, runtime=args.runtime, planner=_planner_config(args))
+    if args.model is None:
+        model, note = default_model(args.out)
+    else:
+        model, note = args.model, str(args.model)
+    print(f"model: {note}", flush=True)
+    result = run_study(load_checkpoint(model), config, args.out, note)
+    print("\n".join(result.table))
+    print("wrote " + ", ".join(str(f) for f in result.files))
+    return 0
+
+
+def _add_robot(commands) -> None:
+    p = commands.add_parser("robot", help="the rendezvous planner as its own process on the prediction stream")
+    p.add_argument("--sub", default="tcp://127.0.0.1:5556", help="prediction stream (default tcp://127.0.0.1:5556)")
+    p.add_argument("--log", type=Path, help="append the robot's state here each cycle (JSON lines)")
+    p.add_argument("--pub", help="also publish the state on this ZeroMQ address (topic imureach.robot)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
+    _planner_options(p)
+    p.set_defaults(run=_run_robot)
+
+
+def _run_robot(args: argparse.Namespace) -> int:
+    from threading import Event
+
+    from imureach.robot.live import LiveConfig, LiveRobot
+    from imureach.robot.panda import Panda
+    from imureach.robot.planner import RendezvousPlanner
+
+    stop = Event()
+    planner = RendezvousPlanner(Panda(), _planner_config(args))
+    robot = LiveRobot(planner, LiveConfig(sub=args.sub, log=args.log, pub=args.pub, duration_s=args.duration), stop)
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    print(f"robot planner on {args.sub}, speed scale {args.speed_scale:g}; Ctrl-C stops", file=sys.stderr, flush=True)
+    try:
+        counters = robot.run()
+    except KeyboardInterrupt:
+        counters = robot.counters
+    finally:
+        robot.close()
+    shown = ", ".join(f"{k} {v}" for k, v in sorted(counters.items()) if v)
+    print(f"robot stopped: {shown or 'nothing received'}", file=sys.stderr, flush=True)
+    return 0

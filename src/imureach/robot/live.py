@@ -1,0 +1,126 @@
+"""``imureach robot``: the planner as its own process on the prediction stream, in real time.
+
+Each control cycle (60 Hz by default) takes every message that arrived since the last one,
+keeps the newest target prediction, retargets, advances the trajectory one cycle and logs the
+robot's state. A motion onset sends the robot back home to wait for the new reach's prediction.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from threading import Event
+
+from imureach.robot.planner import RendezvousPlanner, RobotState
+from imureach.stream.listen import Listener
+
+STATE_TOPIC = b"imureach.robot"
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    sub: str = "tcp://127.0.0.1:5556"
+    log: Path | None = None  # JSON lines, one per control cycle
+    pub: str | None = None  # ZeroMQ PUB address for the state, topic imureach.robot
+    duration_s: float | None = None  # stop after this long (None: until stopped)
+
+
+def state_record(state: RobotState, newest: dict | None, counters: Counter) -> dict:
+    def rounded(values) -> list[float] | None:
+        return None if values is None else [round(float(v), 6) for v in values]
+
+    return {"time_s": round(state.time_s, 6), "q": rounded(state.q), "dq": rounded(state.dq),
+            "ddq": rounded(state.ddq), "tcp_m": rounded(state.tcp_m), "goal_m": rounded(state.goal_m),
+            "target_m": None if newest is None else newest.get("target_m"),
+            "reach": None if newest is None else newest.get("reach"), "predictions": counters["predictions"]}
+
+
+class LiveRobot:
+    def __init__(self, planner: RendezvousPlanner, config: LiveConfig, stop: Event | None = None) -> None:
+        self.planner = planner
+        self.config = config
+        self.stop = stop or Event()
+        self.counters: Counter[str] = Counter()
+        self.listener = Listener(config.sub)
+        self._log = open(config.log, "a", buffering=1) if config.log else None
+        self._pub = self._publisher(config.pub) if config.pub else None
+
+    @staticmethod
+    def _publisher(address: str):
+        import zmq
+
+        socket = zmq.Context.instance().socket(zmq.PUB)
+        socket.setsockopt(zmq.LINGER, 0)
+        try:
+            socket.bind(address)
+        except zmq.ZMQError as error:
+            socket.close()
+            raise ValueError(f"cannot publish the robot's state on {address}: {error}; choose another with --pub") from None
+        return socket
+
+    def run(self) -> Counter:
+        period = 1.0 / self.planner.config.rate_hz
+        started = time.perf_counter()
+        newest: dict | None = None
+        cycle = 0
+        while not self.stop.is_set():
+            if self.config.duration_s is not None and cycle * period >= self.config.duration_s:
+                break
+            newest = self._take_messages(newest)
+            self._emit(state_record(self.planner.step(), newest, self.counters))
+            cycle += 1
+            delay = started + cycle * period - time.perf_counter()
+            if delay > 0:
+                self.stop.wait(delay)
+            else:
+                self.counters["late_cycles"] += 1
+        self.counters["cycles"] = cycle
+        self.counters.update({f"planner_{k}": v for k, v in self.planner.counters.items()})
+        return self.counters
+
+    def _take_messages(self, newest: dict | None) -> dict | None:
+        """Drain the socket; retarget on the newest prediction that carries a target."""
+        target = None
+        while True:
+            try:
+                for message in self.listener.messages(timeout_s=0):
+                    if not isinstance(message, dict):
+                        self.counters["malformed"] += 1
+                        continue
+                    if message.get("topic") == "counters":
+                        continue
+                    self.counters["predictions"] += 1
+                    if "onset" in (message.get("flags") or ()):
+                        target = None
+                        self.planner.go_home()
+                        self.counters["onsets"] += 1
+                    if message.get("target_m") is not None:
+                        target = message["target_m"]
+                    newest = message
+                break
+            except (ValueError, TypeError, KeyError):  # an undecodable payload: skip it, read on
+                self.counters["malformed"] += 1
+        if target is not None and not self.planner.set_target(target):
+            self.counters["targets_refused"] += 1
+        return newest
+
+    def _emit(self, record: dict) -> None:
+        if self._log is not None:
+            self._log.write(json.dumps(record, separators=(",", ":")) + "\n")
+        if self._pub is not None:
+            import zmq
+
+            try:
+                self._pub.send_multipart([STATE_TOPIC, json.dumps(record).encode()], flags=zmq.NOBLOCK)
+            except zmq.Again:
+                self.counters["pub_dropped"] += 1
+
+    def close(self) -> None:
+        self.listener.close()
+        if self._log is not None:
+            self._log.close()
+        if self._pub is not None:
+            self._pub.close()

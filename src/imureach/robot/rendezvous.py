@@ -1,0 +1,47 @@
+"""``imureach rendezvous``: the whole study in one call, printed and written to a folder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from imureach.robot.figures import plot_distributions, plot_trial_frames
+from imureach.robot.report import success_table, summarize, write_results
+from imureach.robot.study import StudyConfig, Trial, make_predictor, make_robot, run_participant
+from imureach.robot.trials import Reaches, simulate_reaches
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    summary: dict
+    table: list[str]
+    files: list[Path]
+    trials: list[Trial]
+
+
+def run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show_trials: int = 3,
+              progress: bool = True) -> StudyResult:
+    from tqdm import tqdm
+
+    predictor, planner = make_predictor(checkpoint, config), make_robot(config)
+    trials: list[Trial] = []
+    played: dict[str, Reaches] = {}
+    bar = tqdm(total=config.reaches * len(config.participants), unit="reach", desc="rendezvous", disable=not progress)
+    for name in config.participants:
+        played[name] = simulate_reaches(name, config.reaches, config.seed)
+        trials += run_participant(predictor, planner, played[name], config, bar)
+    bar.close()
+    summary = summarize(trials)
+    shown = [(played[t.participant], t) for t in _examples(trials, show_trials)]
+    files = [write_results(summary, trials, config, model_note, out / "results.json"),
+             plot_distributions(trials, config, out / "distributions.png"),
+             plot_trial_frames(planner.panda, shown, out / "trials.png")]
+    return StudyResult(summary, success_table(summary, config), files, trials)
+
+
+def _examples(trials: list[Trial], count: int) -> list[Trial]:
+    """The first predictive trial of each participant, then further ones, up to ``count``."""
+    predictive = [t for t in trials if t.robot == "predictive"]
+    firsts = list({t.participant: t for t in reversed(predictive)}.values())[::-1]
+    rest = [t for t in predictive if all(t is not first for first in firsts)]
+    return (firsts + rest)[:count]

@@ -1,0 +1,176 @@
+"""The rendezvous study, in simulated time at the prediction rate.
+
+Each simulated reach plays, sample by sample, through the streaming predictor into the
+planner. The predictive robot starts at the first target prediction and retargets on every new
+one; the reactive robot (same arm, same planner) gets a goal only once the hand has stopped: the
+mean of the streaming wrist estimates since the motion ended. A trial succeeds when the robot's
+hand comes within ``success_mm`` of the true wrist (motion capture) at some time in the window
+``window_s`` after the person's motion ends; the waiting time is the time from the motion's end
+until then (0 if the robot is already there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imureach.robot.panda import Panda
+from imureach.robot.planner import PlannerConfig, RendezvousPlanner
+from imureach.robot.trials import Reaches
+from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from imureach.stream.sample import ImuSample
+
+ROBOTS = ("predictive", "reactive")
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    reaches: int = 15  # per participant (the paper's count)
+    participants: tuple[str, ...] = ("p1", "p2", "p3")
+    seed: int = 2000  # reaches apart from the training campaign (seed 0) and the device's (1000)
+    success_mm: float = 60.0  # the paper's criterion
+    window_s: float = 1.0  # how long after the motion ends the robot may take to arrive
+    runtime: str = "torch"
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self) -> None:
+        if self.reaches < 1:
+            raise ValueError(f"reaches must be at least 1, got {self.reaches}")
+        if self.success_mm <= 0 or self.window_s <= 0:
+            raise ValueError("success_mm and window_s must be positive")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One reach with one robot. Times in s from the episode's first sample; distances in mm."""
+
+    participant: str
+    reach: int
+    robot: str
+    cell: str
+    motion_end_s: float
+    start_s: float | None  # the robot's first goal (None: never moved)
+    success: bool
+    wait_s: float | None  # None: not within success_mm in the window
+    final_mm: float  # at the end of the window
+    closest_mm: float  # within the window
+    target_error_mm: float | None  # last target prediction to the true final wrist (predictive)
+    q: np.ndarray  # (K, 7) rad, the robot's joints after each control cycle
+    tcp_m: np.ndarray  # (K, 3) the robot's hand at each cycle, board frame
+    goal_m: np.ndarray  # (K, 3) the goal being driven to (NaN before the first)
+    predicted_m: np.ndarray  # (K, 3) the newest target prediction (NaN before the first)
+
+    def to_dict(self) -> dict:
+        keys = ("participant", "reach", "robot", "cell", "motion_end_s", "start_s", "success", "wait_s",
+                "final_mm", "closest_mm", "target_error_mm")
+        return {k: _plain(getattr(self, k)) for k in keys}
+
+
+def _plain(value):
+    if isinstance(value, (float, np.floating)):
+        return round(float(value), 4)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """One reach, sample by sample, from a fresh reach: (T, 3) target predictions (NaN before
+    the window is full) and (T, 3) wrist estimates, m, board frame."""
+    predictor.reset()
+    targets = np.full((len(imu), 3), np.nan)
+    wrists = np.full((len(imu), 3), np.nan)
+    for k, values in enumerate(imu):
+        prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k))
+        if prediction.target_m is not None:
+            targets[k] = prediction.target_m
+        if prediction.wrist_m is not None:
+            wrists[k] = prediction.wrist_m
+    return targets, wrists
+
+
+def goals_for(robot: str, targets: np.ndarray, wrists: np.ndarray, motion_end_s: float, rate_hz: float,
+              cycles: int) -> list[np.ndarray | None]:
+    """The goal handed to the planner at each control cycle (None: nothing new)."""
+    goals: list[np.ndarray | None] = [None] * cycles
+    samples = len(targets)
+    if robot == "predictive":
+        for k in range(min(samples, cycles)):
+            if np.all(np.isfinite(targets[k])):
+                goals[k] = targets[k]
+        return goals
+    still = int(np.ceil(motion_end_s * rate_hz))  # the first sample after the hand stopped
+    for k in range(still, cycles):
+        seen = wrists[still:min(k, samples - 1) + 1]
+        if len(seen):
+            goals[k] = seen.mean(axis=0)
+    return goals
+
+
+def run_trial(planner: RendezvousPlanner, robot: str, reaches: Reaches, e: int, targets: np.ndarray,
+              wrists: np.ndarray, config: StudyConfig) -> Trial:
+    rate = reaches.sample_rate_hz
+    motion_end = float(reaches.motion_end_s[e])
+    cycles = int(np.ceil((motion_end + config.window_s) * rate))
+    goals = goals_for(robot, targets, wrists, motion_end, rate, cycles)
+    planner.reset()
+    q, tcp, goal_path, start = np.zeros((cycles, 7)), np.zeros((cycles, 3)), np.full((cycles, 3), np.nan), None
+    for k in range(cycles):
+        if goals[k] is not None and planner.set_target(goals[k]) and start is None:
+            start = k / rate
+        state = planner.step()
+        q[k], tcp[k] = state.q, state.tcp_m
+        if state.goal_m is not None:
+            goal_path[k] = state.goal_m
+    return _score(reaches, e, robot, q, tcp, goal_path, targets, start, config)
+
+
+def _score(reaches: Reaches, e: int, robot: str, q: np.ndarray, tcp: np.ndarray, goal_path: np.ndarray,
+           targets: np.ndarray, start: float | None, config: StudyConfig) -> Trial:
+    rate = reaches.sample_rate_hz
+    cycles = len(tcp)
+    times = (np.arange(cycles) + 1) / rate  # the state after cycle k
+    wrist = reaches.wrist[e][np.minimum(np.arange(cycles), reaches.wrist.shape[1] - 1)]  # held after the episode
+    distance = 1000 * np.linalg.norm(tcp - wrist, axis=1)
+    motion_end = float(reaches.motion_end_s[e])
+    window = times >= motion_end
+    close = window & (distance <= config.success_mm)
+    wait = None if not close.any() else max(0.0, float(times[np.argmax(close)] - motion_end))
+    predicted = np.full((cycles, 3), np.nan)
+    n = min(cycles, len(targets))
+    predicted[:n] = targets[:n]
+    predicted = _carry_forward(predicted)
+    final_target = targets[np.isfinite(targets[:, 0])]
+    error = None if not len(final_target) else float(1000 * np.linalg.norm(final_target[-1] - reaches.wrist[e, -1]))
+    return Trial(reaches.participant, e, robot, str(reaches.cells[e]), motion_end, start, bool(close.any()), wait,
+                 float(distance[-1]), float(distance[window].min()), error, q, tcp, goal_path, predicted)
+
+
+def _carry_forward(values: np.ndarray) -> np.ndarray:
+    out = values.copy()
+    for k in range(1, len(out)):
+        if not np.isfinite(out[k, 0]):
+            out[k] = out[k - 1]
+    return out
+
+
+def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, reaches: Reaches,
+                    config: StudyConfig, progress=None) -> list[Trial]:
+    trials = []
+    for e in range(len(reaches)):
+        targets, wrists = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz)
+        for robot in ROBOTS:
+            trials.append(run_trial(planner, robot, reaches, e, targets, wrists, config))
+        if progress is not None:
+            progress.update(1)
+    return trials
+
+
+def make_robot(config: StudyConfig) -> RendezvousPlanner:
+    return RendezvousPlanner(Panda(), config.planner)
+
+
+def make_predictor(checkpoint, config: StudyConfig) -> StreamingPredictor:
+    """Reaches start at the episode's first sample, as the models were trained (onset none)."""
+    return StreamingPredictor(checkpoint, PredictorConfig(runtime=config.runtime, onset="none"))
