@@ -1,12 +1,14 @@
 """Putting the motion capture on the IMU's clock: cross-correlation of how fast the forearm turns.
 
-Both systems see the forearm rotate: the wrist gyroscope measures its rate directly, and the
-elbow and wrist markers give the rate at which the forearm's direction turns (the gyroscope's rate
-without the turn about the forearm itself). Their envelopes rise and fall together in every reach,
-so the cross-correlation of the two peaks at the offset between the clocks. A coarse search over
-the whole session finds it; a fine search around each episode then measures it again, and a
-straight line through those (offset and drift, for clocks that run at slightly different rates)
-maps mocap times to Unix times.
+Both systems see the forearm rotate: the wrist band's gyroscope measures its angular velocity w,
+and the elbow and wrist markers give the rate at which the forearm's direction u turns,
+|du/dt| = |w x u|: the same rotation without its part about the forearm itself. A coarse search
+over the whole session lines up |w| with |du/dt| (they rise and fall together in every reach, if
+not in exactly the same shape, as the forearm also pronates). Lined up that roughly, the forearm's
+axis in the sensor's frame follows by least squares from |w|^2 - |du/dt|^2 = (w . u)^2; with it the
+gyroscope gives |w x u| itself, which matches the markers' rate sample by sample. A fine search of
+that identity around each episode measures the offset there, and a straight line through those
+(offset and drift, for clocks that run at slightly different rates) maps mocap times to Unix times.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class ClockFit:
 
     @property
     def drift_ppm(self) -> float:
-        return (self.rate - 1.0) * 1e6
+        """How much faster the mocap clock runs than the Unix clock, parts per million."""
+        return (1.0 / self.rate - 1.0) * 1e6
 
     def to_unix(self, mocap_s: np.ndarray) -> np.ndarray:
         return self.unix_at_ref_s + self.rate * (np.asarray(mocap_s) - self.ref_mocap_s)
@@ -63,11 +66,35 @@ class ClockFit:
                 "episodes_used": self.episodes_used}
 
 
-def imu_activity(values: np.ndarray) -> np.ndarray:
-    """(N,) rad/s: the wrist gyroscope's rate about its resting offset, of (N, 18) samples."""
+def wrist_gyro(values: np.ndarray) -> np.ndarray:
+    """(N, 3) rad/s, sensor frame: the wrist gyroscope about its resting offset (the median: the
+    arm rests most of a session), of (N, 18) samples."""
     gyro = values[:, WRIST_GYRO].astype(np.float64)
-    rate = np.linalg.norm(gyro - np.nanmedian(gyro, axis=0), axis=1)
-    return np.minimum(signal.medfilt(np.nan_to_num(rate), 5), MAX_RATE_RAD_S)
+    return np.nan_to_num(gyro - np.nanmedian(gyro, axis=0))
+
+
+def gyro_activity(gyro: np.ndarray, forearm_axis: np.ndarray | None = None) -> np.ndarray:
+    """(N,) rad/s: |w|, or |w x u| (the rate the forearm's direction turns) given its axis u."""
+    if forearm_axis is not None:
+        gyro = np.cross(gyro, forearm_axis)
+    return np.minimum(signal.medfilt(np.linalg.norm(gyro, axis=1), 5), MAX_RATE_RAD_S)
+
+
+def forearm_axis(gyro: np.ndarray, swing_rad_s: np.ndarray) -> np.ndarray | None:
+    """(3,) unit forearm axis in the sensor frame, from (N, 3) gyro rates and the markers' (N,)
+    swing rates at the same times: least squares of w^T (u u^T) w = |w|^2 - swing^2 over the
+    moving samples, u the principal axis of the fitted matrix. None with too little motion."""
+    moving = np.linalg.norm(gyro, axis=1) > 0.5
+    if moving.sum() < 30:
+        return None
+    w = gyro[moving]
+    products = np.stack([w[:, 0] ** 2, w[:, 1] ** 2, w[:, 2] ** 2, 2 * w[:, 0] * w[:, 1], 2 * w[:, 0] * w[:, 2],
+                         2 * w[:, 1] * w[:, 2]], axis=1)
+    target = (w ** 2).sum(axis=1) - swing_rad_s[moving] ** 2
+    m = np.linalg.lstsq(products, target, rcond=None)[0]
+    matrix = np.array([[m[0], m[3], m[4]], [m[3], m[1], m[5]], [m[4], m[5], m[2]]])
+    values, vectors = np.linalg.eigh(matrix)
+    return vectors[:, -1]
 
 
 def bridge_gaps(time_s: np.ndarray, positions: np.ndarray, max_gap_s: float) -> np.ndarray:
@@ -132,6 +159,8 @@ def local_offset(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarra
     shifts = np.arange(-round(config.refine_range_s * f), round(config.refine_range_s * f) + 1) / f
     scores = np.array([_pearson(a, np.interp(grid - around_s - s, mocap_s, mocap_act, left=0.0, right=0.0))
                        for s in shifts])
+    if np.isnan(scores).all():
+        return None  # the markers were hidden throughout
     best = int(np.nanargmax(scores))
     if best in (0, len(shifts) - 1) or scores[best] < config.min_correlation:
         return None  # the peak is at the search's edge, or weak: no trustworthy measurement here
@@ -146,15 +175,23 @@ def _pearson(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(a, b)[0, 1])
 
 
-def fit_clock(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
-              episodes: list[tuple[float, float]], config: AlignConfig,
+def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elbow_m: np.ndarray,
+              wrist_m: np.ndarray, episodes: list[tuple[float, float]], config: AlignConfig,
               nominal_offset_s: float | None = None) -> ClockFit:
-    """The mocap clock on the Unix clock, from the envelopes and the episodes' Unix windows."""
+    """The mocap clock on the Unix clock, from (N, 3) wrist gyro rates at (N,) Unix times (see
+    ``wrist_gyro``), the take's (M,) times and (M, 3) elbow and wrist markers, and the episodes'
+    Unix windows."""
+    mocap_act = mocap_activity(mocap_s, elbow_m, wrist_m, config.max_marker_gap_s)
+    imu_act = gyro_activity(gyro)
     offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, mocap_act, config, nominal_offset_s)
     if correlation < config.min_correlation:
         raise ValueError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
                          f"{correlation:.2f} at best (needs {config.min_correlation}); check that the take covers "
                          "this recording and that --markers names the elbow and wrist markers")
+    axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, mocap_act, left=0.0, right=0.0))
+    if axis is not None:
+        imu_act = gyro_activity(gyro, axis)
+        offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, mocap_act, config, nominal_offset_s)
     unix, mocap = [], []
     for window in episodes:
         measured = local_offset(imu_unix_s, imu_act, mocap_s, mocap_act, window, offset, config)

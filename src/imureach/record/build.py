@@ -17,7 +17,7 @@ import imureach
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS
-from imureach.record.align import AlignConfig, ClockFit, bridge_gaps, fit_clock, imu_activity, mocap_activity
+from imureach.record.align import AlignConfig, ClockFit, bridge_gaps, fit_clock, wrist_gyro
 from imureach.record.mocap import MocapTake
 from imureach.record.recording import Recording, StreamPart
 from imureach.record.segment import detect_onsets
@@ -27,6 +27,9 @@ from imureach.record.segment import detect_onsets
 class BuildConfig:
     align: AlignConfig = field(default_factory=AlignConfig)
     episodes: str = "events"  # "events": the recorder's episodes; "onsets": every onset in the stream
+    # "mocap": each episode starts pre_onset_s before the wrist marker starts to move, as simulated
+    # episodes do; "imu": where the recorder cut it (pre_onset_s before the gyroscope's onset)
+    anchor: str = "mocap"
     clock_offset_s: float | None = None  # Unix minus mocap time, when a shared sync gives it: no search
     moving_speed_m_s: float = 0.05  # the wrist moves faster than this during a reach (onset_s, motion_end_s)
     max_final_speed_m_s: float = 0.15  # at the episode's end the hand rests at the target
@@ -35,6 +38,8 @@ class BuildConfig:
     def __post_init__(self) -> None:
         if self.episodes not in ("events", "onsets"):
             raise ValueError(f"episodes must be 'events' or 'onsets', got {self.episodes!r}")
+        if self.anchor not in ("mocap", "imu"):
+            raise ValueError(f"anchor must be 'mocap' or 'imu', got {self.anchor!r}")
         if self.split is not None and self.split not in SPLITS:
             raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {self.split!r}")
 
@@ -45,6 +50,7 @@ class Episode:
 
     segment: int
     start_counter: int
+    onset_counter: int
     block: int
     prompted_cell: str | None
     label: str  # how to name it in messages
@@ -74,13 +80,14 @@ def sample_times(segment: StreamPart) -> np.ndarray:
 
 def recorded_episodes(recording: Recording, config: BuildConfig) -> list[Episode]:
     if config.episodes == "events":
-        return [Episode(int(e["segment"]), int(e["start_counter"]), int(e["block"]), str(e["cell"]),
-                        f"prompt {e['prompt']} ({e['cell']})") for e in recording.episodes()]
+        return [Episode(int(e["segment"]), int(e["start_counter"]), int(e["onset_counter"]), int(e["block"]),
+                        str(e["cell"]), f"prompt {e['prompt']} ({e['cell']})") for e in recording.episodes()]
     found = []
     header = recording.header
     for number, segment in recording.segments().items():
         for onset in detect_onsets(segment, header.window, header.sample_rate_hz):
-            found.append(Episode(number, onset.start_counter, 0, None, f"segment {number} sample {onset.start_counter}"))
+            found.append(Episode(number, onset.start_counter, onset.onset_counter, 0, None,
+                                 f"segment {number} sample {onset.start_counter}"))
     return found
 
 
@@ -119,15 +126,14 @@ def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording:
         return ClockFit(config.clock_offset_s, 0.0, 1.0, float("nan"), 0.0, 0)
     order = sorted(segments)
     unix = np.concatenate([times[s] for s in order])
-    activity = np.concatenate([imu_activity(segments[s].values) for s in order])
+    gyro = np.concatenate([wrist_gyro(segments[s].values) for s in order])
     sort = np.argsort(unix)
     length = recording.header.window.length / recording.header.sample_rate_hz
     windows = [(_start_time(e, segments, times), _start_time(e, segments, times) + length) for e in episodes]
     windows = [w for w in windows if np.isfinite(w[0])]
-    take_activity = mocap_activity(take.time_s, take.markers["elbow"], take.markers["wrist"],
-                                   config.align.max_marker_gap_s)
     nominal = None if take.start_unix_s is None else take.start_unix_s - take.time_s[0]
-    return fit_clock(unix[sort], activity[sort], take.time_s, take_activity, windows, config.align, nominal)
+    return fit_clock(unix[sort], gyro[sort], take.time_s, take.markers["elbow"], take.markers["wrist"], windows,
+                     config.align, nominal)
 
 
 def _start_time(episode: Episode, segments, times) -> float:
@@ -140,22 +146,42 @@ def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, trac
            recording: Recording, config: BuildConfig) -> dict | str:
     """The episode's arrays and labels, or why it cannot be labelled."""
     header = recording.header
-    length = header.window.length
-    first = int(np.searchsorted(segment.counter, episode.start_counter))
-    counters = segment.counter[first:first + length]
-    expected = episode.start_counter + np.arange(length)
-    if len(counters) < length or (counters != expected).any():
-        missing = len(np.setdiff1d(expected, segment.counter))
-        return f"{missing} of its {length} samples were lost on the link or not recorded"
-    values = segment.values[first:first + length]
-    if np.isnan(values).any():
-        return "the device sent no value for some channels"
-    unix = times[first:first + length]
+    rate, length = header.sample_rate_hz, header.window.length
+    onset = int(np.searchsorted(segment.counter, episode.onset_counter))
+    if onset >= len(segment.counter):
+        return "its samples are not in the recording"
     for take, track, clock in zip(takes, tracks, clocks):
-        mocap_s = clock.to_mocap(unix)
-        if mocap_s[0] >= take.time_s[0] and mocap_s[-1] <= take.time_s[-1]:
-            return _labelled(values, mocap_s, take.time_s, track, header, config)
+        span = clock.to_mocap(times[[max(0, onset - round(2 * rate)), min(len(times) - 1, onset + length)]])
+        if span[0] < take.time_s[0] or span[1] > take.time_s[-1]:
+            continue
+        start = episode.start_counter
+        if config.anchor == "mocap":
+            start = _motion_start(segment, times, onset, clock, take.time_s, track["wrist"], config, rate)
+            start -= round(header.window.pre_onset_s * rate)
+        first = int(np.searchsorted(segment.counter, start))
+        counters = segment.counter[first:first + length]
+        expected = start + np.arange(length)
+        if len(counters) < length or (counters != expected).any():
+            missing = len(np.setdiff1d(expected, segment.counter))
+            return f"{missing} of its {length} samples were lost on the link or not recorded"
+        values = segment.values[first:first + length]
+        if np.isnan(values).any():
+            return "the device sent no value for some channels"
+        labels = _labelled(values, clock.to_mocap(times[first:first + length]), take.time_s, track, header, config)
+        return labels if isinstance(labels, str) else {**labels, "start_counter": start}
     return "no motion-capture take covers it"
+
+
+def _motion_start(segment: StreamPart, times: np.ndarray, onset: int, clock: ClockFit, take_time_s: np.ndarray,
+                  wrist: np.ndarray, config: BuildConfig, rate: float) -> int:
+    """The counter of the sample where the wrist started to move: from the IMU's onset (the
+    hand is moving there) back to where the marker's speed was last below the threshold."""
+    first = max(0, onset - round(2 * rate))
+    at = clock.to_mocap(times[first:onset + 1])
+    path = np.stack([np.interp(at, take_time_s, wrist[:, i]) for i in range(3)], axis=1)
+    speed = np.linalg.norm(np.gradient(path, 1.0 / rate, axis=0), axis=1)
+    still = np.flatnonzero(~(speed > config.moving_speed_m_s))  # NaN (hidden) counts as still
+    return int(segment.counter[first + (still[-1] + 1 if len(still) else 0)])
 
 
 def _labelled(values: np.ndarray, mocap_s: np.ndarray, take_time_s: np.ndarray, track: dict[str, np.ndarray],
@@ -211,7 +237,8 @@ def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: Bu
         board=header.board, splits={split: count},
         source={"kind": "recording", "imureach_version": imureach.__version__, "recording": recording.folder.name,
                 "protocol": header.protocol, "mocap": [t.source for t in takes], "clocks": report.clocks,
-                "episodes": config.episodes, "rejected": report.rejected,
+                "episodes": config.episodes, "anchor": config.anchor, "rejected": report.rejected,
+                "windows": [{"segment": e.segment, "start_counter": r["start_counter"]} for e, r in built],
                 "labels": "onset_s and motion_end_s from the wrist marker's speed; target = wrist at the last frame"},
     )
     return Dataset.from_arrays(meta, per_frame, per_episode)

@@ -89,7 +89,9 @@ class GuidedSession:
         self.segmenter = EpisodeSegmenter(self.header.window, self.header.sample_rate_hz)
         # samples carry perf_counter arrival times; the recording keeps Unix times, as mocap files do
         self._unix_minus_perf = time.time() - time.perf_counter() if unix_minus_perf_s is None else unix_minus_perf_s
-        self._prompted_at: float | None = None
+        self._now: float | None = None  # the newest sample's arrival (perf_counter s): the session's clock
+        self._prompted_at: float | None = None  # None: no prompt standing
+        self._prompt_due = False  # a prompt was shown before any sample arrived: its clock starts then
         self._episode: Onset | None = None
         self._resume_event: threading.Event | None = None
         self._last_levels = 0.0
@@ -118,7 +120,9 @@ class GuidedSession:
         self.summary.lost_samples += sample.lost_before
         counter = self.writer.append(sample.values, sample.received_s + self._unix_minus_perf, sample.lost_before)
         onset = self.segmenter.update(counter, sample.values)
-        now = sample.received_s
+        now = self._now = sample.received_s
+        if self._prompt_due:
+            self._prompted_at, self._prompt_due = now, False
         self._show_levels(now)
         if self._resume_event is not None:  # re-donning between blocks
             if self._resume_event.is_set():
@@ -180,7 +184,7 @@ class GuidedSession:
         if not self.todo:
             return
         prompt = self.todo[0]
-        self._prompted_at = time.perf_counter()
+        self._prompted_at, self._prompt_due = self._now, self._now is None
         word = "again: " if again else ""
         self._say(f"[{prompt.number + 1}/{len(self.header.plan)}] {word}reach to {prompt.cell} "
                   f"(block {prompt.block + 1}), go in {self.config.countdown_s:g} s")

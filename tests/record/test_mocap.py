@@ -1,0 +1,79 @@
+"""Motion-capture files: both layouts round-trip through the board frame; bad files say what to fix."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imureach.data.schema import MARKERS
+from imureach.record.mocap import MarkerNames, MocapTake, read_mocap, write_generic, write_motive
+
+BOARD_POSE = np.array([0.9238795, 0.3826834, 0.0, 0.0, 0.4, 1.2, -1.5])  # 45 deg about x, then shifted
+
+
+def a_take(frames: int = 50, rate: float = 120.0) -> MocapTake:
+    rng = np.random.default_rng(3)
+    time_s = np.arange(frames) / rate
+    markers = {m: rng.uniform(-0.3, 0.3, (frames, 3)) for m in MARKERS}
+    markers["wrist"][7:9] = np.nan  # occluded
+    return MocapTake(time_s, markers, "take.csv", start_unix_s=1.8e9 + 0.123)
+
+
+def poses(frames: int) -> np.ndarray:
+    return np.tile(BOARD_POSE, (frames, 1))
+
+
+@pytest.mark.parametrize("units", ["Meters", "Millimeters"])
+def test_motive_export_round_trips_into_the_board_frame(tmp_path: Path, units: str) -> None:
+    take = a_take()
+    write_motive(take, tmp_path / "take.csv", poses(50), units=units)
+    back = read_mocap(tmp_path / "take.csv")
+    np.testing.assert_allclose(back.time_s, take.time_s, atol=1e-6)
+    for name in MARKERS:
+        np.testing.assert_allclose(back.markers[name], take.markers[name], atol=2e-5)  # 6 decimals in the file
+    assert np.isnan(back.markers["wrist"][7:9]).all()
+    assert abs(back.start_unix_s - take.start_unix_s) < 1e-3  # Motive writes milliseconds
+    assert back.rate_hz == pytest.approx(120.0, rel=1e-4)
+
+
+def test_generic_layout_round_trips_in_either_frame(tmp_path: Path) -> None:
+    take = a_take()
+    for pose in (None, poses(50)):
+        write_generic(take, tmp_path / "take.csv", pose)
+        back = read_mocap(tmp_path / "take.csv")
+        for name in MARKERS:
+            np.testing.assert_allclose(back.markers[name], take.markers[name], atol=2e-6)
+
+
+def test_motive_names_may_be_qualified_and_renamed(tmp_path: Path) -> None:
+    take = a_take()
+    names = MarkerNames(shoulder="Skeleton:LSHO", elbow="Skeleton:LELB", wrist="Skeleton:LWRA", board_body="table")
+    write_motive(take, tmp_path / "take.csv", poses(50), names)
+    back = read_mocap(tmp_path / "take.csv", MarkerNames.parse("shoulder=LSHO,elbow=LELB,wrist=LWRA", "table"))
+    np.testing.assert_allclose(back.markers["elbow"], take.markers["elbow"], atol=2e-5)
+
+
+def test_bad_files_name_the_fix(tmp_path: Path) -> None:
+    path = tmp_path / "take.csv"
+    write_motive(a_take(), path, poses(50))
+    with pytest.raises(ValueError, match=r"no marker 'LWRA' with Position X/Y/Z \(have elbow, shoulder, wrist\); "
+                                         r"name it with --markers or --board-body"):
+        read_mocap(path, MarkerNames(wrist="LWRA"))
+    path.write_text(path.read_text().replace("Quaternion", "XYZ", 1))
+    with pytest.raises(ValueError, match=r"rotations are 'XYZ'; export again with Rotation Type 'Quaternion'"):
+        read_mocap(path)
+    path.write_text("time_s,wrist_x,wrist_y,wrist_z\n0,0,0,0\n")
+    with pytest.raises(ValueError, match=r"columns shoulder_x, shoulder_y, shoulder_z, elbow_x, elbow_y, elbow_z "
+                                         r"missing; the generic layout is time_s,shoulder_x"):
+        read_mocap(path)
+    take = a_take()
+    write_generic(MocapTake(take.time_s, {m: p * 1000 for m, p in take.markers.items()}, "mm"), path)
+    with pytest.raises(ValueError, match=r"the generic layout is in metres \(convert from millimetres by dividing "
+                                         r"by 1000\)"):
+        read_mocap(path)
+    with pytest.raises(ValueError, match=r"--markers: 'hand=LWRA' is not MARKER=NAME"):
+        MarkerNames.parse("hand=LWRA")
+    with pytest.raises(FileNotFoundError, match="motion-capture file .*nothing.csv not found"):
+        read_mocap(tmp_path / "nothing.csv")
