@@ -1,0 +1,88 @@
+"""Device -> predictor -> robot as three processes: `imureach device simulate`, `imureach stream`
+and `imureach robot`, on a free local port, with a tiny trained model."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from imureach.robot.panda import Q_MAX, Q_MIN
+from imureach.robot.planner import PlannerConfig
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _imureach(*args: str, **options) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "imureach.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **options)
+
+
+def _wait_for(path: Path, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+def _wait_for_line(process: subprocess.Popen, text: str) -> None:
+    for line in process.stderr:
+        if text in line:
+            return
+    raise AssertionError(f"the process ended before printing {text!r}")
+
+
+def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Path, tmp_path: Path) -> None:
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    link, truth, log = tmp_path / "device", tmp_path / "truth.jsonl", tmp_path / "robot.jsonl"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    robot = _imureach("robot", "--sub", address, "--log", str(log), env=env)
+    _wait_for_line(robot, "robot planner on")  # subscribed before anything is published
+    device = _imureach("device", "simulate", "--link", str(link), "--reaches", "3", "--rest", "0.6",
+                       "--truth", str(truth), env=env)
+    try:
+        _wait_for(link)
+        stream = _imureach("stream", "--source", f"serial:{link}", "--model", str(saved_target_dir),
+                           "--sink", f"zmq:{address}", env=env)
+        device.wait(timeout=120)
+        time.sleep(1.5)  # the robot keeps moving towards the last goal
+        stream.send_signal(signal.SIGINT)
+        stream.wait(timeout=30)
+    finally:
+        for process in (device, robot):
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        robot.wait(timeout=30)
+    assert robot.returncode == 0, robot.stderr.read()
+    assert "robot stopped:" in robot.stderr.read()
+    assert len(log.read_text().splitlines()) > 0, "the robot logged nothing"
+    states = [json.loads(line) for line in log.read_text().splitlines()]
+    assert states[-1]["predictions"] > 200  # the predictions of three reaches arrived
+    q = np.array([s["q"] for s in states])
+    dq = np.array([s["dq"] for s in states])
+    tcp = np.array([s["tcp_m"] for s in states])
+    config = PlannerConfig()
+    assert np.all(q >= Q_MIN - 1e-6) and np.all(q <= Q_MAX + 1e-6)
+    assert np.all(np.abs(dq) <= config.limits[0] * (1 + 1e-4))
+    assert np.all(config.workspace.safe.contains(tcp, tolerance_m=1e-5))
+    # the robot went to where the predictions pointed: each goal is a prediction's rendezvous point
+    goals = [(np.array(s["goal_m"]), np.array(s["target_m"]), np.array(s["tcp_m"])) for s in states
+             if s["goal_m"] is not None and s["target_m"] is not None]
+    assert len(goals) > 30
+    for goal, target, _ in goals[-5:]:
+        expected = config.workspace.goals.clamp(target + [0.0, config.handover_offset_m, 0.0])
+        np.testing.assert_allclose(goal, expected, atol=1e-5)
+    start = np.array(states[0]["tcp_m"])
+    last_goal, _, last_tcp = goals[-1]
+    assert np.linalg.norm(last_tcp - last_goal) < 0.5 * np.linalg.norm(start - last_goal)

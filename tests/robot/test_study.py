@@ -1,0 +1,93 @@
+"""The rendezvous study's logic against simulator truth, its statistics, and the command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imureach.cli import main
+from imureach.robot.panda import Panda
+from imureach.robot.planner import RendezvousPlanner
+from imureach.robot.report import wilson
+from imureach.robot.study import StudyConfig, goals_for, run_trial
+from imureach.robot.trials import PAPER_PARTICIPANTS, simulate_reaches, stance_of
+
+
+@pytest.fixture(scope="module")
+def reaches():
+    return simulate_reaches("p2", 4, seed=2000)
+
+
+def test_wilson_interval_at_the_edges() -> None:
+    z2 = 1.959964**2
+    assert wilson(0, 10) == pytest.approx((0.0, z2 / (10 + z2)))
+    assert wilson(10, 10) == pytest.approx((10 / (10 + z2), 1.0))
+    low, high = wilson(14, 15)
+    assert low < 14 / 15 < high and high < 1
+
+
+def test_unseen_participants_have_their_arms_and_stances(reaches) -> None:
+    arm = np.linalg.norm(reaches.wrist - reaches.elbow, axis=-1)
+    assert np.median(arm) == pytest.approx(PAPER_PARTICIPANTS["p2"].forearm_m, abs=0.01)
+    assert stance_of("p3").shoulder_distance_m[1] < stance_of("p1").shoulder_distance_m[1] < stance_of("p2").shoulder_distance_m[1]
+    other = simulate_reaches("p3", 4, seed=2000)
+    assert not np.allclose(other.wrist[:, -1], reaches.wrist[:, -1])  # each person their own reaches
+
+
+def test_the_reactive_robot_gets_nothing_before_the_hand_stops(reaches) -> None:
+    wrists = reaches.wrist[0]
+    targets = np.full_like(wrists, np.nan)
+    goals = goals_for("reactive", targets, wrists, float(reaches.motion_end_s[0]), 60.0, 200)
+    first = next(k for k, g in enumerate(goals) if g is not None)
+    assert first == int(np.ceil(reaches.motion_end_s[0] * 60))
+    predictive = goals_for("predictive", targets, wrists, float(reaches.motion_end_s[0]), 60.0, 200)
+    assert all(g is None for g in predictive)
+
+
+def test_perfect_predictions_succeed_and_save_waiting_time(reaches) -> None:
+    """Oracle inputs: the true final wrist as every prediction from 1 s on, the true wrist as
+    the estimate. Both robots reach the hand; the predictive one waits less wherever the hand is
+    still moving when the first prediction comes (with H = 60, a reach ending before 1 s is met
+    sooner by the reactive robot)."""
+    config = StudyConfig(reaches=4)
+    assert (reaches.motion_end_s > 1.05).sum() >= 2
+    planner = RendezvousPlanner(Panda(), config.planner)
+    for e in range(len(reaches)):
+        wrists = reaches.wrist[e]
+        targets = np.full_like(wrists, np.nan)
+        targets[60:] = wrists[-1]
+        predictive = run_trial(planner, "predictive", reaches, e, targets, wrists, config)
+        reactive = run_trial(planner, "reactive", reaches, e, targets, wrists, config)
+        assert predictive.success and reactive.success
+        # never nearer than the hand-over offset allows, within the criterion by the window's end
+        assert 1000 * config.planner.handover_offset_m - 1 <= predictive.final_mm <= config.success_mm
+        if reaches.motion_end_s[e] > 1.05:
+            assert predictive.wait_s < reactive.wait_s
+        assert predictive.start_s == pytest.approx(60 / 60.0)
+        assert predictive.target_error_mm == pytest.approx(0.0, abs=1e-6)
+
+
+def test_rendezvous_command_prints_the_table_and_writes_the_figures(saved_target_dir: Path, tmp_path: Path,
+                                                                    capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "study"
+    assert main(["rendezvous", "--model", str(saved_target_dir), "--reaches", "2", "--participants", "p1,p3",
+                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "p1 (trained)" in printed and "p3 (unseen)" in printed and "93.3 %" in printed and "86.6 %" in printed
+    document = json.loads((out / "results.json").read_text())
+    assert len(document["trials"]) == 2 * 2 * 2  # reaches x participants x robots
+    for name, entry in document["summary"].items():
+        mine = [t for t in document["trials"] if t["participant"] == name and t["robot"] == "predictive"]
+        assert entry["predictive"]["successes"] == sum(t["success"] for t in mine)
+        assert all((t["wait_s"] is not None) == t["success"] for t in mine)
+    for figure in ("distributions.png", "trials.png"):
+        assert (out / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rendezvous_refuses_an_unknown_participant(saved_target_dir: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture) -> None:
+    assert main(["rendezvous", "--model", str(saved_target_dir), "--participants", "p9", "--out", str(tmp_path)]) == 2
+    assert "unknown participant 'p9': use one of ['p1', 'p2', 'p3']" in capsys.readouterr().err
