@@ -107,6 +107,9 @@ def run_worker(storage: BaseStorage, name: str, setup: TrialSetup, poll_s: float
 def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) -> None:
     number = storage.get_trial_number_from_id(trial_id)
     study = load(storage, name, sampler=sampler_for(setup.spec, number), pruner=pruner_for(setup.spec))
+    # Optuna wraps a database storage in a cache that must have seen the popped trial before the
+    # trial can be written through the study: reading the study's trials shows it.
+    study.get_trials(deepcopy=False)
     with Heartbeat(storage, trial_id, setup.spec.heartbeat_s):
         trial = optuna.Trial(study, trial_id)
         try:
