@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from imureach.cli import data, models, realtime, record, robot, study
+from imureach.cli import data, models, realtime, record, robot, study, tune
 from imureach.config import ConfigError
 from imureach.data.errors import DatasetError
 
@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_commands(commands)
     realtime.add_commands(commands)
     robot.add_commands(commands)
+    tune.add_commands(commands)
     record.add_commands(commands)
     return parser
 
