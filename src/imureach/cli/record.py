@@ -20,6 +20,7 @@ def add_commands(commands) -> None:
     p.add_argument("--repeats", type=int, default=2, help="reaches to each cell per block (default 2)")
     p.add_argument("--blocks", type=int, default=1, help="blocks, with the bands re-donned between them (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the prompts' random order")
+    p.add_argument("--cells", help="only these cells, e.g. A0,C3,G5 (default: the whole board)")
     p.add_argument("--plan", type=Path, help="use this plan file instead (from --write-plan)")
     p.add_argument("--write-plan", action="store_true", help="only write the session's plan to --out and exit")
     p.add_argument("--split", default="train", choices=("train", "test"), help="split of the episodes (default train)")
@@ -99,7 +100,9 @@ def _header_and_plan(args: argparse.Namespace):
     from imureach.data.board import Board
 
     board = Board()
-    prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed))
+    cells = tuple(args.cells.split(",")) if args.cells else None
+    prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed,
+                                                                                    cells))
     header = RecordingHeader(participant=Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm),
                              protocol=args.protocol, sample_rate_hz=60.0, plan=tuple(prompts), board=board,
                              split=args.split, created_unix_s=time.time())

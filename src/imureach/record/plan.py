@@ -17,6 +17,7 @@ class PlanConfig:
     repeats_per_cell: int = 2  # reaches to each cell in every block
     blocks: int = 1  # donning sessions; the bands are re-donned between blocks
     seed: int = 0
+    cells: tuple[str, ...] | None = None  # None: every cell of the board (a pilot may use a few)
 
     def __post_init__(self) -> None:
         if self.repeats_per_cell < 1 or self.blocks < 1:
@@ -34,7 +35,9 @@ class Prompt:
 def make_plan(board: Board, config: PlanConfig) -> list[Prompt]:
     """Every cell ``repeats_per_cell`` times per block, shuffled within each block."""
     rng = np.random.default_rng(config.seed)
-    cells = board.cell_names() * config.repeats_per_cell
+    for cell in config.cells or ():
+        board.cell_index(cell)  # refuses a cell that is not on the board, naming it
+    cells = list(config.cells or board.cell_names()) * config.repeats_per_cell
     prompts: list[Prompt] = []
     for block in range(config.blocks):
         for index in rng.permutation(len(cells)):

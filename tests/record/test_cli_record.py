@@ -1,0 +1,83 @@
+"""`imureach record` against the simulated band on a real pseudo-terminal, then `imureach import
+mocap` of what the simulated motion capture exported, then training on the result: as a lab would."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from imureach.cli import main
+from imureach.data.dataset import read_dataset
+from imureach.record.plan import read_plan
+from imureach.train.wrist import train_wrist
+from tests.trained_models import TINY_WRIST, TINY_WRIST_TRAIN
+
+CELLS = "A0,G5,D2"
+
+
+def imureach(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "imureach.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def finished(process: subprocess.Popen, timeout_s: float) -> str:
+    try:
+        output, _ = process.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=10)
+        pytest.fail(f"{process.args[3]} did not finish in {timeout_s} s:\n{output}")
+    return output
+
+
+@pytest.mark.slow
+def test_record_import_and_train_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    rec, link, take, truth = tmp_path / "rec", tmp_path / "band", tmp_path / "take.csv", tmp_path / "truth.jsonl"
+    assert main(["record", "--out", str(tmp_path / "plan"), "--write-plan", "--cells", CELLS, "--repeats", "1",
+                 "--blocks", "2", "--seed", "3"]) == 0
+    plan = tmp_path / "plan" / "plan.json"
+    device = imureach("device", "simulate", "--protocol", "framed", "--link", str(link), "--plan", str(plan),
+                      "--rest", "2.5", "--mocap", str(take), "--truth", str(truth))
+    assert "simulated device on" in device.stdout.readline()
+    recorder = imureach("record", "--source", f"serial:{link}", "--out", str(rec), "--plan", str(plan), "--yes",
+                        "--countdown", "0.3", "--participant", "p1", "--upper-arm", "0.29", "--forearm", "0.285")
+    finished(device, 60.0)
+    log = finished(recorder, 20.0)
+    assert recorder.returncode == 0, log
+    assert "6 episodes recorded this run, 0 to go; 0 samples lost" in log
+
+    assert main(["import", "mocap", str(rec), "--mocap", str(take), "--out", str(tmp_path / "ds")]) == 0
+    out = capsys.readouterr().out
+    assert "take.csv: clock aligned on" in out and "episodes: 6 (train 6)" in out
+    dataset = read_dataset(tmp_path / "ds")
+    reaches = [json.loads(line) for line in truth.read_text().splitlines()]
+    assert list(dataset.episodes().target_cell) == [p.cell for p in read_plan(plan)] == [r["target_cell"] for r in reaches]
+    targets = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
+    np.testing.assert_allclose(targets, [r["final_wrist_m"] for r in reaches], atol=3e-3)
+    assert list(dataset.episodes().session) == [0] * 3 + [1] * 3  # the blocks, re-donned in between
+
+    torch.manual_seed(0)  # and it trains: validation on the other block
+    checkpoint = train_wrist(dataset, TINY_WRIST, TINY_WRIST_TRAIN, progress=False)
+    errors = [epoch["train_mm"] for epoch in checkpoint.history]
+    assert len(errors) == 2 and errors[-1] < errors[0]
+
+
+def test_record_refuses_what_it_cannot_do(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["record", "--out", str(tmp_path / "r"), "--source", "usb"]) == 2
+    assert "--source 'usb': use serial:PORT (e.g. serial:/dev/ttyACM0)" in capsys.readouterr().err
+    assert main(["record", "--out", str(tmp_path / "r"), "--cells", "A0,Z9", "--write-plan"]) == 2
+    assert "cell 'Z9' is outside the 7x6 board" in capsys.readouterr().err
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r" / "recording.json").write_text("{}")
+    assert main(["record", "--out", str(tmp_path / "r"), "--source", "serial:/dev/null"]) == 2
+    assert "already holds a recording; continue it with --resume or choose another --out" in capsys.readouterr().err
+    assert main(["import", "mocap", str(tmp_path / "none"), "--mocap", str(tmp_path / "t.csv"),
+                 "--out", str(tmp_path / "ds")]) == 2
+    assert "motion-capture file" in capsys.readouterr().err
