@@ -60,6 +60,8 @@ def _mocap_options(p, required: bool) -> None:
                    help="Motive rigid body of the board (default board); 'none': markers already in the board frame")
     p.add_argument("--episodes", default="events", choices=("events", "onsets"),
                    help="the recorder's episodes (default), or every motion onset in the stream")
+    p.add_argument("--anchor", default="mocap", choices=("mocap", "imu"),
+                   help="start episodes 0.3 s before the wrist marker moves (default), or keep the recorder's window")
     p.add_argument("--clock-offset", type=float,
                    help="seconds from mocap to Unix time, from a shared sync; skips the cross-correlation")
 
@@ -156,7 +158,7 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     board_body = None if args.board_body == "none" else args.board_body
     names = MarkerNames.parse(args.markers, board_body)
     takes = [read_mocap(path, names) for path in args.mocap]
-    config = BuildConfig(episodes=args.episodes, clock_offset_s=args.clock_offset, split=split)
+    config = BuildConfig(episodes=args.episodes, anchor=args.anchor, clock_offset_s=args.clock_offset, split=split)
     dataset, report = build_dataset(read_recording(folder), takes, config)
     for clock in report.clocks:
         if clock["episodes_used"]:
