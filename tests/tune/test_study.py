@@ -145,3 +145,24 @@ def test_sampler_seeds_follow_the_study_seed_and_the_trial_number(small_dataset_
 
     assert draw(0, 5) == draw(0, 5)
     assert draw(0, 5) != draw(0, 6) and draw(0, 5) != draw(1, 5)
+
+
+def test_sigterm_hands_the_running_trial_back(small_dataset_dir, written_dataset, tmp_path):
+    spec = tiny_spec(small_dataset_dir, written_dataset, trials=3, epochs=6)
+    url = str(tmp_path / "study.journal")
+    storage = open_storage(url)
+    create_or_resume(storage, "w", spec)
+    worker = subprocess.Popen([sys.executable, "-m", "imureach.cli", "tune", "worker", "--storage", url,
+                               "--out", str(tmp_path), "--quiet"], start_new_session=True)
+    try:
+        victim = _wait_for_a_training_trial(storage, "w", worker)
+        worker.send_signal(signal.SIGTERM)  # to the command only: it passes the signal on to its workers
+        assert worker.wait(timeout=60) == 130
+    finally:
+        if worker.poll() is None:
+            os.killpg(worker.pid, signal.SIGKILL)
+    trials = {t.number: t for t in optuna.load_study(study_name="w", storage=storage).get_trials()}
+    assert trials[victim].state is TrialState.FAIL
+    again = [t for t in trials.values() if t.user_attrs.get("retry_of") == victim]
+    assert len(again) == 1 and again[0].state is TrialState.WAITING and again[0].user_attrs["retries"] == 1
+    assert count(storage, "w", (TrialState.RUNNING,))[TrialState.RUNNING] == 0  # nothing left running

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 
@@ -12,7 +13,7 @@ from imureach.tune.export import Exported, export_best
 from imureach.tune.queue import FINISHED, count, create_or_resume, load
 from imureach.tune.spec import TuneSpec, spec_of
 from imureach.tune.storage import open_storage, redact
-from imureach.tune.worker import load_setup, spawn_workers
+from imureach.tune.worker import interrupt, load_setup, spawn_workers
 
 
 def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress: bool = True) -> Exported:
@@ -34,21 +35,31 @@ def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int,
     storage = open_storage(url)
     processes = spawn_workers(workers, url, name, out, data, wrist)
     bar = tqdm(total=trials, desc=f"tune {name}", unit="trial", disable=not progress)
+    previous = signal.signal(signal.SIGTERM, interrupt)  # SIGTERM stops the workers as Ctrl-C does
     try:
         while any(p.is_alive() for p in processes):
             _update(bar, count(storage, name))
             time.sleep(1.0)
     except KeyboardInterrupt:
-        for process in processes:  # they were interrupted too: let them hand their trials back
-            process.join(timeout=30)
+        _stop(processes)
         raise
     finally:
+        signal.signal(signal.SIGTERM, previous)
         _update(bar, count(storage, name))
         bar.close()
     broken = [f"{p.name} (exit code {p.exitcode})" for p in processes if p.exitcode != 0]
     if broken:
         raise ValueError(f"worker(s) {', '.join(broken)} stopped with an error (printed above); fix it and rerun "
                          "the same command to resume the study")
+
+
+def _stop(processes) -> None:
+    """Stop every worker and let it hand its trial back (a worker that already has ignores this)."""
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=60)
 
 
 def _update(bar: tqdm, counts: dict[TrialState, int]) -> None:

@@ -117,6 +117,7 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
         except optuna.TrialPruned:
             study.tell(trial, state=TrialState.PRUNED, skip_if_finished=True)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: give the trial back, to be run again
+            _ignore_signals()  # a second Ctrl-C or SIGTERM must not cut the hand-back short
             _fail(study, trial, requeue=True)
             raise
         except Exception:
@@ -124,6 +125,12 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
             raise
         else:
             study.tell(trial, value, skip_if_finished=True)
+
+
+def _ignore_signals() -> None:
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _fail(study: optuna.Study, trial: optuna.Trial, requeue: bool) -> None:
@@ -139,7 +146,7 @@ def worker_process(url: str, name: str, out: str, data: str | None, wrist: str |
     """Entry point of a spawned worker: one torch thread (N workers share the cores)."""
     torch.set_num_threads(1)
     optuna.logging.set_verbosity(logging.WARNING)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
     try:
         storage = open_storage(url)
         study = load(storage, name)
@@ -149,7 +156,8 @@ def worker_process(url: str, name: str, out: str, data: str | None, wrist: str |
         raise SystemExit(130) from None
 
 
-def _interrupt(_signum, _frame) -> None:
+def interrupt(_signum, _frame) -> None:
+    """A SIGTERM handler: stop as on Ctrl-C, handing the running trial back."""
     raise KeyboardInterrupt
 
 
