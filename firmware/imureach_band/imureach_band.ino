@@ -27,6 +27,7 @@ static const float ACCEL_M_S2_PER_LSB = 9.80665f / 2048.0f;
 static const float MAG_UT_PER_LSB = 0.15f;
 
 static uint8_t present_blocks = 0;  // bit per 3-axis block, as in the framed protocol's mask
+static float mag_ut_per_lsb[2][3];   // per band and axis: the AK8963's factory sensitivity adjustment applied
 static uint16_t seq = 0;
 static uint32_t next_due_us = 0;
 
@@ -56,7 +57,22 @@ static void write_magnetometer(uint8_t imu, uint8_t reg, uint8_t value) {
   delay(10);
 }
 
-static bool start_imu(uint8_t imu) {
+// The AK8963's factory sensitivity adjustment (fuse ROM ASAX..ASAZ): each axis reads
+// H * ((ASA - 128) / 256 + 1) (AK8963 datasheet, 8.3.11). Read through slave 0 into EXT_SENS_DATA.
+static void read_sensitivity(uint8_t imu, float out[3]) {
+  uint8_t asa[3] = {128, 128, 128};
+  write_magnetometer(imu, 0x0A, 0x00);  // CNTL1: power down before changing mode
+  write_magnetometer(imu, 0x0A, 0x0F);  // fuse ROM access
+  write_register(imu, I2C_SLV0_ADDR, AK8963 | 0x80);
+  write_register(imu, I2C_SLV0_REG, 0x10);
+  write_register(imu, I2C_SLV0_CTRL, 0x83);
+  delay(10);
+  read_registers(imu, EXT_SENS_DATA_00, asa, 3);
+  write_magnetometer(imu, 0x0A, 0x00);
+  for (uint8_t axis = 0; axis < 3; axis++) out[axis] = MAG_UT_PER_LSB * ((asa[axis] - 128) / 256.0f + 1.0f);
+}
+
+static bool start_imu(uint8_t imu, float mag_scale[3]) {
   uint8_t who = 0;
   if (!read_registers(imu, WHO_AM_I, &who, 1) || (who != 0x71 && who != 0x73)) return false;
   write_register(imu, PWR_MGMT_1, 0x80);  // reset
@@ -70,6 +86,7 @@ static bool start_imu(uint8_t imu) {
   write_register(imu, USER_CTRL, 0x20);     // I2C master on
   write_register(imu, I2C_MST_CTRL, 0x0D);  // 400 kHz
   write_magnetometer(imu, 0x0B, 0x01);      // AK8963 CNTL2: reset
+  read_sensitivity(imu, mag_scale);
   write_magnetometer(imu, 0x0A, 0x16);      // CNTL1: 16-bit, continuous 100 Hz
   write_register(imu, I2C_SLV0_ADDR, AK8963 | 0x80);  // then read HXL..ST2 into EXT_SENS_DATA every sample
   write_register(imu, I2C_SLV0_REG, 0x03);
@@ -82,16 +99,16 @@ static int16_t little_endian(const uint8_t *p) { return (int16_t)((uint16_t)p[1]
 
 // One IMU's 9 values in IMU_CHANNELS order (gyro, accel, mag), SI units, the magnetometer turned into
 // the accelerometer's axes (the AK8963's x and y are swapped and its z is reversed).
-static bool read_imu(uint8_t imu, float out[9]) {
+static bool read_imu(uint8_t imu, const float mag_scale[3], float out[9]) {
   uint8_t raw[14], mag[7];
   if (!read_registers(imu, ACCEL_XOUT_H, raw, 14) || !read_registers(imu, EXT_SENS_DATA_00, mag, 7)) return false;
   for (uint8_t axis = 0; axis < 3; axis++) {
     out[axis] = big_endian(raw + 8 + 2 * axis) * GYRO_RAD_S_PER_LSB;
     out[3 + axis] = big_endian(raw + 2 * axis) * ACCEL_M_S2_PER_LSB;
   }
-  out[6] = little_endian(mag + 2) * MAG_UT_PER_LSB;
-  out[7] = little_endian(mag + 0) * MAG_UT_PER_LSB;
-  out[8] = -little_endian(mag + 4) * MAG_UT_PER_LSB;
+  out[6] = little_endian(mag + 2) * mag_scale[1];
+  out[7] = little_endian(mag + 0) * mag_scale[0];
+  out[8] = -little_endian(mag + 4) * mag_scale[2];
   return true;
 }
 
@@ -104,7 +121,7 @@ void setup() {
   Wire.begin();
   Wire.setClock(400000);
   for (uint8_t band = 0; band < 2; band++) {
-    if (start_imu(IMU_ADDRESS[band])) present_blocks |= 0x07 << (3 * band);
+    if (start_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band])) present_blocks |= 0x07 << (3 * band);
   }
   next_due_us = micros();
 }
@@ -116,7 +133,7 @@ void loop() {
   float values[IMUREACH_N_VALUES];
   uint8_t blocks = present_blocks;
   for (uint8_t band = 0; band < 2; band++) {
-    if ((blocks >> (3 * band) & 0x07) && !read_imu(IMU_ADDRESS[band], values + 9 * band)) {
+    if ((blocks >> (3 * band) & 0x07) && !read_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band], values + 9 * band)) {
       blocks &= ~(0x07 << (3 * band));  // a failed read: this sample says the band is absent
     }
   }
