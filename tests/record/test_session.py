@@ -3,6 +3,7 @@ an interruption, resumable, and a dataset whose labels match the simulator's tru
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 from pathlib import Path
@@ -178,3 +179,23 @@ def test_a_known_clock_offset_skips_the_search(recorded: Path, session) -> None:
     offset = float(session.true_unix(0.0))  # a shared sync pulse gives the offset exactly
     dataset, report = build_dataset(read_recording(recorded), [session.take], BuildConfig(clock_offset_s=offset))
     assert list(dataset.episodes().target_cell) == CELLS
+
+
+def test_the_operator_sees_levels_rate_and_link(session, tmp_path: Path) -> None:
+    out = io.StringIO()
+    header = header_of(prompts_of(CELLS[:2]))
+    writer = RecordingWriter(tmp_path / "rec", header)
+    config = dataclasses.replace(QUICK, log_levels_every_s=2.0)
+    GuidedSession(writer, list(header.plan), config, out=out, unix_minus_perf_s=UNIX_MINUS_PERF).run(
+        iter(session.samples))
+    levels = [line for line in out.getvalue().splitlines() if line.startswith("  levels: ")]
+    assert levels and "| 60.0 Hz | lost 0 | link ok" in levels[-1] and "wrist |w|" in levels[-1]
+    assert "[1/2] reach to A0 (block 1), go in 0.3 s" in out.getvalue()
+
+    from imureach.record.session import Levels
+
+    monitor = Levels()
+    absent = session.samples[0].values.copy()
+    absent[9:] = np.nan  # the upper-arm band stopped answering
+    monitor.update(dataclasses.replace(session.samples[0], values=absent, lost_before=2))
+    assert "upper arm ABSENT (check its cable and address)" in monitor.line() and "lost 2" in monitor.line()

@@ -83,8 +83,13 @@ def _run_record(args: argparse.Namespace) -> int:
           f"repeated -> {args.out}")
     if summary.remaining:
         print(f"continue with: imureach record --out {args.out} --resume --source {args.source}")
-    if args.mocap and args.dataset:
-        _build(args.out, args, args.dataset, split=None, overwrite=False)
+    if args.mocap and args.dataset and not summary.remaining:
+        missing = [str(path) for path in args.mocap if not path.exists()]
+        if missing:
+            print(f"{', '.join(missing)} not there yet: once exported, run imureach import mocap {args.out} "
+                  f"--mocap {' '.join(str(m) for m in args.mocap)} --out {args.dataset}")
+        else:
+            _build(args.out, args, args.dataset, split=None, overwrite=False)
     return 130 if summary.interrupted else 0
 
 

@@ -29,7 +29,8 @@ class SessionConfig:
     countdown_s: float = 1.0  # after the prompt, "go" this much later; reaches before it are too early
     prompt_timeout_s: float = 15.0  # no reach this long: prompt again
     wait_for_enter: bool = True  # at a block's end, wait for Enter once the bands are on again
-    levels_every_s: float = 0.5
+    levels_every_s: float = 0.5  # on a terminal, the levels line is redrawn this often
+    log_levels_every_s: float = 10.0  # elsewhere (a log file), printed this often
 
     def __post_init__(self) -> None:
         if self.countdown_s < 0 or self.prompt_timeout_s <= self.countdown_s:
@@ -66,10 +67,15 @@ class Levels:
         if self.values is None:
             return f"link: {self.link}"
         rate = (len(self.arrivals) - 1) / (self.arrivals[-1] - self.arrivals[0]) if len(self.arrivals) > 1 else 0.0
-        v = self.values.astype(np.float64)
-        bands = [f"{name} |w| {np.linalg.norm(v[o:o + 3]):5.2f} rad/s |a| {np.linalg.norm(v[o + 3:o + 6]):5.2f} m/s^2 "
-                 f"|B| {np.linalg.norm(v[o + 6:o + 9]):5.1f} uT" for name, o in (("wrist", 0), ("upper arm", 9))]
+        bands = [_band_levels(name, self.values[o:o + 9].astype(np.float64)) for name, o in (("wrist", 0), ("upper arm", 9))]
         return f"{' | '.join(bands)} | {rate:4.1f} Hz | lost {self.lost} | link {self.link}"
+
+
+def _band_levels(name: str, v: np.ndarray) -> str:
+    if np.isnan(v).any():
+        return f"{name} ABSENT (check its cable and address)"
+    return (f"{name} |w| {np.linalg.norm(v[0:3]):5.2f} rad/s |a| {np.linalg.norm(v[3:6]):5.2f} m/s^2 "
+            f"|B| {np.linalg.norm(v[6:9]):5.1f} uT")
 
 
 class GuidedSession:
@@ -203,12 +209,15 @@ class GuidedSession:
     # --- output -----------------------------------------------------------------------------------
 
     def _show_levels(self, now: float) -> None:
-        if now - self._last_levels < self.config.levels_every_s:
+        terminal = self.out.isatty()
+        if now - self._last_levels < (self.config.levels_every_s if terminal else self.config.log_levels_every_s):
             return
         self._last_levels = now
-        if self.out.isatty():
+        if terminal:
             self.out.write("\r" + self.levels.line()[:160] + "\x1b[K")
             self.out.flush()
+        else:
+            print("  levels: " + self.levels.line(), file=self.out, flush=True)
 
     def _say(self, text: str) -> None:
         prefix = "\r\x1b[K" if self.out.isatty() else ""
