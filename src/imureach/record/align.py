@@ -32,6 +32,7 @@ class AlignConfig:
     max_marker_gap_s: float = 0.25  # shorter occlusions are bridged
     min_correlation: float = 0.5
     min_drift_span_s: float = 60.0  # a drift is fitted only from episodes spread over this long
+    forearm_axis: bool = True  # fit the forearm's axis and compare |w x u|; False: |w| alone (coarser)
 
     def __post_init__(self) -> None:
         if self.grid_hz <= 0 or self.refine_range_s <= 0 or self.refine_margin_s < 0:
@@ -188,7 +189,9 @@ def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elb
         raise ValueError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
                          f"{correlation:.2f} at best (needs {config.min_correlation}); check that the take covers "
                          "this recording and that --markers names the elbow and wrist markers")
-    axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, mocap_act, left=0.0, right=0.0))
+    axis = None
+    if config.forearm_axis:
+        axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, mocap_act, left=0.0, right=0.0))
     if axis is not None:
         imu_act = gyro_activity(gyro, axis)
         offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, mocap_act, config, nominal_offset_s)

@@ -1,0 +1,55 @@
+"""A guided session with the simulated band, without waiting for real time: every sample the
+device would send (as the host receives it) and the take motion capture would export of it.
+
+The samples come from the same reaches the simulated device plays (`imureach device simulate`),
+so a session run through ``GuidedSession`` and ``build_dataset`` here behaves as one recorded
+through the pseudo-terminal, only faster: the tests and the recording benchmark use it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from imureach.record.mocap import MocapTake
+from imureach.record.simulated_mocap import MocapExportConfig, MocapRecorder
+from imureach.stream.device import DeviceConfig, played_frames, simulated_reaches
+from imureach.stream.sample import ImuSample
+
+PERF_START_S = 5000.0  # the host's perf_counter at the first sample
+UNIX_MINUS_PERF_S = 1.8e9  # the host's Unix clock minus its perf_counter
+
+
+@dataclass
+class SimulatedSession:
+    samples: list[ImuSample]  # as received, perf_counter times from PERF_START_S at the device's rate
+    markers_m: np.ndarray  # (N, 9) per sample: shoulder, elbow, wrist, m, board frame (the simulator's truth)
+    take: MocapTake  # what motion capture exported, on its own clock
+    truth: list[dict]  # per reach: cell, final wrist (m), index of the reach's first sample
+    mocap: MocapExportConfig
+
+    def true_unix(self, mocap_s: np.ndarray) -> np.ndarray:
+        """(..) s: the Unix time at which the take's clock read ``mocap_s``."""
+        start = PERF_START_S + UNIX_MINUS_PERF_S - self.mocap.lead_s
+        return start + np.asarray(mocap_s) / (1.0 + self.mocap.drift_ppm * 1e-6)
+
+
+def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceConfig = DeviceConfig()
+                     ) -> SimulatedSession:
+    """The band reaching to ``cells`` in order, resting ``device.rest_s`` before and holding
+    ``device.hold_s`` after each reach, as the simulated device plays them."""
+    rate = device.sample_rate_hz
+    rest, hold = round(device.rest_s * rate), round(device.hold_s * rate)
+    samples, markers, truth = [], [], []
+    for n, reach in enumerate(simulated_reaches(device.seed, device.device_seed, tuple(cells))):
+        after = hold + (rest if n + 1 == len(cells) else 0)
+        truth.append({"cell": reach.target_cell, "final_wrist_m": reach.final_wrist_m, "first": len(samples) + rest})
+        markers.append(played_frames(reach.markers_m, rest, after))
+        for values in played_frames(reach.imu, rest, after):
+            k = len(samples)
+            samples.append(ImuSample(values=values, received_s=PERF_START_S + k / rate, seq=k % 65536,
+                                     device_time_s=k / rate))
+    markers = np.concatenate(markers)
+    take = MocapRecorder(mocap, PERF_START_S + UNIX_MINUS_PERF_S, 1.0 / rate).take(markers)
+    return SimulatedSession(samples, markers, take, truth, mocap)
