@@ -3,6 +3,7 @@ processes, the exported best trial, and a restart after a worker was killed mid-
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -23,7 +24,7 @@ from imureach.models.checkpoint import load_checkpoint
 from imureach.train.data import episode_arrays, split_by_session
 from imureach.tune.export import export_best
 from imureach.tune.models import tunable
-from imureach.tune.queue import OWNER, count, create_or_resume
+from imureach.tune.queue import FINISHED, OWNER, count, create_or_resume
 from imureach.tune.spec import spec_of
 from imureach.tune.storage import open_storage
 from imureach.tune.worker import load_setup, run_worker, sampler_for
@@ -131,6 +132,11 @@ def test_a_killed_worker_loses_only_its_trial_and_a_restart_finishes_the_study(s
         TrialState.WAITING: 0, TrialState.RUNNING: 0}
     again = [t for t in finished if t.user_attrs.get("retry_of") == victim]
     assert len(again) == 1 and again[0].params == failed[0].params
+    # rerunning with a larger --trials resumes the same study and tops its queue up
+    study, created = create_or_resume(storage, "w", dataclasses.replace(spec, trials=4))
+    assert not created and spec_of(study).trials == 4
+    assert run_worker(storage, "w", load_setup(spec, tmp_path)) == 1
+    assert sum(count(storage, "w", FINISHED).values()) == 4
 
 
 def test_sampler_seeds_follow_the_study_seed_and_the_trial_number(small_dataset_dir, written_dataset):

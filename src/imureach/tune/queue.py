@@ -11,6 +11,7 @@ owner's process is gone from this machine, or when it has not sent a heartbeat f
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import socket
 import time
@@ -35,7 +36,9 @@ def create_or_resume(storage: BaseStorage, name: str, spec: TuneSpec) -> tuple[o
         study = optuna.create_study(storage=storage, study_name=name, direction="minimize", load_if_exists=False)
     except DuplicatedStudyError:
         study = optuna.load_study(study_name=name, storage=storage)
-        _check_same(study, spec)
+        existing = _check_same(study, spec)
+        if existing.trials != spec.trials:  # a rerun with another --trials resizes the study
+            store_spec(study, dataclasses.replace(existing, trials=spec.trials))
         recover_stale(study, storage)
         top_up(study, storage, spec.trials)
         return study, False
@@ -45,13 +48,14 @@ def create_or_resume(storage: BaseStorage, name: str, spec: TuneSpec) -> tuple[o
     return study, True
 
 
-def _check_same(study: optuna.Study, spec: TuneSpec) -> None:
+def _check_same(study: optuna.Study, spec: TuneSpec) -> TuneSpec:
     existing = spec_of(study)
     for key in ("model", "data_hash", "wrist_hash", "feature_set", "seed", "train"):
         if getattr(existing, key) != getattr(spec, key):
             raise ValueError(f"study {study.study_name!r} exists with another {key} "
                              f"({getattr(existing, key)!r}, not {getattr(spec, key)!r}); "
                              "resume it with the same options, or choose a new --study name")
+    return existing
 
 
 def top_up(study: optuna.Study, storage: BaseStorage, trials: int) -> int:

@@ -63,9 +63,7 @@ def write_report(study: optuna.Study, out: Path) -> list[Path]:
     files = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ExperimentalWarning)
-        files.append(_save(plots.plot_optimization_history(study, target=_validation_error,
-                                                           target_name="validation error (mm)"),
-                           out / "optimization_history.png"))
+        files.append(_save(_history(study), out / "optimization_history.png"))
         if _complete_count(study) >= 2:  # importances need results that differ
             files.append(_save(plots.plot_param_importances(study, evaluator=PedAnovaImportanceEvaluator()),
                                out / "param_importances.png"))
@@ -93,6 +91,15 @@ def plot_curriculum(study: optuna.Study, path: Path) -> Path:
     bottom.set_xlabel("epoch (dashed: pruned)")
     top.set_title(f"study {study.study_name}: per-epoch progress of each trial")
     return _save(top, path)
+
+
+def _history(study: optuna.Study):
+    if any(t.user_attrs.get("status") == "complete" for t in study.get_trials(deepcopy=False)):
+        return plots.plot_optimization_history(study, target=_validation_error, target_name="validation error (mm)")
+    _, axes = plt.subplots()
+    axes.text(0.5, 0.5, "no trial has completed the curriculum yet", ha="center", va="center")
+    axes.set_title("Optimization History Plot")
+    return axes
 
 
 def _validation_error(trial: FrozenTrial) -> float:

@@ -26,7 +26,8 @@ def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress:
     print(f"{'created' if created else 'resuming'} study {name!r} in {redact(url)}: {done} of {spec.trials} trials "
           f"finished; {workers} worker(s) on this machine")
     run_local_workers(url, name, out, workers, spec.trials, progress)
-    return export_best(load(storage, name), load_setup(spec_of(load(storage, name)), out), out)
+    study = load(storage, name)
+    return export_best(study, load_setup(spec_of(study), out), out)
 
 
 def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int, progress: bool = True,
