@@ -142,12 +142,26 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
     ctx.results.append(line)
 
 
+def _rendezvous(ctx: DemoContext, reaches: int = 4) -> None:
+    """A short rendezvous study: each reach through the streaming predictor into the planner."""
+    from imureach.robot.rendezvous import run_study
+    from imureach.robot.study import StudyConfig
+
+    model = ctx.out / "models" / "lstm_pos"
+    result = run_study(load_checkpoint(model), StudyConfig(reaches=reaches), ctx.out / "rendezvous", str(model),
+                       progress=False)
+    print("\n".join("    " + line for line in result.table))
+    ctx.results += ["rendezvous (success within 60 mm, 95 % CI):", *result.table[1:],
+                    f"rendezvous figures: {result.files[2]}, {result.files[1]}"]
+
+
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches)", _simulate),
     ("draw the dataset's figures", _figures),
     ("train the wrist MLP and LSTM-Pos (quick profile)", _train),
     ("evaluate them against the baselines on the test split", _evaluate),
     ("stream simulated reaches through the simulated serial device and the predictor", _stream),
+    ("the robot: a Panda meets the hand of three participants (two unseen), predictive vs reactive", _rendezvous),
 ]
 
 

@@ -49,8 +49,9 @@ def plot_distributions(trials: list[Trial], config: StudyConfig, path: Path) -> 
 
 def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: Path, frames: int = 5) -> Path:
     """One row per trial, ``frames`` columns from the start to the window's end, seen from the
-    person's side (x right, z up): robot links (grey), arm (shoulder-elbow-wrist, green), the
-    newest prediction (blue x), the true final wrist (black circle), the robot's hand (red)."""
+    side (board y to the right, towards the robot; z up; the person on the left): robot links
+    (grey), arm (shoulder-elbow-wrist, green), the newest prediction (blue x), the true final
+    wrist (black circle), the robot's hand (red square), the board plane y = 0 (dotted)."""
     plt = _pyplot()
     figure, axes = plt.subplots(len(trials), frames, figsize=(2.6 * frames, 2.6 * len(trials)), squeeze=False)
     for row, (reaches, trial) in enumerate(trials):
@@ -69,22 +70,16 @@ def _draw_frame(ax, panda: Panda, reaches: Reaches, trial: Trial, k: int) -> Non
     rate = reaches.sample_rate_hz
     frame = min(k, reaches.wrist.shape[1] - 1)
     links = link_points(panda, trial.q[k])
-    ax.plot(links[:, 0], links[:, 2], "-o", color="0.5", markersize=2, linewidth=2)
+    ax.plot(links[:, 1], links[:, 2], "-o", color="0.5", markersize=2, linewidth=2)
     arm = np.stack([reaches.shoulder[trial.reach, frame], reaches.elbow[trial.reach, frame],
                     reaches.wrist[trial.reach, frame]])
-    ax.plot(arm[:, 0], arm[:, 2], "-o", color="tab:green", markersize=3, linewidth=2)
+    ax.plot(arm[:, 1], arm[:, 2], "-o", color="tab:green", markersize=3, linewidth=2)
     final = reaches.wrist[trial.reach, -1]
-    ax.plot(final[0], final[2], "o", mfc="none", mec="k", markersize=9)
+    ax.plot(final[1], final[2], "o", mfc="none", mec="k", markersize=9)
     if np.isfinite(trial.predicted_m[k, 0]):
-        ax.plot(trial.predicted_m[k, 0], trial.predicted_m[k, 2], "x", color="tab:blue", markersize=8)
-    ax.plot(trial.tcp_m[k, 0], trial.tcp_m[k, 2], "s", color="tab:red", markersize=5)
+        ax.plot(trial.predicted_m[k, 1], trial.predicted_m[k, 2], "x", color="tab:blue", markersize=8)
+    ax.plot(trial.tcp_m[k, 1], trial.tcp_m[k, 2], "s", color="tab:red", markersize=5)
     distance = 1000 * np.linalg.norm(trial.tcp_m[k] - reaches.wrist[trial.reach, frame])
     ax.set_title(f"t = {(k + 1) / rate:.2f} s, {distance:.0f} mm", fontsize=8)
-    ax.add_patch(_board_patch())
-    ax.set(xlim=(-0.55, 0.55), ylim=(-0.75, 0.55), aspect="equal", xticks=[], yticks=[])
-
-
-def _board_patch():
-    from matplotlib.patches import Rectangle
-
-    return Rectangle((-0.35, -0.30), 0.70, 0.60, fill=False, linestyle=":", edgecolor="0.6")
+    ax.plot([0.0, 0.0], [-0.30, 0.30], ":", color="0.6")
+    ax.set(xlim=(-0.55, 0.65), ylim=(-0.75, 0.5), aspect="equal", xticks=[], yticks=[])

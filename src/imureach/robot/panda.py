@@ -8,6 +8,8 @@ the tests).
 
 from __future__ import annotations
 
+import atexit
+import gc
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -48,6 +50,19 @@ class PandaMount:
         return np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
+def _release_kinematics_caches() -> None:
+    """roboticstoolbox memoises its path and ETS look-ups per robot in class-level lru_caches;
+    left for interpreter shutdown, the C objects they hold are reported as leaked by nanobind
+    (dozens of lines on stderr). Clearing them at exit frees the objects normally."""
+    from roboticstoolbox.robot.BaseRobot import BaseRobot
+
+    for name in ("get_path", "_getlink", "_get_limit_links", "ets"):
+        cached = getattr(BaseRobot, name, None)
+        if hasattr(cached, "cache_clear"):
+            cached.cache_clear()
+    gc.collect()
+
+
 class Panda:
     """Forward and inverse kinematics of the Panda's hand (TCP between the fingers), board frame."""
 
@@ -62,6 +77,7 @@ class Panda:
             import roboticstoolbox as rtb
         except ImportError:
             raise ValueError("the robot needs roboticstoolbox-python: pip install -e . (it is a dependency)") from None
+        atexit.register(_release_kinematics_caches)
         return rtb.models.Panda()  # URDF and meshes ship in the rtb-data wheel: nothing is downloaded
 
     @cached_property

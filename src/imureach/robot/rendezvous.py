@@ -21,6 +21,18 @@ class StudyResult:
 
 def run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show_trials: int = 3,
               progress: bool = True) -> StudyResult:
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one sample at a time: more threads only spin against each other
+    try:
+        return _run_study(checkpoint, config, out, model_note, show_trials, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show_trials: int,
+               progress: bool) -> StudyResult:
     from tqdm import tqdm
 
     predictor, planner = make_predictor(checkpoint, config), make_robot(config)
