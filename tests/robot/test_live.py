@@ -86,3 +86,47 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
     start = np.array(states[0]["tcp_m"])
     last_goal, _, last_tcp = goals[-1]
     assert np.linalg.norm(last_tcp - last_goal) < 0.5 * np.linalg.norm(start - last_goal)
+
+
+def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_path: Path) -> None:
+    import threading
+
+    import zmq
+
+    from imureach.robot.live import LiveConfig, LiveRobot
+    from imureach.robot.panda import Panda
+    from imureach.robot.planner import RendezvousPlanner
+
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    publisher = zmq.Context.instance().socket(zmq.PUB)
+    publisher.setsockopt(zmq.LINGER, 0)
+    publisher.bind(address)
+    planner = RendezvousPlanner(Panda())
+    robot = LiveRobot(planner, LiveConfig(sub=address, log=tmp_path / "robot.jsonl"))
+    good = [0.15, -0.05, 0.1]
+    sent = threading.Event()
+
+    def publish() -> None:
+        time.sleep(0.5)  # the subscription is in place
+        topic = b"imureach.prediction"
+        for payload in (json.dumps({"target_m": good, "flags": [], "reach": 0}).encode(), b"{not json", b"[1, 2]",
+                        json.dumps({"target_m": [float("nan"), 0, 0], "flags": [], "reach": 0}).encode(),
+                        json.dumps({"target_m": "far away", "flags": [], "reach": 0}).encode()):
+            publisher.send_multipart([topic, payload])
+            time.sleep(0.05)
+        time.sleep(0.3)
+        sent.set()
+        robot.stop.set()
+
+    thread = threading.Thread(target=publish)
+    thread.start()
+    try:
+        counters = robot.run()
+    finally:
+        thread.join()
+        robot.close()
+        publisher.close()
+    assert sent.is_set()
+    assert counters["malformed"] == 2 and counters["predictions"] == 3
+    assert planner.counters["ignored"] == 2 and planner.counters["goals"] == 1
+    np.testing.assert_allclose(planner.goal_m, planner.rendezvous_point(np.array(good)))
