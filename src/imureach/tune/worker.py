@@ -118,10 +118,10 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
             study.tell(trial, state=TrialState.PRUNED, skip_if_finished=True)
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: give the trial back, to be run again
             _ignore_signals()  # a second Ctrl-C or SIGTERM must not cut the hand-back short
-            _fail(study, trial, requeue=True)
+            _fail(study, storage, trial_id, requeue=True)
             raise
         except Exception:
-            _fail(study, trial, requeue=False)  # a trial that raises would raise again
+            _fail(study, storage, trial_id, requeue=False)  # a trial that raises would raise again
             raise
         else:
             study.tell(trial, value, skip_if_finished=True)
@@ -133,10 +133,13 @@ def _ignore_signals() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def _fail(study: optuna.Study, trial: optuna.Trial, requeue: bool) -> None:
-    frozen = study.tell(trial, state=TrialState.FAIL, skip_if_finished=True)
-    if requeue and frozen.state is TrialState.FAIL:
-        retry(study, frozen)
+def _fail(study: optuna.Study, storage: BaseStorage, trial_id: int, requeue: bool) -> None:
+    try:
+        storage.set_trial_state_values(trial_id, TrialState.FAIL)
+    except UpdateFinishedTrialError:  # another worker failed it as stale and enqueued it again
+        return
+    if requeue:
+        retry(study, storage.get_trial(trial_id))
 
 
 # --- worker processes on this machine ------------------------------------------------------------
