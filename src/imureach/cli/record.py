@@ -13,6 +13,7 @@ def add_commands(commands) -> None:
     p.add_argument("--source", help="serial:PORT, the band (e.g. serial:/dev/ttyACM0)")
     p.add_argument("--protocol", default="framed", choices=("legacy", "framed"), help="serial protocol (default framed)")
     p.add_argument("--baud", type=int, default=115200)
+    p.add_argument("--rate", type=float, default=60.0, help="the band's sample rate, Hz (default 60)")
     p.add_argument("--legacy-units", default="deg/s,g,mG", help="units of a legacy stream (default deg/s,g,mG)")
     p.add_argument("--out", type=Path, required=True, help="recording folder (created; --resume to continue one)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted session where it stopped")
@@ -111,7 +112,7 @@ def _header_and_plan(args: argparse.Namespace):
     prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed,
                                                                                     cells))
     header = RecordingHeader(participant=Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm),
-                             protocol=args.protocol, sample_rate_hz=60.0, plan=tuple(prompts), board=board,
+                             protocol=args.protocol, sample_rate_hz=args.rate, plan=tuple(prompts), board=board,
                              split=args.split, created_unix_s=time.time())
     return header, prompts
 
@@ -133,8 +134,8 @@ def _record(args: argparse.Namespace, header, prompts):
         gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]
         options["units"] = LegacyUnits(gyro=gyro, accel=accel, mag=mag)
     stop = Event()
-    source = SerialSource(SerialConfig(port=port, protocol=header.protocol, baud=args.baud, decoder_options=options),
-                          stop)
+    source = SerialSource(SerialConfig(port=port, protocol=header.protocol, baud=args.baud,
+                                       sample_rate_hz=header.sample_rate_hz, decoder_options=options), stop)
     writer = RecordingWriter(args.out, header, resume=args.resume)
     writer.log("resumed" if args.resume else "started", prompts_left=len(prompts))
     session = GuidedSession(writer, prompts, SessionConfig(countdown_s=args.countdown, prompt_timeout_s=args.timeout,
