@@ -97,7 +97,7 @@ def _run_record(args: argparse.Namespace) -> int:
 def _header_and_plan(args: argparse.Namespace):
     from imureach.data.meta import Participant
     from imureach.record.plan import PlanConfig, make_plan, read_plan
-    from imureach.record.recording import HEADER_FILE, RecordingHeader, read_recording
+    from imureach.record.recording import HEADER_FILE, EpisodeWindow, RecordingHeader, read_recording
 
     if args.resume:
         recording = read_recording(args.out)
@@ -113,6 +113,7 @@ def _header_and_plan(args: argparse.Namespace):
                                                                                     cells))
     header = RecordingHeader(participant=Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm),
                              protocol=args.protocol, sample_rate_hz=args.rate, plan=tuple(prompts), board=board,
+                             window=EpisodeWindow(length=round(2.0 * args.rate)),  # 2 s, the paper's episodes
                              split=args.split, created_unix_s=time.time())
     return header, prompts
 
