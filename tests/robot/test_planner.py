@@ -113,3 +113,19 @@ def test_config_errors_name_the_fix() -> None:
         PlannerConfig(speed_scale=1.5)
     with pytest.raises(ValueError, match=r"robot base y = -0.2 m: the robot stands across the board from the person"):
         PandaMount(base_m=(0.0, -0.2, 0.0))
+
+
+def test_retargeting_at_rest_to_nearly_the_same_goal_is_harmless(panda: Panda) -> None:
+    """A hand that has stopped gives predictions that differ by round-off; at rest on the goal the
+    trajectory generator must not be handed a degenerate problem."""
+    planner = RendezvousPlanner(panda)
+    target = np.array([-0.1, -0.05, 0.2])
+    planner.set_target(target)
+    for _ in range(int(3 * RATE)):
+        planner.step()
+    rng = np.random.default_rng(3)
+    for scale in (1e-15, 1e-12, 1e-9, 1e-6):
+        for _ in range(20):
+            assert planner.set_target(target + rng.normal(0.0, scale, 3))
+            state = planner.step()
+    np.testing.assert_allclose(state.tcp_m, planner.rendezvous_point(target), atol=1e-3)

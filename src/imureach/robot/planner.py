@@ -76,6 +76,8 @@ class RendezvousPlanner:
         self._input = ruckig.InputParameter(DOF)
         self._output = ruckig.OutputParameter(DOF)
         self._trajectory = ruckig.Trajectory(DOF)
+        self._ruckig_error = ruckig.RuckigError
+        self._finished = ruckig.Result.Finished
         self._ok = (ruckig.Result.Working, ruckig.Result.Finished)
         velocity, acceleration, jerk = config.limits
         self._input.max_velocity, self._input.max_acceleration, self._input.max_jerk = velocity, acceleration, jerk
@@ -114,6 +116,9 @@ class RendezvousPlanner:
         if q is None:
             self.counters["unreachable"] += 1
             return False
+        if np.abs(q - np.asarray(self._input.target_position)).max() < 1e-9:
+            self._goal_q, self.goal_m = q, goal  # the same joints: the trajectory stands
+            return True
         previous = self._input.target_position
         self._input.target_position = q
         if not self._trajectory_is_safe():
@@ -127,7 +132,10 @@ class RendezvousPlanner:
     def _trajectory_is_safe(self) -> bool:
         """Whether the trajectory the current input gives stays in range and in the safe box, at
         every control cycle until it comes to rest."""
-        if self._ruckig.calculate(self._input, self._trajectory) not in self._ok:
+        try:
+            if self._ruckig.calculate(self._input, self._trajectory) not in self._ok:
+                return False
+        except self._ruckig_error:  # a numerically degenerate input: keep the current trajectory
             return False
         period = 1.0 / self.config.rate_hz
         steps = int(np.ceil(self._trajectory.duration / period))
@@ -155,6 +163,10 @@ class RendezvousPlanner:
         if result not in self._ok:
             raise RuntimeError(f"trajectory generation failed ({result}) from {self._input}")
         self._output.pass_to_input(self._input)
+        if result == self._finished:  # at rest on the goal: drop round-off that trips the next calculation
+            self._input.current_position = self._input.target_position
+            self._input.current_velocity = np.zeros(DOF)
+            self._input.current_acceleration = np.zeros(DOF)
         self.time_s += 1.0 / self.config.rate_hz
         q = np.array(self._output.new_position)
         return RobotState(self.time_s, q, np.array(self._output.new_velocity), np.array(self._output.new_acceleration),
