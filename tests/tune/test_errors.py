@@ -57,9 +57,19 @@ def test_a_missing_driver_gives_the_install_command(monkeypatch):
 
 def test_a_worker_on_a_missing_study(capsys, tmp_path):
     url = str(tmp_path / "study.journal")
+    open_storage(url)  # an empty journal
     assert _error(capsys, "tune", "worker", "--storage", url, "--study", "nope") == (
         "imureach: error: no study 'nope' in this storage (studies: none); create it first with `imureach tune` "
         "or `imureach tune create`")
+
+
+@pytest.mark.parametrize("command", ["worker", "report", "export"])
+def test_joining_a_study_file_that_does_not_exist(capsys, tmp_path, command):
+    url = tmp_path / "study.journal"
+    assert _error(capsys, "tune", command, "--storage", str(url)) == (
+        f"imureach: error: {url}: no study file here; create a study with `imureach tune` (or `imureach tune create`), "
+        "or pass its --storage")
+    assert not url.exists()
 
 
 def test_a_storage_folder_instead_of_a_file(capsys, tmp_path):

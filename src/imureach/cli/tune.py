@@ -27,7 +27,11 @@ def add_commands(commands) -> None:
     _worker_options(worker)
     worker.set_defaults(run=_run_worker)
     report = steps.add_parser("report", help="figures and a table of a study's best trials")
-    _join_options(report)
+    report.add_argument("--study", help="study name (default: the storage's only study)")
+    report.add_argument("--storage", default=str(DEFAULT_OUT / JOURNAL), help=f"the study's storage (default "
+                        f"{DEFAULT_OUT / JOURNAL})")
+    report.add_argument("--out", type=Path, default=DEFAULT_OUT / "report",
+                        help=f"folder for the figures (default {DEFAULT_OUT / 'report'})")
     report.set_defaults(run=_run_report)
     export = steps.add_parser("export", help="the best trial as a checkpoint folder (best/) and best.json")
     _join_options(export)
@@ -149,7 +153,7 @@ def _run_worker(args: argparse.Namespace) -> int:
 
     _quiet_optuna()
     url = _url(args)
-    storage = open_storage(url)
+    storage = open_storage(url, create=False)
     name = _study_name(args, storage)
     spec = spec_of(load(storage, name))
     load_setup(spec, args.out, args.data, args.wrist)  # a missing or different dataset fails here, once
@@ -162,7 +166,7 @@ def _run_worker(args: argparse.Namespace) -> int:
 def _run_report(args: argparse.Namespace) -> int:
     from imureach.tune.storage import open_storage
 
-    return _report(_study_name(args, open_storage(_url(args))), _url(args), args.out / "report")
+    return _report(_study_name(args, open_storage(args.storage, create=False)), args.storage, args.out)
 
 
 def _report(name: str, url: str, out: Path) -> int:
@@ -186,7 +190,7 @@ def _run_export(args: argparse.Namespace) -> int:
     from imureach.tune.storage import open_storage
     from imureach.tune.worker import load_setup
 
-    storage = open_storage(_url(args))
+    storage = open_storage(_url(args), create=False)
     study = load(storage, _study_name(args, storage))
     _print_export(export_best(study, load_setup(spec_of(study), args.out, args.data, args.wrist), args.out))
     return 0

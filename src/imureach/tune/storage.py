@@ -26,18 +26,22 @@ def redact(url: str) -> str:
     return re.sub(r"(://[^:/@]+):[^@]*@", r"\1:***@", url)
 
 
-def open_storage(url: str) -> BaseStorage:
+def open_storage(url: str, create: bool = True) -> BaseStorage:
+    """The storage at ``url``; a journal file is made when missing unless ``create`` is False."""
     scheme, sep, _ = url.partition("://")
     if not sep:
-        return _journal(Path(url))
+        return _journal(Path(url), create)
     if scheme == "sqlite" or scheme in DRIVER_MODULES:
         return _database(url, scheme)
     raise ValueError(f"storage {redact(url)!r}: unsupported scheme {scheme!r}; use {USAGE}")
 
 
-def _journal(path: Path) -> JournalStorage:
+def _journal(path: Path, create: bool) -> JournalStorage:
     if path.is_dir():
         raise ValueError(f"storage {str(path)!r} is a folder; give the journal file in it, e.g. {path / 'study.journal'}")
+    if not create and not path.exists():
+        raise FileNotFoundError(f"{path}: no study file here; create a study with `imureach tune` (or "
+                                "`imureach tune create`), or pass its --storage")
     path.parent.mkdir(parents=True, exist_ok=True)
     return JournalStorage(JournalFileBackend(str(path)))
 
