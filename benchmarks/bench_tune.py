@@ -42,18 +42,20 @@ def run_study(out: Path, trials: int, workers: int) -> tuple[optuna.Study, float
     return optuna.load_study(study_name="wrist", storage=open_storage(str(out / "study.journal"))), seconds, load
 
 
-def train_both(study: optuna.Study, dataset, seeds: int) -> dict[str, list[tuple[float, float, int]]]:
-    """(validation mm, test mm, parameters) per seed, for the default and the tuned configuration."""
+def train_both(study: optuna.Study, dataset, seeds: int) -> dict[str, list[tuple]]:
+    """(validation mm, test mm, parameters, last epoch's training mm) per seed, for the default and
+    the tuned configuration."""
     spec = spec_of(study)
     tunable = spec.tunable
-    results: dict[str, list[tuple[float, float, int]]] = {"default": [], "tuned": []}
+    results: dict[str, list[tuple]] = {"default": [], "tuned": []}
     for seed in range(seeds):
         for label, params in (("default", tunable.default), ("tuned", best_trial(study).params)):
             train = dataclasses.replace(spec.train_config(), seed=seed)
             model_config, train_config = tunable.configs(params, spec.feature_set, train)
             checkpoint = tunable.train(dataset, None, model_config, train_config, None)
             test = evaluate_checkpoint(checkpoint, dataset).summary.mean_mm
-            results[label].append((checkpoint.metrics["val_mm"], test, checkpoint.parameter_count))
+            results[label].append((checkpoint.metrics["val_mm"], test, checkpoint.parameter_count,
+                                   checkpoint.history[-1]["train_mm"]))
     return results
 
 
@@ -115,8 +117,14 @@ def write(args, study, study_two, one: list[float], two: list[float], results) -
     val_ratio = _mean(results["tuned"], 0) / _mean(results["default"], 0)
     test_ratio = _mean(results["tuned"], 1) / _mean(results["default"], 1)
     per_seed = ", ".join(f"{t[0]:.1f} vs {d[0]:.1f}" for t, d in zip(results["tuned"], results["default"]))
+    complete = sorted(t.user_attrs["val_mm"] for t in study.get_trials(deepcopy=False)
+                      if t.state is TrialState.COMPLETE and t.user_attrs["status"] == "complete")
     body += ["", f"Tuned / default: validation {val_ratio:.3f}, test {test_ratio:.3f} "
-                 f"(validation per seed, tuned vs default: {per_seed} mm)."]
+                 f"(validation per seed, tuned vs default: {per_seed} mm). The gain is small because the "
+                 "landscape is flat on this campaign: the validation errors of the one-worker study's "
+                 f"{len(complete)} trials that completed the curriculum span {complete[0]:.1f} to {complete[-1]:.1f} mm "
+                 f"(median {statistics.median(complete):.1f}), while the default's training error ends at "
+                 f"{_mean(results['default'], 3):.1f} mm: the gap is that of a session the models never trained on."]
     print("\n".join(body))
     write_section("tune", f"python benchmarks/bench_tune.py --trials {args.trials} --seeds {args.seeds}",
                   "\n".join(body))
