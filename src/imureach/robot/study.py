@@ -17,7 +17,7 @@ import numpy as np
 
 from imureach.robot.panda import Panda
 from imureach.robot.planner import PlannerConfig, RendezvousPlanner
-from imureach.robot.trials import Reaches
+from imureach.robot.trials import PAPER_SUCCESS, Reaches
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 
@@ -37,6 +37,9 @@ class StudyConfig:
     def __post_init__(self) -> None:
         if self.reaches < 1:
             raise ValueError(f"reaches must be at least 1, got {self.reaches}")
+        unknown = [p for p in self.participants if p not in PAPER_SUCCESS]
+        if unknown or not self.participants:
+            raise ValueError(f"unknown participant {(unknown or [''])[0]!r}: use one of {sorted(PAPER_SUCCESS)}")
         if self.success_mm <= 0 or self.window_s <= 0:
             raise ValueError("success_mm and window_s must be positive")
 
