@@ -25,6 +25,7 @@ from imureach.train.data import episode_arrays, split_by_session
 from imureach.tune.export import export_best
 from imureach.tune.models import tunable
 from imureach.tune.queue import FINISHED, OWNER, count, create_or_resume
+from imureach.tune.report import write_report
 from imureach.tune.spec import spec_of
 from imureach.tune.storage import open_storage
 from imureach.tune.worker import load_setup, run_worker, sampler_for
@@ -81,6 +82,15 @@ def test_the_report_names_the_figures_and_the_best_trials(cli_study):
         study.get_trials(states=(TrialState.COMPLETE,)), key=lambda t: (t.value, t.number))]
     for figure in ("optimization_history.png", "param_importances.png", "curriculum.png"):
         assert (out / "report" / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_report_leaves_matplotlib_style_alone(cli_study, tmp_path):
+    import matplotlib
+
+    _, study = cli_study
+    with matplotlib.rc_context({"axes.facecolor": "#123456"}):
+        write_report(study, tmp_path)
+        assert matplotlib.rcParams["axes.facecolor"] == "#123456"  # Optuna's plots set ggplot's globally
 
 
 def test_export_retrains_a_trial_whose_checkpoint_is_elsewhere(cli_study, tmp_path):

@@ -61,13 +61,14 @@ def write_report(study: optuna.Study, out: Path) -> list[Path]:
     """PNG figures and ``best_trials.json`` in ``out``; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    with warnings.catch_warnings():
+    # Optuna's plots switch matplotlib to its ggplot style: keep that inside the report
+    with warnings.catch_warnings(), plt.style.context("ggplot"):
         warnings.simplefilter("ignore", ExperimentalWarning)
         files.append(_save(_history(study), out / "optimization_history.png"))
         if _complete_count(study) >= 2:  # importances need results that differ
             files.append(_save(plots.plot_param_importances(study, evaluator=PedAnovaImportanceEvaluator()),
                                out / "param_importances.png"))
-    files.append(plot_curriculum(study, out / "curriculum.png"))
+        files.append(plot_curriculum(study, out / "curriculum.png"))
     data = {"study": study.study_name, "trials": summary(study), "best": best_trials(study)}
     path = out / "best_trials.json"
     path.write_text(json.dumps(data, indent=2) + "\n")
@@ -86,10 +87,12 @@ def plot_curriculum(study: optuna.Study, path: Path) -> Path:
         done = [(e, v) for e, f, v in zip(epochs, fraction, error) if f >= 1.0]
         if done:
             bottom.plot(*zip(*done), label=f"{trial.number}", **style)
-    top.set_ylabel("curriculum admitted (share of steps)")
-    bottom.set_ylabel("best validation error (mm)")
+    top.set_ylabel("share of the curriculum")
+    bottom.set_ylabel("best validation (mm)")
     bottom.set_xlabel("epoch (dashed: pruned)")
     top.set_title(f"study {study.study_name}: per-epoch progress of each trial")
+    figure.align_ylabels()
+    figure.tight_layout()
     return _save(top, path)
 
 
