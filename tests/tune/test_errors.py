@@ -9,7 +9,7 @@ from imureach.tune import storage as storage_module
 from imureach.tune.queue import create_or_resume
 from imureach.tune.spec import TuneSpec
 from imureach.tune.storage import open_storage
-from tests.tune.helpers import tiny_spec
+from tests.tune.studies import tiny_spec
 
 
 def _error(capsys, *argv) -> str:

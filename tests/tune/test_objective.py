@@ -11,7 +11,7 @@ from imureach.models.checkpoint import load_checkpoint
 from imureach.train.curriculum import CurriculumConfig
 from imureach.tune.models import tunable
 from imureach.tune.objective import STALL_MM, TrialSetup, decode, run_trial, score
-from tests.tune.helpers import tiny_spec
+from tests.tune.studies import tiny_spec
 
 
 def test_every_complete_trial_beats_every_stalled_one():

@@ -16,7 +16,7 @@ from optuna.trial import TrialState
 from imureach.tune.queue import OWNER, create_or_resume
 from imureach.tune.run import run_local_workers
 from imureach.tune.storage import open_storage
-from tests.tune.helpers import tiny_spec
+from tests.tune.studies import tiny_spec
 
 URL = os.environ.get("IMUREACH_TEST_POSTGRES_URL", "")
 

@@ -29,7 +29,7 @@ from imureach.tune.report import write_report
 from imureach.tune.spec import spec_of
 from imureach.tune.storage import open_storage
 from imureach.tune.worker import load_setup, run_worker, sampler_for
-from tests.tune.helpers import tiny_spec
+from tests.tune.studies import tiny_spec
 
 
 def _validation_error_mm(checkpoint, dataset) -> float:
