@@ -36,7 +36,7 @@ def test_decode_inverts_score(status, fraction, error):
 
 
 def _one_trial(spec, dataset, out, params):
-    study = optuna.create_study()
+    study = optuna.create_study(study_name="tuned")
     study.enqueue_trial(params)
     trial = study.ask()
     value = run_trial(trial, TrialSetup(spec, dataset, None, out))
@@ -68,4 +68,5 @@ def test_the_trial_checkpoint_holds_the_reported_error(small_dataset_dir, writte
     assert checkpoint.model.config.hidden_sizes == (64, 64)
     assert trial.value == score(checkpoint.metrics["status"], checkpoint.metrics["fraction_reached"],
                                 checkpoint.metrics["val_mm"])
-    assert not list((tmp_path / "trials").glob(".*training"))  # the resumable state is cleaned up
+    assert trial.user_attrs["checkpoint"] == str((tmp_path / "trials" / "tuned" / "0").resolve())
+    assert not list((tmp_path / "trials").rglob(".*training"))  # the resumable state is cleaned up

@@ -96,7 +96,7 @@ def test_the_report_leaves_matplotlib_style_alone(cli_study, tmp_path):
 def test_export_retrains_a_trial_whose_checkpoint_is_elsewhere(cli_study, tmp_path):
     out, study = cli_study
     trial = min(study.get_trials(states=(TrialState.COMPLETE,)), key=lambda t: t.value)
-    kept = out / "trials" / str(trial.number)
+    kept = out / "trials" / "wrist" / str(trial.number)
     shutil.move(kept, tmp_path / "kept")  # as if the trial had run on another machine
     try:
         exported = export_best(study, load_setup(spec_of(study), tmp_path), tmp_path)

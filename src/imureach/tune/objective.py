@@ -79,7 +79,8 @@ def run_trial(trial: optuna.Trial, setup: TrialSetup) -> float:
     spec, tunable = setup.spec, setup.spec.tunable
     model_config, train_config = tunable.configs(suggest(trial, tunable.space), spec.feature_set,
                                                  spec.train_config())
-    state_dir = setup.out / "trials" / f".{trial.number}.training"
+    folder = setup.out / "trials" / trial.study.study_name  # studies may share an output folder
+    state_dir = folder / f".{trial.number}.training"
     shutil.rmtree(state_dir, ignore_errors=True)
     try:
         for epoch in range(1, train_config.epochs + 1):
@@ -94,7 +95,7 @@ def run_trial(trial: optuna.Trial, setup: TrialSetup) -> float:
                 _record(trial, checkpoint, epoch)
                 raise optuna.TrialPruned(f"pruned at epoch {epoch} (score {value:.1f})")
         _record(trial, checkpoint, epoch)
-        path = save_checkpoint(checkpoint, setup.out / "trials" / str(trial.number))
+        path = save_checkpoint(checkpoint, folder / str(trial.number))
         trial.set_user_attr("checkpoint", str(path.resolve()))
         trial.set_user_attr("weights_hash", checkpoint.weights_hash)
         return value
