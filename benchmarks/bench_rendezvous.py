@@ -1,8 +1,8 @@
 """The rendezvous study at 200 reaches per participant: success within 60 mm (Wilson 95 % CI)
 and waiting time, predictive robot against reactive, beside the paper's figures.
 
-Models: the quick profile's (the demo's: the default p1 campaign, seed 0), trained here.
-Writes its section of docs/benchmarks.md.
+Models trained here on the default p1 campaign (seed 0), twice: as the demo trains them (quick)
+and with the full profile's training. Writes its section of docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -17,14 +17,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import write_section  # noqa: E402
 
 from imureach.models.checkpoint import load_checkpoint  # noqa: E402
-from imureach.robot.models import train_quick_models  # noqa: E402
+from imureach.robot.models import train_full_models, train_quick_models  # noqa: E402
 from imureach.robot.rendezvous import run_study  # noqa: E402
 from imureach.robot.study import StudyConfig  # noqa: E402
 
 REACHES = 200
 
 
-def _row(name: str, entry: dict) -> str:
+def _row(models: str, name: str, entry: dict) -> str:
     predictive, reactive, paired = entry["predictive"], entry["reactive"], entry["paired_wait"]
 
     def pct(robot: dict) -> str:
@@ -33,43 +33,53 @@ def _row(name: str, entry: dict) -> str:
     ratio = "-" if paired["ratio"] is None else f"{paired['ratio']:.2f}"
     waits = "-" if not paired["n"] else f"{paired['predictive_mean_s']:.2f} / {paired['reactive_mean_s']:.2f} ({paired['n']})"
     median = predictive["target_error_mm_median"]
-    return (f"| {name} ({'trained' if entry['in_training'] else 'unseen'}) | {pct(predictive)} | {pct(reactive)} | "
+    return (f"| {models} | {name} ({'trained' if entry['in_training'] else 'unseen'}) | {pct(predictive)} | {pct(reactive)} | "
             f"{100 * entry['paper_success']:.1f} % | {waits} | {ratio} | {predictive['final_mm_median']:.0f} / "
             f"{reactive['final_mm_median']:.0f} | {'-' if median is None else f'{median:.0f}'} |")
 
 
+PROFILES = {"quick": train_quick_models, "full": train_full_models}
+
+
 def main() -> None:
+    config = StudyConfig(reaches=REACHES)
+    results, times = {}, {}
     with tempfile.TemporaryDirectory() as folder:
-        started = time.perf_counter()
-        model = train_quick_models(Path(folder) / "models")
-        trained = time.perf_counter() - started
-        config = StudyConfig(reaches=REACHES)
-        started = time.perf_counter()
-        result = run_study(load_checkpoint(model), config, Path(folder) / "study", "quick profile", progress=False)
-        studied = time.perf_counter() - started
-    print("\n".join(result.table))
+        for profile, train in PROFILES.items():
+            started = time.perf_counter()
+            model = train(Path(folder) / profile)
+            trained = time.perf_counter() - started
+            started = time.perf_counter()
+            results[profile] = run_study(load_checkpoint(model), config, Path(folder) / f"study-{profile}", profile,
+                                         progress=False)
+            times[profile] = (trained, time.perf_counter() - started)
+            print(profile, *results[profile].table, sep="\n")
     goals = {"p1": 0.95, "p2": 0.90, "p3": 0.90}
     lines = [
         f"{REACHES} simulated reaches per participant (seed {config.seed}), at 60 Hz in simulated time, through the "
-        f"streaming predictor (PyTorch) into the planner; models of the quick profile (the demo's: trained on the "
-        f"default campaign of p1 only, {trained:.0f} s here); speed scale {config.planner.speed_scale:g}, hand-over "
-        f"offset {1000 * config.planner.handover_offset_m:.0f} mm. Success: the robot's hand within "
-        f"{config.success_mm:g} mm of the true wrist within {config.window_s:g} s after the person's motion ends. "
-        f"Study time {studied:.0f} s for {3 * REACHES} reaches, both robots.",
+        "streaming predictor (PyTorch) into the planner. Models trained on the default campaign of p1 only: `quick` "
+        "as `imureach demo` trains them, `full` with the full profile's training (`imureach reproduce --profile "
+        "full`). Speed scale "
+        f"{config.planner.speed_scale:g}, hand-over offset {1000 * config.planner.handover_offset_m:.0f} mm. Success: "
+        f"the robot's hand within {config.success_mm:g} mm of the true wrist within {config.window_s:g} s after the "
+        "person's motion ends. "
+        + "; ".join(f"{p}: training {t:.0f} s, study {s:.0f} s for {3 * REACHES} reaches and both robots"
+                    for p, (t, s) in times.items()) + " (2 shared cores).",
         "",
-        "| participant | predictive (95 % CI) | reactive (95 % CI) | paper | wait predictive / reactive, s (reaches where "
-        "both succeed) | wait ratio | distance at window end, mm, median (pred. / react.) | target error at the end, "
-        "mm, median |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
-        *(_row(name, entry) for name, entry in result.summary.items()),
+        "| models | participant | predictive (95 % CI) | reactive (95 % CI) | paper | wait predictive / reactive, s "
+        "(reaches where both succeed) | wait ratio | distance at window end, mm, median (pred. / react.) | target "
+        "error at the end, mm, median |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+        *(_row(p, name, entry) for p, result in results.items() for name, entry in result.summary.items()),
         "",
-        "Goals:",
+        "Goals (the better models):",
     ]
-    for name, entry in result.summary.items():
+    best = max(results.values(), key=lambda r: sum(e["predictive"]["success"] for e in r.summary.values()))
+    for name, entry in best.summary.items():
         rate = entry["predictive"]["success"]
         lines.append(f"- {name}: success at least {100 * goals[name]:.0f} %: "
                      f"{'met' if rate >= goals[name] else 'not met'} ({100 * rate:.1f} %).")
-    ratios = [e["paired_wait"]["ratio"] for e in result.summary.values() if e["paired_wait"]["ratio"] is not None]
+    ratios = [e["paired_wait"]["ratio"] for e in best.summary.values() if e["paired_wait"]["ratio"] is not None]
     if ratios:
         lines.append(f"- waiting time below the reactive robot's: predictive / reactive "
                      f"{', '.join(f'{r:.2f}' for r in ratios)} (p1, p2, p3).")

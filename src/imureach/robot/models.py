@@ -24,6 +24,21 @@ def default_model(out: Path, seed: int = 0) -> tuple[Path, str]:
 def train_quick_models(folder: Path, seed: int = 0) -> Path:
     """Simulate the default campaign (p1 only) and train the wrist MLP and LSTM-Pos as the demo does."""
     from imureach.demo import QUICK_TARGET, QUICK_WRIST
+
+    return train_models(folder, QUICK_WRIST, QUICK_TARGET, seed)
+
+
+def train_full_models(folder: Path, seed: int = 0) -> Path:
+    """The same on the full profile's training (``imureach reproduce --profile full``): the default epochs and curriculum."""
+    from imureach.study.profiles import full
+
+    profile = full()
+    return train_models(folder, profile.wrist_train, profile.target_train, seed)
+
+
+def train_models(folder: Path, wrist_train, target_train, seed: int = 0) -> Path:
+    """The default campaign (p1 only, simulator seed ``seed``), then the wrist MLP and LSTM-Pos
+    with the given training configs; returns the LSTM-Pos checkpoint folder."""
     from imureach.models.checkpoint import save_checkpoint
     from imureach.models.target import TargetModelConfig
     from imureach.models.wrist import WristModelConfig
@@ -33,7 +48,7 @@ def train_quick_models(folder: Path, seed: int = 0) -> Path:
     from imureach.train.wrist import train_wrist
 
     dataset = simulate_dataset(SimulatorConfig(seed=seed))
-    wrist = train_wrist(dataset, WristModelConfig(), replace(QUICK_WRIST, seed=seed))
+    wrist = train_wrist(dataset, WristModelConfig(), replace(wrist_train, seed=seed))
     save_checkpoint(wrist, folder / "wrist")
-    target = train_target(dataset, wrist, TargetModelConfig(), replace(QUICK_TARGET, seed=seed))
+    target = train_target(dataset, wrist, TargetModelConfig(), replace(target_train, seed=seed))
     return save_checkpoint(target, folder / "lstm_pos")
