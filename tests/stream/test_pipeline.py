@@ -147,3 +147,27 @@ def test_both_encodings_reach_the_listener_unchanged(tiny_target: Checkpoint, ep
         sink.close()
         listener.close()
     assert received == [json.loads(line) for line in out.getvalue().splitlines()]
+
+
+def test_the_listener_skips_what_it_cannot_decode_and_reads_on() -> None:
+    import zmq
+
+    from imureach.stream.listen import Listener
+    from imureach.stream.sinks import PREDICTION_TOPIC
+
+    address = "tcp://127.0.0.1:56796"
+    publisher = zmq.Context.instance().socket(zmq.PUB)
+    publisher.setsockopt(zmq.LINGER, 0)
+    publisher.bind(address)
+    listener = Listener(address)
+    time.sleep(0.2)  # the subscription is in place
+    try:
+        for parts in ([PREDICTION_TOPIC, b"{not json"], [PREDICTION_TOPIC, b"[1, 2]"], [PREDICTION_TOPIC + b".msgpack", b"\xc1"],
+                      [PREDICTION_TOPIC, b"\xff\xfe"], [PREDICTION_TOPIC, b"{}", b"extra"],
+                      [PREDICTION_TOPIC, json.dumps({"seq": 7}).encode()]):
+            publisher.send_multipart(parts)
+        received = list(listener.messages(timeout_s=1.0))
+    finally:
+        listener.close()
+        publisher.close()
+    assert received == [{"seq": 7}] and listener.undecodable == 5

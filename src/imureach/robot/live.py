@@ -84,25 +84,20 @@ class LiveRobot:
     def _take_messages(self, newest: dict | None) -> dict | None:
         """Drain the socket; retarget on the newest prediction that carries a target."""
         target = None
-        while True:
-            try:
-                for message in self.listener.messages(timeout_s=0):
-                    if not isinstance(message, dict):
-                        self.counters["malformed"] += 1
-                        continue
-                    if message.get("topic") == "counters":
-                        continue
-                    self.counters["predictions"] += 1
-                    if "onset" in (message.get("flags") or ()):
-                        target = None
-                        self.planner.go_home()
-                        self.counters["onsets"] += 1
-                    if message.get("target_m") is not None:
-                        target = message["target_m"]
-                    newest = message
-                break
-            except (ValueError, TypeError, KeyError):  # an undecodable payload: skip it, read on
-                self.counters["malformed"] += 1
+        skipped = self.listener.undecodable
+        for message in self.listener.messages(timeout_s=0):
+            if message.get("topic") == "counters":
+                continue
+            self.counters["predictions"] += 1
+            flags = message.get("flags")
+            if isinstance(flags, list) and "onset" in flags:
+                target = None
+                self.planner.go_home()
+                self.counters["onsets"] += 1
+            if message.get("target_m") is not None:
+                target = message["target_m"]
+            newest = message
+        self.counters["malformed"] += self.listener.undecodable - skipped  # skipped by the listener
         if target is not None and not self.planner.set_target(target):
             self.counters["targets_refused"] += 1
         return newest

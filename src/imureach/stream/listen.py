@@ -16,6 +16,24 @@ from imureach.stream.sinks import (
 )
 
 
+def _decoded(parts: list[bytes]) -> dict | None:
+    """The message of a (topic, payload) pair; None for anything else (another publisher's
+    frames, a damaged payload)."""
+    if len(parts) != 2:
+        return None
+    topic, payload = parts
+    try:
+        if topic.endswith(MSGPACK_SUFFIX):
+            topic, message = topic[: -len(MSGPACK_SUFFIX)], _msgpack().unpackb(payload)
+        else:
+            message = json.loads(payload)
+    except (ValueError, TypeError):  # JSON, UTF-8 and msgpack errors are ValueErrors
+        return None
+    if not isinstance(message, dict):
+        return None
+    return {"topic": "counters", **message} if topic == COUNTERS_TOPIC else message
+
+
 class Listener:
     def __init__(self, address: str, truth: Path | None = None, counters: bool = False) -> None:
         import zmq
@@ -28,24 +46,22 @@ class Listener:
         if counters:
             self.socket.setsockopt(zmq.SUBSCRIBE, COUNTERS_TOPIC)
         self.truth_path = truth
+        self.undecodable = 0  # messages skipped: not a topic and a JSON (or msgpack) object
         self._truth: list[dict] = []
         self._truth_offset = 0
 
     def messages(self, timeout_s: float | None = None) -> Iterator[dict]:
         """Decoded messages as they arrive (a counters message has ``"topic": "counters"``);
-        ends after ``timeout_s`` without one."""
+        ends after ``timeout_s`` without one. Undecodable ones are skipped and counted."""
         poller = self._zmq.Poller()
         poller.register(self.socket, self._zmq.POLLIN)
         while True:
             if not poller.poll(None if timeout_s is None else timeout_s * 1000):
                 return
-            topic, payload = self.socket.recv_multipart()
-            if topic.endswith(MSGPACK_SUFFIX):
-                topic, message = topic[: -len(MSGPACK_SUFFIX)], _msgpack().unpackb(payload)
-            else:
-                message = json.loads(payload)
-            if topic == COUNTERS_TOPIC:
-                message = {"topic": "counters", **message}
+            message = _decoded(self.socket.recv_multipart())
+            if message is None:
+                self.undecodable += 1
+                continue
             yield message
 
     def truth_for(self, message: dict) -> dict | None:
