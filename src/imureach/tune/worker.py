@@ -116,6 +116,8 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
             value = run_trial(trial, setup)
         except optuna.TrialPruned:
             study.tell(trial, state=TrialState.PRUNED, skip_if_finished=True)
+        except UpdateFinishedTrialError:  # another worker failed it as stale and enqueued it again
+            print(f"trial {number} was taken over as stale by another worker; going on with the next")
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: give the trial back, to be run again
             _ignore_signals()  # a second Ctrl-C or SIGTERM must not cut the hand-back short
             _fail(study, storage, trial_id, requeue=True)
