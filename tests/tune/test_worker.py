@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import time
+
 import optuna
+from optuna.exceptions import StorageInternalError
 from optuna.trial import TrialState
 
 from imureach.tune import worker as worker_module
 from imureach.tune.objective import TrialSetup
 from imureach.tune.queue import create_or_resume
 from imureach.tune.storage import open_storage
-from imureach.tune.worker import run_worker
+from imureach.tune.worker import Heartbeat, run_worker
 from tests.tune.studies import tiny_spec
 
 
@@ -32,3 +35,28 @@ def test_a_trial_taken_over_as_stale_does_not_stop_its_worker(small_dataset_dir,
     assert capsys.readouterr().out == f"trial {taken[0]} was taken over as stale by another worker; going on with the next\n"
     states = [t.state for t in optuna.load_study(study_name="w", storage=storage).get_trials()]
     assert states == [TrialState.FAIL, TrialState.COMPLETE]
+
+
+class _FlakyStorage:
+    """Records heartbeats; the 2nd and 3rd writes fail as a database's dropped connection does."""
+
+    def __init__(self) -> None:
+        self.beats: list[float] = []
+        self.calls = 0
+
+    def set_trial_system_attr(self, trial_id: int, key: str, value: float) -> None:
+        self.calls += 1
+        if self.calls in (2, 3):
+            raise StorageInternalError("connection lost")
+        self.beats.append(value)
+
+
+def test_the_heartbeat_beats_on_after_a_storage_error(capsys):
+    storage = _FlakyStorage()
+    with Heartbeat(storage, 7, interval_s=0.01):
+        deadline = time.monotonic() + 10
+        while len(storage.beats) < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert len(storage.beats) >= 4 and storage.calls >= 6  # the thread outlived both errors
+    assert capsys.readouterr().out == ("trial 7: heartbeat not written (StorageInternalError: connection lost); "
+                                       "retrying every 0.01 s\n")  # once

@@ -81,11 +81,19 @@ class Heartbeat:
         self._thread.join()
 
     def _beat(self) -> None:
+        warned = False
         while not self._stop.wait(self.interval_s):
             try:
                 self.storage.set_trial_system_attr(self.trial_id, HEARTBEAT, time.time())
             except UpdateFinishedTrialError:  # failed as stale by another worker: nothing to keep alive
                 return
+            # Any other error: each storage raises its own (a database's StorageInternalError, a journal
+            # file's OSError) and a dropped connection may come back, so beat on while training goes on
+            except Exception as error:
+                if not warned:
+                    print(f"trial {self.trial_id}: heartbeat not written ({type(error).__name__}: {error}); "
+                          f"retrying every {self.interval_s:g} s")
+                    warned = True
 
 
 def run_worker(storage: BaseStorage, name: str, setup: TrialSetup, poll_s: float = POLL_S) -> int:
