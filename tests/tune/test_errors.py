@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import pytest
+from optuna.trial import TrialState
 
 from imureach.cli import main
 from imureach.tune import storage as storage_module
-from imureach.tune.queue import create_or_resume
-from imureach.tune.spec import TuneSpec
+from imureach.tune.queue import count, create_or_resume, load
+from imureach.tune.spec import TuneSpec, spec_of
 from imureach.tune.storage import open_storage
 from tests.tune.studies import tiny_spec
 
@@ -93,3 +94,14 @@ def test_spec_checks():
         TuneSpec(model="target", data="d", data_hash="h", trials=2)
     with pytest.raises(ValueError, match=r"^tune: need 0 < heartbeat_s < grace_s, got 10.0 and 5.0$"):
         TuneSpec(model="wrist", data="d", data_hash="h", trials=2, grace_s=5.0)
+
+
+def test_resuming_with_fewer_trials_is_refused(small_dataset_dir, written_dataset, tmp_path):
+    storage = open_storage(str(tmp_path / "study.journal"))
+    create_or_resume(storage, "w", tiny_spec(small_dataset_dir, written_dataset, 5))
+    with pytest.raises(ValueError) as error:
+        create_or_resume(storage, "w", tiny_spec(small_dataset_dir, written_dataset, 2))
+    assert str(error.value) == ("--trials can only grow: study 'w' already has 5 trials queued or finished; "
+                                "resume it with --trials 5 or more")
+    assert spec_of(load(storage, "w")).trials == 5 and count(storage, "w", (TrialState.WAITING,)) == {
+        TrialState.WAITING: 5}

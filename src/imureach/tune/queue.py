@@ -37,7 +37,11 @@ def create_or_resume(storage: BaseStorage, name: str, spec: TuneSpec) -> tuple[o
     except DuplicatedStudyError:
         study = optuna.load_study(study_name=name, storage=storage)
         existing = _check_same(study, spec)
-        if existing.trials != spec.trials:  # a rerun with another --trials resizes the study
+        reserved = sum(count(storage, name, RESERVED).values())
+        if spec.trials < reserved:  # finished or running trials cannot be taken back
+            raise ValueError(f"--trials can only grow: study {name!r} already has {reserved} trials queued or "
+                             f"finished; resume it with --trials {reserved} or more")
+        if existing.trials != spec.trials:  # a rerun with a larger --trials extends the study
             store_spec(study, dataclasses.replace(existing, trials=spec.trials))
         recover_stale(study, storage)
         top_up(study, storage, spec.trials)
