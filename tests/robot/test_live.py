@@ -88,6 +88,35 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
     assert np.linalg.norm(last_tcp - last_goal) < 0.5 * np.linalg.norm(start - last_goal)
 
 
+def test_ctrl_c_stops_the_robot_after_a_whole_cycle_and_prints_its_counters(tmp_path: Path) -> None:
+    import zmq
+
+    address, log = f"tcp://127.0.0.1:{_free_port()}", tmp_path / "robot.jsonl"
+    publisher = zmq.Context.instance().socket(zmq.PUB)
+    publisher.setsockopt(zmq.LINGER, 0)
+    publisher.bind(address)
+    robot = _imureach("robot", "--sub", address, "--log", str(log), env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        _wait_for_line(robot, "robot planner on")
+        deadline = time.monotonic() + 60
+        while not log.exists() or '"goal_m":[' not in log.read_text():  # until the robot took the goal
+            assert time.monotonic() < deadline, "the robot never took the published target"
+            publisher.send_multipart([b"imureach.prediction", json.dumps({"target_m": [0.15, -0.05, 0.1],
+                                                                          "flags": [], "reach": 0}).encode()])
+            time.sleep(0.05)
+        robot.send_signal(signal.SIGINT)
+        robot.wait(timeout=30)
+    finally:
+        if robot.poll() is None:
+            robot.kill()
+            robot.wait()
+        publisher.close()
+    printed = robot.stderr.read()
+    assert robot.returncode == 0, printed
+    cycles = len(log.read_text().splitlines())  # one state per cycle
+    assert f"cycles {cycles}," in printed and "planner_goals 1" in printed, printed
+
+
 def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_path: Path) -> None:
     import threading
 

@@ -78,12 +78,12 @@ def _run_robot(args: argparse.Namespace) -> int:
     stop = Event()
     planner = RendezvousPlanner(Panda(), _planner_config(args))
     robot = LiveRobot(planner, LiveConfig(sub=args.sub, log=args.log, pub=args.pub, duration_s=args.duration), stop)
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # Ctrl-C as SIGTERM: the loop ends after a whole cycle and run() sets the counters it reports
+    for stopping in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(stopping, lambda *_: stop.set())
     print(f"robot planner on {args.sub}, speed scale {args.speed_scale:g}; Ctrl-C stops", file=sys.stderr, flush=True)
     try:
         counters = robot.run()
-    except KeyboardInterrupt:
-        counters = robot.counters
     finally:
         robot.close()
     shown = ", ".join(f"{k} {v}" for k, v in sorted(counters.items()) if v)
