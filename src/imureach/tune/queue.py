@@ -25,6 +25,7 @@ from imureach.tune.spec import TuneSpec, spec_of, store_spec
 
 OWNER = "imureach.owner"  # system attribute: {"host", "pid"} of the worker running the trial
 HEARTBEAT = "imureach.heartbeat"  # system attribute: the worker's last sign of life, s since the epoch
+ZONE_SPREAD_S = 26 * 3600.0  # UTC-12 to UTC+14: the most two machines' local times differ
 MAX_RETRIES = 3  # a trial interrupted this often is given up
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 RESERVED = FINISHED + (TrialState.RUNNING, TrialState.WAITING)
@@ -93,6 +94,7 @@ def pop_waiting(storage: BaseStorage, name: str) -> int | None:
         try:
             if storage.set_trial_state_values(trial_id, TrialState.RUNNING):
                 storage.set_trial_system_attr(trial_id, OWNER, {"host": socket.gethostname(), "pid": os.getpid()})
+                storage.set_trial_system_attr(trial_id, HEARTBEAT, time.time())  # alive until the heartbeat starts
                 return trial_id
         except UpdateFinishedTrialError:  # another process took and finished it meanwhile
             continue
@@ -132,8 +134,12 @@ def _is_stale(trial: FrozenTrial, grace_s: float, now: float) -> bool:
     owner = trial.system_attrs.get(OWNER)
     if owner and owner["host"] == socket.gethostname() and not _alive(int(owner["pid"])):
         return True
+    if HEARTBEAT in trial.system_attrs:
+        return now - float(trial.system_attrs[HEARTBEAT]) > grace_s
+    # No heartbeat at all: its worker died between taking it and the first write. Optuna's start time
+    # is the worker's naive local time, off by up to ZONE_SPREAD_S when read in another time zone.
     started = trial.datetime_start.timestamp() if trial.datetime_start else now
-    return now - float(trial.system_attrs.get(HEARTBEAT, started)) > grace_s
+    return now - started > grace_s + ZONE_SPREAD_S
 
 
 def _alive(pid: int) -> bool:
