@@ -18,20 +18,25 @@ def _error(capsys, *argv) -> str:
     return capsys.readouterr().err.strip()
 
 
-def test_unknown_model(capsys, tmp_path):
-    assert _error(capsys, "tune", "--model", "elbow", "--out", str(tmp_path)) == (
+@pytest.mark.parametrize("command", [["tune"], ["tune", "create"]])
+def test_unknown_model(capsys, tmp_path, command):
+    assert _error(capsys, *command, "--model", "elbow", "--out", str(tmp_path)) == (
         "imureach: error: tune: unknown model 'elbow'; choose from ['target', 'wrist']")
+    assert list(tmp_path.iterdir()) == []  # refused before making the study file
 
 
-def test_missing_model(capsys, tmp_path):
-    assert _error(capsys, "tune", "--out", str(tmp_path)) == "imureach: error: tune: --model is required (wrist or target)"
+@pytest.mark.parametrize("command", [["tune"], ["tune", "create"]])
+def test_missing_model(capsys, tmp_path, command):
+    assert _error(capsys, *command, "--out", str(tmp_path)) == (
+        "imureach: error: tune: --model is required (wrist or target)")
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("trials", ["0", "-3"])
 def test_too_few_trials(capsys, tmp_path, trials):
     assert _error(capsys, "tune", "--model", "wrist", "--trials", trials, "--out", str(tmp_path)) == (
         f"imureach: error: tune: --trials must be at least 1, got {trials}")
-    assert not (tmp_path / "dataset").exists()  # refused before simulating anything
+    assert list(tmp_path.iterdir()) == []  # refused before simulating anything or making the study file
 
 
 def test_unsupported_storage_url(capsys, tmp_path):

@@ -72,18 +72,25 @@ def _url(args: argparse.Namespace) -> str:
     return args.storage or str(args.out / JOURNAL)
 
 
-def _spec(args: argparse.Namespace):
-    from imureach.config import to_dict
-    from imureach.data.dataset import read_dataset
-    from imureach.models.checkpoint import load_checkpoint
-    from imureach.tune.campaign import default_dataset, default_wrist
+def _check(args: argparse.Namespace):
+    """The tunable model of --model, once the options are checked (before any file is made)."""
     from imureach.tune.models import tunable
-    from imureach.tune.spec import TuneSpec, check_trials
+    from imureach.tune.spec import check_trials
 
     if args.model is None:
         raise ValueError("tune: --model is required (wrist or target)")
     model = tunable(args.model)
     check_trials(args.trials)
+    return model
+
+
+def _spec(args: argparse.Namespace, model):
+    from imureach.config import to_dict
+    from imureach.data.dataset import read_dataset
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.tune.campaign import default_dataset, default_wrist
+    from imureach.tune.spec import TuneSpec
+
     data = args.data or default_dataset(args.out, args.seed)
     dataset = read_dataset(data)
     wrist, wrist_hash = "", ""
@@ -111,8 +118,9 @@ def _run_tune(args: argparse.Namespace) -> int:
     from imureach.tune.storage import open_storage
 
     _quiet_optuna()
+    model = _check(args)
     open_storage(_url(args))  # a bad URL fails before any data is made
-    spec = _spec(args)
+    spec = _spec(args, model)
     name = args.study or spec.model
     exported = tune(spec, name, _url(args), args.workers, args.out, progress=not args.quiet)
     _print_export(exported)
@@ -124,8 +132,9 @@ def _run_create(args: argparse.Namespace) -> int:
     from imureach.tune.storage import open_storage, redact
 
     _quiet_optuna()
+    model = _check(args)
     storage = open_storage(_url(args))  # a bad URL fails before any data is made
-    spec = _spec(args)
+    spec = _spec(args, model)
     name, url = args.study or spec.model, _url(args)
     _, created = create_or_resume(storage, name, spec)
     print(f"{'created' if created else 'resumed'} study {name!r} ({spec.trials} trials) in {redact(url)}; on each "
