@@ -10,10 +10,12 @@ import pytest
 
 from imureach.cli import main
 from imureach.robot.panda import Panda
-from imureach.robot.planner import RendezvousPlanner
+from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.report import wilson
 from imureach.robot.study import StudyConfig, goals_for, run_trial
-from imureach.robot.trials import PAPER_PARTICIPANTS, simulate_reaches, stance_of
+from imureach.robot.trials import PAPER_PARTICIPANTS, Reaches, simulate_reaches, stance_of
+
+RATE_HZ = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +70,49 @@ def test_perfect_predictions_succeed_and_save_waiting_time(reaches) -> None:
             assert predictive.wait_s < reactive.wait_s
         assert predictive.start_s == pytest.approx(60 / 60.0)
         assert predictive.target_error_mm == pytest.approx(0.0, abs=1e-6)
+        assert reactive.target_error_mm is None
+
+
+def _drifting_reach(samples: int = 120, motion_end_s: float = 1.0) -> Reaches:
+    """One synthetic reach whose wrist moves 10 mm along x every sample, all episode long."""
+    wrist = np.zeros((1, samples, 3))
+    wrist[0, :, 0] = 0.01 * np.arange(samples)
+    return Reaches("p1", RATE_HZ, np.zeros((1, samples, 18), np.float32), wrist, np.zeros_like(wrist),
+                   np.zeros_like(wrist), np.array([motion_end_s]), np.array(["A1"]))
+
+
+class _HandOnWrist:
+    """A stand-in planner whose hand is on the true wrist at the end of every cycle: the state
+    after cycle k, at (k + 1) / rate, has the hand on wrist sample k + 1 (held after the episode)."""
+
+    def __init__(self, wrist: np.ndarray) -> None:
+        self.wrist = wrist
+
+    def reset(self) -> None:
+        self.cycles = 0
+
+    def set_target(self, goal: np.ndarray) -> bool:
+        return True
+
+    def step(self) -> RobotState:
+        self.cycles += 1
+        still = np.zeros(7)
+        return RobotState(self.cycles / RATE_HZ, still, still, still,
+                          self.wrist[min(self.cycles, len(self.wrist) - 1)], None)
+
+
+def test_the_target_error_counts_only_the_predictions_the_robot_was_sent() -> None:
+    reaches = _drifting_reach()
+    config = StudyConfig(window_s=0.5)  # the trial ends after 90 cycles, 30 samples before the episode
+    targets = np.full((120, 3), np.nan)
+    targets[60:90] = reaches.wrist[0, -1]
+    targets[90:] = reaches.wrist[0, -1] + [0.5, 0.0, 0.0]  # after the trial: never sent
+    planner = _HandOnWrist(reaches.wrist[0])
+    predictive = run_trial(planner, "predictive", reaches, 0, targets, reaches.wrist[0], config)
+    reactive = run_trial(planner, "reactive", reaches, 0, targets, reaches.wrist[0], config)
+    assert len(predictive.tcp_m) == 90
+    assert predictive.target_error_mm == pytest.approx(0.0, abs=1e-9)
+    assert reactive.target_error_mm is None
 
 
 def test_rendezvous_command_prints_the_table_and_writes_the_figures(saved_target_dir: Path, tmp_path: Path,

@@ -58,7 +58,7 @@ class Trial:
     wait_s: float | None  # None: not within success_mm in the window
     final_mm: float  # at the end of the window
     closest_mm: float  # within the window
-    target_error_mm: float | None  # last target prediction to the true final wrist (predictive)
+    target_error_mm: float | None  # the trial's last target prediction to the true final wrist (predictive only)
     q: np.ndarray  # (K, 7) rad, the robot's joints after each control cycle
     tcp_m: np.ndarray  # (K, 3) the robot's hand at each cycle, board frame
     goal_m: np.ndarray  # (K, 3) the goal being driven to (NaN before the first)
@@ -144,8 +144,9 @@ def _score(reaches: Reaches, e: int, robot: str, q: np.ndarray, tcp: np.ndarray,
     n = min(cycles, len(targets))
     predicted[:n] = targets[:n]
     predicted = _carry_forward(predicted)
-    final_target = targets[np.isfinite(targets[:, 0])]
-    error = None if not len(final_target) else float(1000 * np.linalg.norm(final_target[-1] - reaches.wrist[e, -1]))
+    sent = targets[:cycles][np.isfinite(targets[:cycles, 0])]  # the predictions made before the trial ended
+    last = sent[-1] if robot == "predictive" and len(sent) else None  # the reactive robot is sent no prediction
+    error = None if last is None else float(1000 * np.linalg.norm(last - reaches.wrist[e, -1]))
     return Trial(reaches.participant, e, robot, str(reaches.cells[e]), motion_end, start, bool(close.any()), wait,
                  float(distance[-1]), float(distance[window].min()), error, q, tcp, goal_path, predicted)
 
