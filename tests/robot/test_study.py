@@ -115,6 +115,18 @@ def test_the_target_error_counts_only_the_predictions_the_robot_was_sent() -> No
     assert reactive.target_error_mm is None
 
 
+def test_a_hand_on_the_wrist_at_each_cycle_scores_zero_distance() -> None:
+    """The robot's state after cycle k is compared with the wrist at the same time, (k + 1) / rate:
+    a hand that is on the wrist at every cycle is 0 mm from it throughout (one sample off, 10 mm)."""
+    reaches = _drifting_reach()
+    targets = np.full((120, 3), np.nan)
+    for window_s in (0.5, 2.0):  # the trial ends before the episode, or after it with the wrist held
+        trial = run_trial(_HandOnWrist(reaches.wrist[0]), "predictive", reaches, 0, targets, reaches.wrist[0],
+                          StudyConfig(window_s=window_s))
+        assert trial.final_mm == pytest.approx(0.0, abs=1e-9) and trial.closest_mm == pytest.approx(0.0, abs=1e-9)
+        assert trial.success and trial.wait_s == pytest.approx(0.0, abs=1e-9)
+
+
 def test_rendezvous_command_prints_the_table_and_writes_the_figures(saved_target_dir: Path, tmp_path: Path,
                                                                     capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "study"

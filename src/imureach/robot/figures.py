@@ -68,7 +68,7 @@ def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: P
 
 def _draw_frame(ax, panda: Panda, reaches: Reaches, trial: Trial, k: int) -> None:
     rate = reaches.sample_rate_hz
-    frame = min(k, reaches.wrist.shape[1] - 1)
+    frame = min(k + 1, reaches.wrist.shape[1] - 1)  # the wrist sample at the state's time, (k + 1) / rate
     links = link_points(panda, trial.q[k])
     ax.plot(links[:, 1], links[:, 2], "-o", color="0.5", markersize=2, linewidth=2)
     arm = np.stack([reaches.shoulder[trial.reach, frame], reaches.elbow[trial.reach, frame],

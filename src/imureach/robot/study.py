@@ -134,7 +134,8 @@ def _score(reaches: Reaches, e: int, robot: str, q: np.ndarray, tcp: np.ndarray,
     rate = reaches.sample_rate_hz
     cycles = len(tcp)
     times = (np.arange(cycles) + 1) / rate  # the state after cycle k
-    wrist = reaches.wrist[e][np.minimum(np.arange(cycles), reaches.wrist.shape[1] - 1)]  # held after the episode
+    # the wrist at those times: sample k + 1 (sample k is at k / rate), held after the episode
+    wrist = reaches.wrist[e][np.minimum(np.arange(cycles) + 1, reaches.wrist.shape[1] - 1)]
     distance = 1000 * np.linalg.norm(tcp - wrist, axis=1)
     motion_end = float(reaches.motion_end_s[e])
     window = times >= motion_end
