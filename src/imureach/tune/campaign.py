@@ -7,6 +7,7 @@ import dataclasses
 from pathlib import Path
 
 from imureach.data.dataset import Dataset, read_dataset, write_dataset
+from imureach.data.meta import DatasetMeta
 from imureach.data.summary import summarize
 from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from imureach.models.wrist import WristModelConfig
@@ -16,9 +17,14 @@ from imureach.train.wrist import train_wrist
 
 
 def default_dataset(out: Path, seed: int) -> Path:
-    """``out/dataset``: simulated once, then reused (a restarted study trains on the same data)."""
+    """``out/dataset``: simulated once, then reused for the same seed (a restarted study trains on the same data)."""
     path = out / "dataset"
-    if not (path / "dataset.json").exists():
+    if (path / "dataset.json").exists():
+        made = DatasetMeta.from_json((path / "dataset.json").read_text(), str(path / "dataset.json")).source.get("seed")
+        if made != seed:
+            raise ValueError(f"{path} was simulated with seed {made}, not --seed {seed}; choose another --out for "
+                             f"this seed, or pass --data {path} to tune on that dataset")
+    else:
         config = dataclasses.replace(quick().simulator, seed=seed)
         print(f"simulating the quick profile's campaign into {path} (seed {seed}) ...")
         write_dataset(simulate_dataset(config), path)
@@ -27,12 +33,18 @@ def default_dataset(out: Path, seed: int) -> Path:
 
 
 def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True) -> Path:
-    """``out/wrist``: the default wrist MLP on the quick profile's training, for tuning the target model."""
+    """``out/wrist``: the default wrist MLP on the quick profile's training, for tuning the target model;
+    reused when it was trained with this seed on this dataset."""
     path = out / "wrist"
-    if not (path / "checkpoint.json").exists():
+    if (path / "checkpoint.json").exists():
+        made = load_checkpoint(path)  # refuses a damaged one now rather than in every worker
+        if made.train_config.get("seed") != seed or made.data_hash != dataset.meta.content_hash:
+            raise ValueError(f"{path} was trained with seed {made.train_config.get('seed')} on dataset "
+                             f"{made.data_hash}, not --seed {seed} on {dataset.meta.content_hash}; choose another "
+                             f"--out, or pass --wrist {path} to use that model")
+    else:
         print(f"training the default wrist model into {path} (the target model reads its estimates) ...")
         config = dataclasses.replace(quick().wrist_train, seed=seed)
         checkpoint: Checkpoint = train_wrist(dataset, WristModelConfig(), config, progress=progress)
         save_checkpoint(checkpoint, path)
-    load_checkpoint(path)  # refuse a damaged one now rather than in every worker
     return path
