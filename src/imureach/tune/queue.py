@@ -22,6 +22,7 @@ from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from imureach.tune.spec import TuneSpec, spec_of, store_spec
+from imureach.tune.storage import study_names
 
 OWNER = "imureach.owner"  # system attribute: {"host", "pid"} of the worker running the trial
 HEARTBEAT = "imureach.heartbeat"  # system attribute: the worker's last sign of life, s since the epoch
@@ -81,7 +82,7 @@ def load(storage: BaseStorage, name: str, **kwargs) -> optuna.Study:
     try:
         return optuna.load_study(study_name=name, storage=storage, **kwargs)
     except KeyError:
-        names = [s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
+        names = study_names(storage)
         raise ValueError(f"no study {name!r} in this storage (studies: {', '.join(names) or 'none'}); "
                          "create it first with `imureach tune` or `imureach tune create`") from None
 

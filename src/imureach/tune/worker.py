@@ -116,7 +116,10 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
     number = storage.get_trial_number_from_id(trial_id)
     study = load(storage, name, sampler=sampler_for(setup.spec, number), pruner=pruner_for(setup.spec))
     # Optuna wraps a database storage in a cache that must have seen the popped trial before the
-    # trial can be written through the study: reading the study's trials shows it.
+    # trial can be written through the study: reading the study's trials shows it. Optuna has no
+    # public way to run a trial taken from the queue by id, so optuna.Trial(study, trial_id) is built
+    # directly. Both checked against Optuna 5.1.0; pyproject.toml allows >=4.2,<6, and tests/tune run
+    # studies this way on a journal file and on PostgreSQL.
     study.get_trials(deepcopy=False)
     with Heartbeat(storage, trial_id, setup.spec.heartbeat_s):
         trial = optuna.Trial(study, trial_id)
