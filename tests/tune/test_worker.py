@@ -32,7 +32,8 @@ def test_a_trial_taken_over_as_stale_does_not_stop_its_worker(small_dataset_dir,
 
     monkeypatch.setattr(worker_module, "run_trial", run_trial)
     assert run_worker(storage, "w", TrialSetup(spec, written_dataset, None, tmp_path)) == 2
-    assert capsys.readouterr().out == f"trial {taken[0]} was taken over as stale by another worker; going on with the next\n"
+    assert capsys.readouterr().out == (f"trial {taken[0]} was taken over as stale by another worker; "
+                                       "going on with the next\n")
     states = [t.state for t in optuna.load_study(study_name="w", storage=storage).get_trials()]
     assert states == [TrialState.FAIL, TrialState.COMPLETE]
 
