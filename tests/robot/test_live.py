@@ -151,11 +151,25 @@ def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_p
     thread.start()
     try:
         counters = robot.run()
+        thread.join()
+        assert sent.is_set()
+        assert counters["malformed"] == 2 and counters["predictions"] == 3 and counters["targets_ignored"] == 2
+        assert planner.counters["goals"] == 1
+        np.testing.assert_allclose(planner.goal_m, planner.rendezvous_point(np.array(good)))
+        # one batch, queued before the next run's first cycle drains it: a malformed target after a
+        # good one does not hide it
+        newer = [-0.1, -0.05, 0.0]
+        for payload in (json.dumps({"target_m": newer, "flags": [], "reach": 1}).encode(),
+                        json.dumps({"target_m": [0, float("inf"), 0], "flags": [], "reach": 1}).encode(), b"{not json"):
+            publisher.send_multipart([b"imureach.prediction", payload])
+        time.sleep(0.3)
+        robot.stop.clear()
+        threading.Timer(0.1, robot.stop.set).start()
+        counters = robot.run()
     finally:
         thread.join()
         robot.close()
         publisher.close()
-    assert sent.is_set()
-    assert counters["malformed"] == 2 and counters["predictions"] == 3
-    assert planner.counters["ignored"] == 2 and planner.counters["goals"] == 1
-    np.testing.assert_allclose(planner.goal_m, planner.rendezvous_point(np.array(good)))
+    assert counters["malformed"] == 3 and counters["predictions"] == 5 and counters["targets_ignored"] == 3
+    assert planner.counters["goals"] == 2
+    np.testing.assert_allclose(planner.goal_m, planner.rendezvous_point(np.array(newer)))

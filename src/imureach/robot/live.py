@@ -15,6 +15,7 @@ from pathlib import Path
 from threading import Event
 
 from imureach.robot.planner import RendezvousPlanner, RobotState
+from imureach.robot.workspace import sane_position
 from imureach.stream.listen import Listener
 
 STATE_TOPIC = b"imureach.robot"
@@ -82,7 +83,8 @@ class LiveRobot:
         return self.counters
 
     def _take_messages(self, newest: dict | None) -> dict | None:
-        """Drain the socket; retarget on the newest prediction that carries a target."""
+        """Drain the socket; retarget on the newest prediction that carries a well-formed target
+        (a malformed one, counted, does not hide a good one earlier in the batch)."""
         target = None
         skipped = self.listener.undecodable
         for message in self.listener.messages(timeout_s=0):
@@ -94,8 +96,11 @@ class LiveRobot:
                 target = None
                 self.planner.go_home()
                 self.counters["onsets"] += 1
-            if message.get("target_m") is not None:
-                target = message["target_m"]
+            point = sane_position(message.get("target_m"))
+            if point is not None:
+                target = point
+            elif message.get("target_m") is not None:
+                self.counters["targets_ignored"] += 1
             newest = message
         self.counters["malformed"] += self.listener.undecodable - skipped  # skipped by the listener
         if target is not None and not self.planner.set_target(target):
