@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from imureach.robot.panda import Q_MAX, Q_MIN
 from imureach.robot.planner import PlannerConfig
@@ -115,6 +116,39 @@ def test_ctrl_c_stops_the_robot_after_a_whole_cycle_and_prints_its_counters(tmp_
     assert robot.returncode == 0, printed
     cycles = len(log.read_text().splitlines())  # one state per cycle
     assert f"cycles {cycles}," in printed and "planner_goals 1" in printed, printed
+
+
+def test_a_publish_address_in_use_is_refused_and_nothing_is_left_open(tmp_path: Path, monkeypatch) -> None:
+    import zmq
+
+    from imureach.robot import live
+    from imureach.robot.panda import Panda
+    from imureach.robot.planner import RendezvousPlanner
+
+    listeners, logs = [], []
+
+    class Recorded(live.Listener):
+        def __init__(self, address: str) -> None:
+            super().__init__(address)
+            listeners.append(self)
+
+    def recorded_open(*args, **options):
+        logs.append(open(*args, **options))
+        return logs[-1]
+
+    monkeypatch.setattr(live, "Listener", Recorded)
+    monkeypatch.setattr(live, "open", recorded_open, raising=False)
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    taken = zmq.Context.instance().socket(zmq.PUB)
+    taken.setsockopt(zmq.LINGER, 0)
+    taken.bind(address)
+    try:
+        with pytest.raises(ValueError, match=f"cannot publish the robot's state on {address}: .*choose another with --pub"):
+            live.LiveRobot(RendezvousPlanner(Panda()), live.LiveConfig(log=tmp_path / "robot.jsonl", pub=address))
+    finally:
+        taken.close()
+    assert len(listeners) == 1 and listeners[0].socket.closed
+    assert len(logs) == 1 and logs[0].closed
 
 
 def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_path: Path) -> None:

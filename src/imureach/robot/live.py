@@ -46,8 +46,13 @@ class LiveRobot:
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()
         self.listener = Listener(config.sub)
-        self._log = open(config.log, "a", buffering=1) if config.log else None
-        self._pub = self._publisher(config.pub) if config.pub else None
+        self._log = self._pub = None
+        try:
+            self._log = open(config.log, "a", buffering=1) if config.log else None
+            self._pub = self._publisher(config.pub) if config.pub else None
+        except BaseException:  # a log that cannot be opened, an address in use: leave nothing open
+            self.close()
+            raise
 
     @staticmethod
     def _publisher(address: str):
