@@ -44,6 +44,16 @@ def _wait_for_line(process: subprocess.Popen, text: str) -> None:
     raise AssertionError(f"the process ended before printing {text!r}")
 
 
+def _stop(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        process.send_signal(signal.SIGTERM)
+    try:
+        process.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
 def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Path, tmp_path: Path) -> None:
     address = f"tcp://127.0.0.1:{_free_port()}"
     link, truth, log = tmp_path / "device", tmp_path / "truth.jsonl", tmp_path / "robot.jsonl"
@@ -52,6 +62,7 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
     _wait_for_line(robot, "robot planner on")  # subscribed before anything is published
     device = _imureach("device", "simulate", "--link", str(link), "--reaches", "3", "--rest", "0.6",
                        "--truth", str(truth), env=env)
+    stream = None
     try:
         _wait_for(link)
         stream = _imureach("stream", "--source", f"serial:{link}", "--model", str(saved_target_dir),
@@ -60,10 +71,12 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
         time.sleep(1.5)  # the robot keeps moving towards the last goal
         stream.send_signal(signal.SIGINT)
         stream.wait(timeout=30)
-    finally:
-        for process in (device, robot):
-            if process.poll() is None:
-                process.send_signal(signal.SIGTERM)
+    finally:  # whatever timed out, no process is left running
+        for process in (stream, device):
+            if process is not None:
+                _stop(process)
+        if robot.poll() is None:
+            robot.send_signal(signal.SIGTERM)
         robot.wait(timeout=30)
     assert robot.returncode == 0, robot.stderr.read()
     assert "robot stopped:" in robot.stderr.read()
