@@ -93,10 +93,6 @@ class Panda:
         """(3,) m, board frame: the hand's position at joints ``q`` (7,) rad."""
         return self._rotation @ self.model.fkine(q).A[:3, 3] + self._base
 
-    def tcp_many(self, q: np.ndarray) -> np.ndarray:
-        """(N, 3) m, board frame, for (N, 7) rad."""
-        return np.array([self.tcp(row) for row in q])
-
     def ik(self, position_m: np.ndarray, q0: np.ndarray, q_min: np.ndarray = Q_MIN,
            q_max: np.ndarray = Q_MAX) -> np.ndarray | None:
         """(7,) rad joints putting the hand at ``position_m`` (3,) m, board frame, found from ``q0``
