@@ -20,6 +20,14 @@ def test_datasheet_position_limits_match_the_bundled_urdf(panda: Panda) -> None:
     np.testing.assert_allclose(panda.model.qlim, np.stack([Q_MIN, Q_MAX]), atol=1e-4)
 
 
+def test_the_kinematics_caches_cleared_at_exit_are_roboticstoolbox_caches() -> None:
+    from roboticstoolbox.robot.BaseRobot import BaseRobot
+
+    from imureach.robot.panda import _RTB_CACHES
+
+    assert all(hasattr(getattr(BaseRobot, name, None), "cache_clear") for name in _RTB_CACHES)
+
+
 def test_inverse_kinematics_round_trips_over_the_goal_box(panda: Panda) -> None:
     box = PlannerConfig().workspace.goals
     rng = np.random.default_rng(0)

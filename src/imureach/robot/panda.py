@@ -50,13 +50,18 @@ class PandaMount:
         return np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
+# BaseRobot's class-level lru_cache methods, checked against roboticstoolbox-python 1.5.0 (the
+# pinned version; a test fails if one is missing): recheck when the pin moves
+_RTB_CACHES = ("get_path", "_getlink", "_get_limit_links", "ets")
+
+
 def _release_kinematics_caches() -> None:
     """roboticstoolbox memoises its path and ETS look-ups per robot in class-level lru_caches;
     left for interpreter shutdown, the C objects they hold are reported as leaked by nanobind
     (dozens of lines on stderr). Clearing them at exit frees the objects normally."""
     from roboticstoolbox.robot.BaseRobot import BaseRobot
 
-    for name in ("get_path", "_getlink", "_get_limit_links", "ets"):
+    for name in _RTB_CACHES:
         cached = getattr(BaseRobot, name, None)
         if hasattr(cached, "cache_clear"):
             cached.cache_clear()
