@@ -140,7 +140,7 @@ def _score(reaches: Reaches, e: int, robot: str, q: np.ndarray, tcp: np.ndarray,
     motion_end = float(reaches.motion_end_s[e])
     window = times >= motion_end
     close = window & (distance <= config.success_mm)
-    wait = None if not close.any() else max(0.0, float(times[np.argmax(close)] - motion_end))
+    wait = None if not close.any() else float(times[np.argmax(close)] - motion_end)  # >= 0: close is in the window
     predicted = np.full((cycles, 3), np.nan)
     n = min(cycles, len(targets))
     predicted[:n] = targets[:n]
