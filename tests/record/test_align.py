@@ -81,3 +81,15 @@ def test_an_unrelated_take_is_refused(long_session, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"cannot line up the motion capture with the IMU: the forearm's motion "
                                          r"correlates only 0\.\d\d at best \(needs 0.5\)"):
         fit_clock(unix, gyro, take.time_s, take.markers["elbow"], take.markers["wrist"], [], AlignConfig())
+
+
+def test_a_take_covering_part_of_the_session_lines_up_with_that_part(long_session) -> None:
+    # the second of two takes: only the last third of the session, occlusions and all
+    unix, gyro = imu_of(long_session)
+    take = long_session.take
+    late = take.time_s >= take.time_s[0] + 0.66 * (take.time_s[-1] - take.time_s[0])
+    part = {m: p[late] for m, p in take.markers.items()}
+    windows = [(unix[t["first"]], unix[t["first"]] + 2.0) for t in long_session.truth]
+    clock = fit_clock(unix, gyro, take.time_s[late], part["elbow"], part["wrist"], windows, AlignConfig())
+    probe = take.time_s[late][::100]
+    assert np.abs(clock.to_unix(probe) - long_session.true_unix(probe)).max() < 0.003

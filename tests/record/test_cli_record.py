@@ -53,6 +53,8 @@ def test_record_import_and_train_end_to_end(tmp_path: Path, capsys: pytest.Captu
     assert recorder.returncode == 0, log
     assert "6 episodes recorded this run, 0 to go; 0 samples lost" in log
 
+    assert main(["record", "--out", str(rec), "--resume", "--source", f"serial:{link}"]) == 2
+    assert "nothing left to record: all 6 prompts" in capsys.readouterr().err
     assert main(["import", "mocap", str(rec), "--mocap", str(take), "--out", str(tmp_path / "ds")]) == 0
     out = capsys.readouterr().out
     assert "take.csv: clock aligned on" in out and "episodes: 6 (train 6)" in out

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from imureach.data.schema import MARKERS
-from imureach.record.mocap import MarkerNames, MocapTake, read_mocap, write_generic, write_motive
+from imureach.record.mocap import MarkerNames, MocapTake, generic_columns, read_mocap, write_generic, write_motive
 
 BOARD_POSE = np.array([0.9238795, 0.3826834, 0.0, 0.0, 0.4, 1.2, -1.5])  # 45 deg about x, then shifted
 
@@ -77,3 +77,30 @@ def test_bad_files_name_the_fix(tmp_path: Path) -> None:
         MarkerNames.parse("hand=LWRA")
     with pytest.raises(FileNotFoundError, match="motion-capture file .*nothing.csv not found"):
         read_mocap(tmp_path / "nothing.csv")
+
+
+def test_a_hand_written_motive_export_lands_in_the_board_frame(tmp_path: Path) -> None:
+    # the board rigid body turned -90 deg about Motive's X (so board z is the lab's Y, up) at (1, 2, 3) mm;
+    # a marker at lab (1, 2 + 100, 3 - 50) mm is 100 mm above the board centre and 50 mm into the board
+    q = np.sqrt(0.5)
+    lines = ["Format Version,1.23,Take Name,t,Export Frame Rate,120,Capture Start Time,2026-12-14 07.12.03.511 PM,"
+             "Rotation Type,Quaternion,Length Units,Millimeters",
+             "",
+             ",,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Rigid Body,Marker,Marker,Marker,"
+             "Marker,Marker,Marker,Marker,Marker,Marker",
+             ",,board,board,board,board,board,board,board,shoulder,shoulder,shoulder,elbow,elbow,elbow,wrist,wrist,wrist",
+             ",,1,1,1,1,1,1,1,2,2,2,3,3,3,4,4,4",
+             ",,Rotation,Rotation,Rotation,Rotation,Position,Position,Position" + ",Position" * 9,
+             "Frame,Time (Seconds),X,Y,Z,W,X,Y,Z,X,Y,Z,X,Y,Z,X,Y,Z"]
+    for frame in range(3):
+        lines.append(f"{frame},{frame / 120:.6f},{-q},0,0,{q},1,2,3,1,2,3,1,2,3,1,102,-47")
+    (tmp_path / "take.csv").write_text("\n".join(lines) + "\n")
+    take = read_mocap(tmp_path / "take.csv")
+    np.testing.assert_allclose(take.markers["wrist"], [[0.0, 0.05, 0.1]] * 3, atol=1e-9)
+    np.testing.assert_allclose(take.markers["elbow"], [[0.0, 0.0, 0.0]] * 3, atol=1e-9)
+
+
+def test_a_partial_board_pose_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "take.csv").write_text(",".join(generic_columns()) + ",board_qw,board_x\n" + "0," * 11 + "0\n")
+    with pytest.raises(ValueError, match=r"board pose columns board_qx, board_qy, board_qz, board_y, board_z missing"):
+        read_mocap(tmp_path / "take.csv")

@@ -152,6 +152,31 @@ def test_a_crash_mid_write_leaves_a_readable_recording(recorded: Path, tmp_path:
         read_recording(folder)
 
 
+def test_resuming_after_a_crash_mid_line_keeps_the_recording_readable(recorded: Path, session,
+                                                                         tmp_path: Path) -> None:
+    import shutil
+
+    folder = tmp_path / "rec"
+    shutil.copytree(recorded, folder)
+    with open(folder / "events.jsonl", "a") as events:
+        events.write('{"event": "episode", "prom')  # the power went mid-line
+    record(folder, iter(session.samples[:200]), resume=True)
+    recording = read_recording(folder)  # the cut line is gone, the resumed run's events follow
+    assert len(recording.episodes()) == 6
+    assert [e["event"] for e in recording.events[-2:]] == ["complete", "complete"]
+
+
+def test_plans_with_cells_off_the_board_are_refused(tmp_path: Path) -> None:
+    from imureach.record.plan import Prompt, read_plan, write_plan
+    from imureach.stream.device import simulated_reaches
+
+    write_plan([Prompt(0, 0, "A0"), Prompt(1, 0, "Z9")], tmp_path / "plan.json")
+    with pytest.raises(ValueError, match=r"plan.json: prompt 1: cell 'Z9' is outside the 7x6 board"):
+        read_plan(tmp_path / "plan.json")
+    with pytest.raises(ValueError, match=r"cell 'Z9' is outside the 7x6 board"):
+        next(simulated_reaches(1000, 0, ("Z9",)))
+
+
 def test_reading_something_else_says_what_it_is(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match=r"is not a recording \(make one with `imureach record --out DIR`\)"):
         read_recording(tmp_path)
@@ -176,9 +201,18 @@ def test_episodes_that_cannot_be_labelled_are_left_out_with_the_reason(recorded:
 
 
 def test_a_known_clock_offset_skips_the_search(recorded: Path, session) -> None:
-    offset = float(session.true_unix(0.0))  # a shared sync pulse gives the offset exactly
+    offset = float(session.true_unix(0.0))  # a shared sync pulse gives the offset (the 40 ppm drift aside)
     dataset, report = build_dataset(read_recording(recorded), [session.take], BuildConfig(clock_offset_s=offset))
     assert list(dataset.episodes().target_cell) == CELLS
+    assert report.clocks[0]["episodes_used"] == 0 and report.clocks[0]["unix_at_ref_s"] == offset
+    starts = [w["start_counter"] for w in dataset.meta.source["windows"]]
+    expected = np.stack([session.markers_m[s:s + 120] for s in starts])
+    assert np.abs(dataset.frames(MARKER_COLUMNS) - expected).max() < 0.01
+    # and a wrong offset labels the wrong moments: the offset is used, not searched
+    shifted, _ = build_dataset(read_recording(recorded), [session.take], BuildConfig(clock_offset_s=offset + 0.5))
+    starts = [w["start_counter"] for w in shifted.meta.source["windows"]]
+    truth = np.stack([session.markers_m[s:s + 120] for s in starts])
+    assert np.abs(shifted.frames(MARKER_COLUMNS) - truth).max() > 0.05
 
 
 def test_the_operator_sees_levels_rate_and_link(session, tmp_path: Path) -> None:
@@ -199,3 +233,8 @@ def test_the_operator_sees_levels_rate_and_link(session, tmp_path: Path) -> None
     absent[9:] = np.nan  # the upper-arm band stopped answering
     monitor.update(dataclasses.replace(session.samples[0], values=absent, lost_before=2))
     assert "upper arm ABSENT (check its cable and address)" in monitor.line() and "lost 2" in monitor.line()
+
+
+def test_cutting_at_every_onset_keeps_the_blocks(recorded: Path, session) -> None:
+    dataset, report = build_dataset(read_recording(recorded), [session.take], BuildConfig(episodes="onsets"))
+    assert list(dataset.episodes().target_cell) == CELLS and list(dataset.episodes().session) == [0, 0, 0, 1, 1, 1]

@@ -102,7 +102,11 @@ def _header_and_plan(args: argparse.Namespace):
     if args.resume:
         recording = read_recording(args.out)
         done = recording.done_prompts()
-        return recording.header, [p for p in recording.header.plan if p.number not in done]
+        left = [p for p in recording.header.plan if p.number not in done]
+        if not left:
+            raise ValueError(f"nothing left to record: all {len(done)} prompts of {args.out} are done; label it with "
+                             f"`imureach import mocap {args.out} --mocap TAKE.csv --out DATASET`")
+        return recording.header, left
     if (args.out / HEADER_FILE).exists() and not args.write_plan:
         raise ValueError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
     from imureach.data.board import Board

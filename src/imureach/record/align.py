@@ -85,7 +85,7 @@ def forearm_axis(gyro: np.ndarray, swing_rad_s: np.ndarray) -> np.ndarray | None
     """(3,) unit forearm axis in the sensor frame, from (N, 3) gyro rates and the markers' (N,)
     swing rates at the same times: least squares of w^T (u u^T) w = |w|^2 - swing^2 over the
     moving samples, u the principal axis of the fitted matrix. None with too little motion."""
-    moving = np.linalg.norm(gyro, axis=1) > 0.5
+    moving = (np.linalg.norm(gyro, axis=1) > 0.5) & np.isfinite(swing_rad_s)  # NaN: the markers were not seen
     if moving.sum() < 30:
         return None
     w = gyro[moving]
@@ -112,39 +112,76 @@ def bridge_gaps(time_s: np.ndarray, positions: np.ndarray, max_gap_s: float) -> 
     return filled
 
 
-def mocap_activity(time_s: np.ndarray, elbow_m: np.ndarray, wrist_m: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """(N,) rad/s: how fast the forearm's direction turns (0 where the markers are lost)."""
+def swing_rate(time_s: np.ndarray, elbow_m: np.ndarray, wrist_m: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """(N,) rad/s: how fast the forearm's direction turns; NaN where a marker is lost."""
     forearm = bridge_gaps(time_s, wrist_m, max_gap_s) - bridge_gaps(time_s, elbow_m, max_gap_s)
     direction = forearm / np.linalg.norm(forearm, axis=1, keepdims=True)
-    rate = np.linalg.norm(np.gradient(direction, time_s, axis=0), axis=1)
+    return np.linalg.norm(np.gradient(direction, time_s, axis=0), axis=1)
+
+
+def mocap_activity(time_s: np.ndarray, elbow_m: np.ndarray, wrist_m: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """(N,) rad/s: ``swing_rate`` cleaned for correlation (0 where the markers are lost)."""
+    rate = swing_rate(time_s, elbow_m, wrist_m, max_gap_s)
     # a glitching or swapped marker jumps for a frame or two: a median over 60 ms removes it, and
     # no forearm turns faster than the gyroscope's range
     kernel = 2 * max(2, round(0.03 / np.median(np.diff(time_s)))) + 1
     return np.minimum(signal.medfilt(np.nan_to_num(rate), kernel), MAX_RATE_RAD_S)
 
 
-def _on_grid(time_s: np.ndarray, values: np.ndarray, start_s: float, count: int, grid_hz: float) -> np.ndarray:
+def _on_grid(time_s: np.ndarray, values: np.ndarray, start_s: float, count: int, grid_hz: float
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` resampled on a grid, and where the grid has data: not NaN, and not in a gap
+    between samples longer than three sample periods (a lost link, a restarted recording)."""
     grid = start_s + np.arange(count) / grid_hz
-    return np.interp(grid, time_s, values, left=0.0, right=0.0)
+    seen = np.isfinite(values)
+    if not seen.any():
+        return np.zeros(count), np.zeros(count, dtype=bool)
+    times = time_s[seen]
+    resampled = np.interp(grid, times, values[seen])
+    after = np.clip(np.searchsorted(times, grid), 1, len(times) - 1)
+    gap = times[after] - times[after - 1]
+    period = np.median(np.diff(time_s)) if len(time_s) > 1 else 1.0
+    valid = (gap <= 3.0 * period) & (grid >= times[0]) & (grid <= times[-1])
+    return np.where(valid, resampled, 0.0), valid
 
 
 def coarse_offset(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
                   config: AlignConfig, nominal_offset_s: float | None = None) -> tuple[float, float]:
-    """(unix - mocap offset in s, correlation) from the whole session's envelopes."""
+    """(unix - mocap offset in s, correlation) from the whole session's envelopes: the lag with the
+    highest Pearson correlation over the two signals' overlap (at least half the shorter one), so
+    a take that covers only part of the session lines up with that part, not the busiest one."""
     f = config.grid_hz
-    a = _on_grid(imu_unix_s, imu_act, imu_unix_s[0], int((imu_unix_s[-1] - imu_unix_s[0]) * f) + 1, f)
-    b = _on_grid(mocap_s, mocap_act, mocap_s[0], int((mocap_s[-1] - mocap_s[0]) * f) + 1, f)
-    a, b = a - a.mean(), b - b.mean()
-    score = signal.correlate(a, b, mode="full", method="fft")
+    a, seen_a = _on_grid(imu_unix_s, imu_act, imu_unix_s[0], int((imu_unix_s[-1] - imu_unix_s[0]) * f) + 1, f)
+    b, seen_b = _on_grid(mocap_s, mocap_act, mocap_s[0], int((mocap_s[-1] - mocap_s[0]) * f) + 1, f)
+    correlation = _lagged_pearson(a, seen_a, b, seen_b)
     lags = signal.correlation_lags(len(a), len(b), mode="full")
     offsets = imu_unix_s[0] - mocap_s[0] + lags / f  # a[n] ~ b[n - lag]
     if nominal_offset_s is not None and config.max_offset_s is not None:
-        score = np.where(np.abs(offsets - nominal_offset_s) <= config.max_offset_s, score, -np.inf)
-    best = int(np.argmax(score))
-    lag = int(lags[best])
-    first, last = max(0, lag), min(len(a), len(b) + lag)
-    correlation = float(np.corrcoef(a[first:last], b[first - lag:last - lag])[0, 1]) if last - first > 2 else 0.0
-    return float(offsets[best]), correlation
+        correlation = np.where(np.abs(offsets - nominal_offset_s) <= config.max_offset_s, correlation, -np.inf)
+    best = int(np.argmax(correlation))
+    return float(offsets[best]), float(max(correlation[best], 0.0))
+
+
+def _lagged_pearson(a: np.ndarray, seen_a: np.ndarray, b: np.ndarray, seen_b: np.ndarray) -> np.ndarray:
+    """Pearson correlation of a[n] with b[n - lag] over the samples both have (``seen_*``), for
+    every lag of ``signal.correlation_lags``; -inf where they share under half the shorter one's
+    samples. Every sum is a cross-correlation of masked signals (masked normalised cross-correlation)."""
+    ma, mb = seen_a.astype(np.float64), seen_b.astype(np.float64)
+    a, b = a * ma, b * mb
+
+    def xcorr(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return signal.correlate(x, y, mode="full", method="fft")
+
+    count = np.round(xcorr(ma, mb))
+    sum_a, sum_b = xcorr(a, mb), xcorr(ma, b)
+    sum_aa, sum_bb, products = xcorr(a * a, mb), xcorr(ma, b * b), xcorr(a, b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        covariance = products - sum_a * sum_b / count
+        spread = np.sqrt(np.maximum(sum_aa - sum_a ** 2 / count, 0.0) * np.maximum(sum_bb - sum_b ** 2 / count, 0.0))
+        correlation = covariance / spread
+    enough = count >= 0.5 * min(ma.sum(), mb.sum())
+    usable = enough & (spread > 1e-6 * max(float(spread[enough].max(initial=0.0)), 1e-12)) & np.isfinite(correlation)
+    return np.where(usable, correlation, -np.inf)
 
 
 def local_offset(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
@@ -183,18 +220,20 @@ def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elb
     ``wrist_gyro``), the take's (M,) times and (M, 3) elbow and wrist markers, and the episodes'
     Unix windows."""
     mocap_act = mocap_activity(mocap_s, elbow_m, wrist_m, config.max_marker_gap_s)
+    swing = swing_rate(mocap_s, elbow_m, wrist_m, config.max_marker_gap_s)
+    coarse_act = np.where(np.isnan(swing), np.nan, mocap_act)  # lost markers are missing, not still
     imu_act = gyro_activity(gyro)
-    offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, mocap_act, config, nominal_offset_s)
+    offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, nominal_offset_s)
     if correlation < config.min_correlation:
         raise ValueError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
                          f"{correlation:.2f} at best (needs {config.min_correlation}); check that the take covers "
                          "this recording and that --markers names the elbow and wrist markers")
     axis = None
     if config.forearm_axis:
-        axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, mocap_act, left=0.0, right=0.0))
+        axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, swing, left=np.nan, right=np.nan))
     if axis is not None:
         imu_act = gyro_activity(gyro, axis)
-        offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, mocap_act, config, nominal_offset_s)
+        offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, nominal_offset_s)
     unix, mocap = [], []
     for window in episodes:
         measured = local_offset(imu_unix_s, imu_act, mocap_s, mocap_act, window, offset, config)

@@ -84,9 +84,12 @@ def recorded_episodes(recording: Recording, config: BuildConfig) -> list[Episode
                         str(e["cell"]), f"prompt {e['prompt']} ({e['cell']})") for e in recording.episodes()]
     found = []
     header = recording.header
+    donnings = [(e["segment"], e["counter"], e["block"]) for e in recording.events
+                if e["event"] == "donning" and "counter" in e]
     for number, segment in recording.segments().items():
         for onset in detect_onsets(segment, header.window, header.sample_rate_hz):
-            found.append(Episode(number, onset.start_counter, onset.onset_counter, 0, None,
+            block = max((b for s, c, b in donnings if (s, c) <= (number, onset.onset_counter)), default=0)
+            found.append(Episode(number, onset.start_counter, onset.onset_counter, block, None,
                                  f"segment {number} sample {onset.start_counter}"))
     return found
 

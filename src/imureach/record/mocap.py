@@ -93,7 +93,11 @@ def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
     table = _numbers([[r[header.index(c)] if header.index(c) < len(r) else "" for c in header] for r in body], path, 2)
     column = {name: table[:, i] for i, name in enumerate(header)}
     markers = {m: np.stack([column[f"{m}_{a}"] for a in "xyz"], axis=1) for m in MARKERS}
-    if all(c in column for c in BOARD_POSE_COLUMNS):
+    partial = [c for c in BOARD_POSE_COLUMNS if c not in column]
+    if 0 < len(partial) < len(BOARD_POSE_COLUMNS):
+        raise ValueError(f"{path}: board pose columns {', '.join(partial)} missing (give all of "
+                         f"{','.join(BOARD_POSE_COLUMNS)} for markers in the lab's frame, or none)")
+    if not partial:
         rotation, translation = _board_pose(np.stack([column[c] for c in BOARD_POSE_COLUMNS], axis=1), path)
         markers = {m: (p - translation) @ rotation for m, p in markers.items()}
     return _checked(MocapTake(column[GENERIC_TIME], markers, path.name), path)

@@ -49,7 +49,7 @@ def plan_to_json(prompts: list[Prompt]) -> list[dict]:
     return [asdict(p) for p in prompts]
 
 
-def plan_from_json(items: list, where: str) -> list[Prompt]:
+def plan_from_json(items: list, where: str, board: Board = Board()) -> list[Prompt]:
     try:
         prompts = [Prompt(int(p["number"]), int(p["block"]), str(p["cell"])) for p in items]
     except (TypeError, KeyError, ValueError):
@@ -57,6 +57,13 @@ def plan_from_json(items: list, where: str) -> list[Prompt]:
                          '{"number": 0, "block": 0, "cell": "C3"}') from None
     if [p.number for p in prompts] != list(range(len(prompts))):
         raise ValueError(f"{where}: plan numbers must run 0, 1, 2, ... in order")
+    if any(b.block < a.block for a, b in zip(prompts, prompts[1:])) or (prompts and prompts[0].block < 0):
+        raise ValueError(f"{where}: plan blocks must start at 0 or more and never decrease")
+    for prompt in prompts:
+        try:
+            board.cell_index(prompt.cell)
+        except ValueError as error:
+            raise ValueError(f"{where}: prompt {prompt.number}: {error}") from None
     return prompts
 
 
@@ -68,7 +75,7 @@ def read_plan(path: Path) -> list[Prompt]:
     try:
         data = json.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record plan --out {path}`)") from None
+        raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record --out DIR --write-plan`)") from None
     except json.JSONDecodeError as error:
         raise ValueError(f"{path}: not valid JSON ({error})") from None
     items = data.get("plan") if isinstance(data, dict) else None

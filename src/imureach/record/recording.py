@@ -84,11 +84,12 @@ class RecordingHeader:
             raise ValueError(f"{where}: channels differ from imureach's 18 IMU channels")
         try:
             return cls(participant=Participant(**data["participant"]), protocol=str(data["protocol"]),
-                       sample_rate_hz=float(data["sample_rate_hz"]), plan=tuple(plan_from_json(data["plan"], where)),
+                       sample_rate_hz=float(data["sample_rate_hz"]), plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
                        window=EpisodeWindow(**data["window"]), board=Board(**data["board"]),
                        split=str(data["split"]), created_unix_s=float(data["created_unix_s"]))
         except (KeyError, TypeError) as error:
-            raise ValueError(f"{where}: missing or malformed field ({error}); re-create the recording") from None
+            raise ValueError(f"{where}: missing or malformed field ({error}); restore recording.json from a copy "
+                             "(the samples and events beside it are intact)") from None
 
 
 @dataclass(frozen=True)
@@ -131,6 +132,7 @@ class RecordingWriter:
         existing = sorted((self.folder / STREAM_FOLDER).glob("part-*.parquet"))
         self._next_part = int(existing[-1].stem.split("-")[1]) + 1 if existing else 0
         self.segment = 1 + max((_part_segment(p) for p in existing), default=-1)
+        _drop_cut_line(self.folder / EVENTS_FILE)
         self._events = open(self.folder / EVENTS_FILE, "a")
         self._buffer: list[tuple[int, float, np.ndarray]] = []
         self.counter = 0  # the next sample's counter in this segment
@@ -152,16 +154,16 @@ class RecordingWriter:
         """Write the buffered samples as the next part (synced); None when there were none."""
         if not self._buffer:
             return None
-        counter = np.array([b[0] for b in self._buffer], dtype=np.int64)
+        buffer, self._buffer = self._buffer, []  # taken first: an interrupted write cannot write it twice
+        counter = np.array([b[0] for b in buffer], dtype=np.int64)
         arrays = {"segment": pa.array(np.full(len(counter), self.segment, dtype=np.int32)),
                   "counter": pa.array(counter),
-                  "host_unix_s": pa.array(np.array([b[1] for b in self._buffer], dtype=np.float64))}
-        values = np.stack([b[2] for b in self._buffer])
+                  "host_unix_s": pa.array(np.array([b[1] for b in buffer], dtype=np.float64))}
+        values = np.stack([b[2] for b in buffer])
         arrays.update({name: pa.array(values[:, i]) for i, name in enumerate(IMU_CHANNELS)})
         path = self.folder / STREAM_FOLDER / f"part-{self._next_part:06d}.parquet"
         _write_synced(path, lambda p: pq.write_table(pa.table(arrays), p))
         self._next_part += 1
-        self._buffer.clear()
         return path
 
     def log(self, event: str, **fields) -> None:
@@ -173,6 +175,18 @@ class RecordingWriter:
     def close(self) -> None:
         self.flush()
         self._events.close()
+
+
+def _drop_cut_line(path: Path) -> None:
+    """A crash may have cut the last event line short: drop it before appending, so the next
+    event starts a line of its own (what it said is lost with the crash either way)."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as handle:
+            handle.truncate(data.rfind(b"\n") + 1)
+            os.fsync(handle.fileno())
 
 
 def _part_segment(path: Path) -> int:
@@ -226,7 +240,8 @@ def _read_events(path: Path) -> list[dict]:
         except json.JSONDecodeError:
             if number == len(lines):
                 break  # a line cut short by a crash: everything before it is intact
-            raise ValueError(f"{path}:{number}: not a JSON event line; the file was edited or damaged") from None
+            raise ValueError(f"{path}:{number}: not a JSON event line; the file was edited or damaged "
+                             f"(remove or repair line {number})") from None
     return events
 
 

@@ -143,15 +143,16 @@ class GuidedSession:
         if self._prompted_at is None:
             return
         if onset is not None:
-            self._onset(onset, now)
+            self._onset(onset, now - (counter - onset.onset_counter) / self.header.sample_rate_hz)
         elif now - self._prompted_at > self.config.prompt_timeout_s:
             self.summary.repeated += 1
             self._prompt(again=True)
 
-    def _onset(self, onset: Onset, now: float) -> None:
+    def _onset(self, onset: Onset, started_s: float) -> None:
+        """``started_s``: when the motion started (the detector confirms it a few samples later)."""
         if onset.start_counter < 0:
             return  # the link came back mid-motion: its start was not recorded
-        if now - self._prompted_at < self.config.countdown_s:
+        if started_s - self._prompted_at < self.config.countdown_s:
             self.summary.too_early += 1
             self._say("  too early: wait for 'go', then reach")
             return
@@ -196,7 +197,7 @@ class GuidedSession:
                   f"(block {prompt.block + 1}), go in {self.config.countdown_s:g} s")
 
     def _donning(self, block: int) -> None:
-        self.writer.log("donning", block=block)
+        self.writer.log("donning", block=block, segment=self.writer.segment, counter=self.writer.counter)
         self._prompted_at = None
         self._resume_event = threading.Event()
         message = f"block {block} done: take both bands off, put them on again, then press Enter"

@@ -18,7 +18,7 @@ from imureach.data.schema import MARKERS
 from imureach.record.mocap import MocapTake, write_generic, write_motive
 
 # board axes in Motive's lab frame (Y up): board x -> X, board y (into the board) -> -Z, board z (up) -> Y
-BOARD_IN_LAB_WXYZ = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0, 0.0])  # +90 deg about X
+BOARD_IN_LAB_WXYZ = np.array([np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0])  # -90 deg about X
 BOARD_ORIGIN_IN_LAB_M = np.array([0.42, 1.20, -1.55])
 
 

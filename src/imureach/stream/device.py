@@ -20,6 +20,7 @@ from threading import Event, Lock
 
 import numpy as np
 
+from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
 from imureach.sim.config import ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
@@ -78,6 +79,8 @@ def simulated_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | N
         while True:
             yield from _campaign_reaches(campaign, device_seed)
             campaign += 1
+    for cell in plan:
+        Board().cell_index(cell)  # a cell off the board would be waited for forever
     waiting: dict[str, list[Reach]] = {}
     for cell in plan:
         while not waiting.get(cell):
