@@ -156,7 +156,8 @@ def test_a_publish_address_in_use_is_refused_and_nothing_is_left_open(tmp_path: 
     taken.setsockopt(zmq.LINGER, 0)
     taken.bind(address)
     try:
-        with pytest.raises(ValueError, match=f"cannot publish the robot's state on {address}: .*choose another with --pub"):
+        refused = f"cannot publish the robot's state on {address}: .*; choose another with --pub"
+        with pytest.raises(ValueError, match=refused):
             live.LiveRobot(RendezvousPlanner(Panda()), live.LiveConfig(log=tmp_path / "robot.jsonl", pub=address))
     finally:
         taken.close()
