@@ -83,3 +83,13 @@ def test_record_refuses_what_it_cannot_do(tmp_path: Path, capsys: pytest.Capture
     assert main(["import", "mocap", str(tmp_path / "none"), "--mocap", str(tmp_path / "t.csv"),
                  "--out", str(tmp_path / "ds")]) == 2
     assert "motion-capture file" in capsys.readouterr().err
+
+
+def test_a_band_that_never_answers_leaves_no_recording(tmp_path: Path) -> None:
+    # a port that never sends a sample: the recorder waits, is stopped, and writes nothing
+    recorder = imureach("record", "--source", f"serial:{tmp_path / 'no-band'}", "--out", str(tmp_path / "rec"))
+    assert recorder.stdout.readline().startswith("waiting for the band on serial:")
+    recorder.send_signal(signal.SIGINT)
+    output, _ = recorder.communicate(timeout=20)
+    assert recorder.returncode == 1, output
+    assert "nothing recorded: no sample came from serial:" in output and not (tmp_path / "rec").exists()

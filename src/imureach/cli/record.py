@@ -79,6 +79,10 @@ def _run_record(args: argparse.Namespace) -> int:
     if args.source is None:
         raise ValueError("--source is needed: serial:PORT, e.g. serial:/dev/ttyACM0")
     summary = _record(args, header, prompts)
+    if summary is None:
+        print(f"nothing recorded: no sample came from {args.source} (check the port, the cable and --protocol)",
+              file=sys.stderr)
+        return 1
     print(f"\n{summary.recorded} episodes recorded this run, {summary.remaining} to go; {summary.lost_samples} samples "
           f"lost, {summary.reconnects} reconnects, {summary.too_early} early starts, {summary.repeated} prompts "
           f"repeated -> {args.out}")
@@ -141,17 +145,38 @@ def _record(args: argparse.Namespace, header, prompts):
     stop = Event()
     source = SerialSource(SerialConfig(port=port, protocol=header.protocol, baud=args.baud,
                                        sample_rate_hz=header.sample_rate_hz, decoder_options=options), stop)
-    writer = RecordingWriter(args.out, header, resume=args.resume)
-    writer.log("resumed" if args.resume else "started", prompts_left=len(prompts))
-    session = GuidedSession(writer, prompts, SessionConfig(countdown_s=args.countdown, prompt_timeout_s=args.timeout,
-                                                           wait_for_enter=not args.yes))
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    print(f"recording {args.source} ({header.protocol}) into {args.out}: {len(prompts)} prompts; Ctrl-C stops and "
-          "keeps every finished episode", flush=True)
     try:
-        return session.run(source)
+        samples = _from_first_sample(source, args.source)
+        if samples is None:
+            return None
+        writer = RecordingWriter(args.out, header, resume=args.resume)  # only once the band answers
+        writer.log("resumed" if args.resume else "started", prompts_left=len(prompts))
+        session = GuidedSession(writer, prompts, SessionConfig(countdown_s=args.countdown,
+                                                               prompt_timeout_s=args.timeout,
+                                                               wait_for_enter=not args.yes))
+        print(f"recording {args.source} ({header.protocol}) into {args.out}: {len(prompts)} prompts; Ctrl-C stops "
+              "and keeps every finished episode", flush=True)
+        return session.run(samples)
     finally:
         source.close()
+
+
+def _from_first_sample(source, where: str):
+    """The source's items from its first sample on; None if it ends (or Ctrl-C) before one came."""
+    import itertools
+
+    from imureach.stream.sample import ImuSample
+
+    print(f"waiting for the band on {where} ...", flush=True)
+    items = iter(source)
+    try:
+        for item in items:
+            if isinstance(item, ImuSample):
+                return itertools.chain([item], items)
+    except KeyboardInterrupt:
+        pass
+    return None
 
 
 def _run_import_mocap(args: argparse.Namespace) -> int:
