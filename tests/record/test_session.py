@@ -127,6 +127,24 @@ def test_a_link_lost_mid_reach_repeats_the_prompt(session, tmp_path: Path) -> No
     assert [(e["prompt"], e["segment"]) for e in episodes] == [(0, 0), (1, 1), (2, 1), (3, 1), (4, 1)]
 
 
+def test_long_pauses_are_on_disk_every_ten_seconds(session, tmp_path: Path) -> None:
+    from imureach.record.plan import Prompt
+
+    # every reach comes before "go": 22 s of samples and no episode
+    def interrupted():
+        yield from session.samples
+        raise KeyboardInterrupt
+
+    header = header_of(prompts_of(CELLS))
+    writer = RecordingWriter(tmp_path / "rec", header)
+    config = SessionConfig(countdown_s=60.0, prompt_timeout_s=120.0, wait_for_enter=False)
+    GuidedSession(writer, [Prompt(0, 0, "A0")], config, out=io.StringIO(),
+                  unix_minus_perf_s=UNIX_MINUS_PERF).run(interrupted())
+    parts = read_recording(tmp_path / "rec").parts
+    assert len(session.samples) == 1320
+    assert [len(p.counter) for p in parts] == [600, 600, 120]  # the last one written at Ctrl-C
+
+
 def test_a_reach_before_go_is_not_taken(session, tmp_path: Path) -> None:
     # reaches start every 3.5 s, 1.5-2.5 s after the prompt that follows an episode: with a 3 s
     # countdown each is early, and the next one (3.5 s later) is taken for the standing prompt

@@ -150,6 +150,11 @@ class RecordingWriter:
         self.counter += 1
         return self.counter - 1
 
+    @property
+    def buffered(self) -> int:
+        """Samples appended since the last part."""
+        return len(self._buffer)
+
     def flush(self) -> Path | None:
         """Write the buffered samples as the next part (synced); None when there were none."""
         if not self._buffer:

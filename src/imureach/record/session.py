@@ -31,6 +31,7 @@ class SessionConfig:
     wait_for_enter: bool = True  # at a block's end, wait for Enter once the bands are on again
     levels_every_s: float = 0.5  # on a terminal, the levels line is redrawn this often
     log_levels_every_s: float = 10.0  # elsewhere (a log file), printed this often
+    flush_every_s: float = 10.0  # between episodes (a donning pause, a slow participant), samples go to disk this often
 
     def __post_init__(self) -> None:
         if self.countdown_s < 0 or self.prompt_timeout_s <= self.countdown_s:
@@ -130,6 +131,8 @@ class GuidedSession:
         if self._prompt_due:
             self._prompted_at, self._prompt_due = now, False
         self._show_levels(now)
+        if self._episode is None and self.writer.buffered >= self.config.flush_every_s * self.header.sample_rate_hz:
+            self.writer.flush()  # the rests matter to the alignment: keep them too
         if self._resume_event is not None:  # re-donning between blocks
             if self._resume_event.is_set():
                 self._resume_event = None
