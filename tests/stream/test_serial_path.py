@@ -33,7 +33,7 @@ def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.
 
 def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
     rest, hold = round(rest_s * rate), round(DeviceConfig().hold_s * rate)
-    frames = [played_frames(r.imu, rest, hold + (rest if n + 1 == reaches else 0))
+    frames = [played_frames(r.imu, rest, hold, last=n + 1 == reaches)
               for n, r in zip(range(reaches), simulated_reaches(1000))]
     return np.concatenate(frames)
 

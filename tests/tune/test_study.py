@@ -120,14 +120,20 @@ def _wait_for_a_training_trial(storage, name, process, timeout_s=120.0) -> int:
     raise AssertionError("no trial started")
 
 
-def test_a_killed_worker_loses_only_its_trial_and_a_restart_finishes_the_study(small_dataset_dir, written_dataset,
-                                                                              tmp_path):
-    spec = tiny_spec(small_dataset_dir, written_dataset, trials=3, epochs=6, heartbeat_s=0.5, grace_s=3.0)
+def _study_with_a_worker(spec, tmp_path):
+    """A study "w" in a journal file under ``tmp_path``, and a `tune worker` process working on it."""
     url = str(tmp_path / "study.journal")
     storage = open_storage(url)
     create_or_resume(storage, "w", spec)
     worker = subprocess.Popen([sys.executable, "-m", "imureach.cli", "tune", "worker", "--storage", url,
                                "--out", str(tmp_path), "--quiet"], start_new_session=True)
+    return storage, worker
+
+
+def test_a_killed_worker_loses_only_its_trial_and_a_restart_finishes_the_study(small_dataset_dir, written_dataset,
+                                                                              tmp_path):
+    spec = tiny_spec(small_dataset_dir, written_dataset, trials=3, epochs=6, heartbeat_s=0.5, grace_s=3.0)
+    storage, worker = _study_with_a_worker(spec, tmp_path)
     try:
         victim = _wait_for_a_training_trial(storage, "w", worker)
     finally:
@@ -165,11 +171,7 @@ def test_sampler_seeds_follow_the_study_seed_and_the_trial_number(small_dataset_
 
 def test_sigterm_hands_the_running_trial_back(small_dataset_dir, written_dataset, tmp_path):
     spec = tiny_spec(small_dataset_dir, written_dataset, trials=3, epochs=6)
-    url = str(tmp_path / "study.journal")
-    storage = open_storage(url)
-    create_or_resume(storage, "w", spec)
-    worker = subprocess.Popen([sys.executable, "-m", "imureach.cli", "tune", "worker", "--storage", url,
-                               "--out", str(tmp_path), "--quiet"], start_new_session=True)
+    storage, worker = _study_with_a_worker(spec, tmp_path)
     try:
         victim = _wait_for_a_training_trial(storage, "w", worker)
         worker.send_signal(signal.SIGTERM)  # to the command only: it passes the signal on to its workers

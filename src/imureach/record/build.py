@@ -132,8 +132,8 @@ def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording:
     gyro = np.concatenate([wrist_gyro(segments[s].values) for s in order])
     sort = np.argsort(unix)
     length = recording.header.window.length / recording.header.sample_rate_hz
-    windows = [(_start_time(e, segments, times), _start_time(e, segments, times) + length) for e in episodes]
-    windows = [w for w in windows if np.isfinite(w[0])]
+    starts = [_start_time(e, segments, times) for e in episodes]
+    windows = [(start, start + length) for start in starts if np.isfinite(start)]
     nominal = None if take.start_unix_s is None else take.start_unix_s - take.time_s[0]
     return fit_clock(unix[sort], gyro[sort], take.time_s, take.markers["elbow"], take.markers["wrist"], windows,
                      config.align, nominal)

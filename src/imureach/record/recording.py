@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from imureach.atomic import write_file
 from imureach.data.board import Board
 from imureach.data.meta import Participant
 from imureach.data.schema import IMU_CHANNELS, UNITS
@@ -103,23 +104,6 @@ class StreamPart:
     values: np.ndarray
 
 
-def _write_synced(path: Path, write) -> None:
-    staging = path.with_name(f".{path.name}.tmp")
-    write(staging)
-    with open(staging, "rb") as handle:
-        os.fsync(handle.fileno())
-    os.replace(staging, path)
-    _sync_folder(path.parent)
-
-
-def _sync_folder(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 class RecordingWriter:
     """Appends samples and events to a recording folder; ``flush`` makes the buffered samples a part."""
 
@@ -128,7 +112,7 @@ class RecordingWriter:
         self.header = header
         (self.folder / STREAM_FOLDER).mkdir(parents=True, exist_ok=True)
         if not resume:
-            _write_synced(self.folder / HEADER_FILE, lambda p: p.write_text(header.to_json()))
+            write_file(self.folder / HEADER_FILE, lambda p: p.write_text(header.to_json()), sync=True)
         existing = sorted((self.folder / STREAM_FOLDER).glob("part-*.parquet"))
         self._next_part = int(existing[-1].stem.split("-")[1]) + 1 if existing else 0
         self.segment = 1 + max((_part_segment(p) for p in existing), default=-1)
@@ -167,7 +151,7 @@ class RecordingWriter:
         values = np.stack([b[2] for b in buffer])
         arrays.update({name: pa.array(values[:, i]) for i, name in enumerate(IMU_CHANNELS)})
         path = self.folder / STREAM_FOLDER / f"part-{self._next_part:06d}.parquet"
-        _write_synced(path, lambda p: pq.write_table(pa.table(arrays), p))
+        write_file(path, lambda p: pq.write_table(pa.table(arrays), p), sync=True)
         self._next_part += 1
         return path
 

@@ -8,12 +8,12 @@ step of a real import (reading, board frame, alignment, resampling) is exercised
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from imureach.atomic import write_file
 from imureach.data.schema import MARKERS
 from imureach.record.mocap import MocapTake, write_generic, write_motive
 
@@ -44,6 +44,10 @@ class MocapExportConfig:
         """The take's clock (s) at true Unix times."""
         return (np.asarray(unix_s) - take_start_unix_s) * (1.0 + self.drift_ppm * 1e-6)
 
+    def unix_time(self, mocap_s: np.ndarray, take_start_unix_s: float) -> np.ndarray:
+        """The true Unix times (s) at which the take's clock read ``mocap_s``: ``mocap_time``'s inverse."""
+        return take_start_unix_s + np.asarray(mocap_s) / (1.0 + self.drift_ppm * 1e-6)
+
 
 class MocapRecorder:
     """Collects the markers of every sample the device sends; ``write`` exports the take."""
@@ -64,12 +68,8 @@ class MocapRecorder:
         markers = np.concatenate([m for _, m in self._chunks])[:samples_sent]
         take = self.take(markers)
         board_pose = np.tile(np.concatenate([BOARD_IN_LAB_WXYZ, BOARD_ORIGIN_IN_LAB_M]), (len(take.time_s), 1))
-        staging = self.config.path.with_name(f".{self.config.path.name}.tmp")
-        if self.config.format == "motive":
-            write_motive(take, staging, board_pose)
-        else:
-            write_generic(take, staging, board_pose)
-        os.replace(staging, self.config.path)
+        write = write_motive if self.config.format == "motive" else write_generic
+        write_file(self.config.path, lambda staging: write(take, staging, board_pose))
         return self.config.path
 
     def take(self, markers_m: np.ndarray) -> MocapTake:
@@ -80,7 +80,7 @@ class MocapRecorder:
         take_start = self.unix_start_s - config.lead_s
         end = config.mocap_time(sample_unix[-1], take_start)
         time_s = np.arange(0.0, end, 1.0 / config.rate_hz)
-        true_unix = take_start + time_s / (1.0 + config.drift_ppm * 1e-6)
+        true_unix = config.unix_time(time_s, take_start)
         positions = {}
         for i, name in enumerate(MARKERS):
             columns = [np.interp(true_unix, sample_unix, markers_m[:, 3 * i + a], left=np.nan) for a in range(3)]

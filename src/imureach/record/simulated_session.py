@@ -31,8 +31,7 @@ class SimulatedSession:
 
     def true_unix(self, mocap_s: np.ndarray) -> np.ndarray:
         """(..) s: the Unix time at which the take's clock read ``mocap_s``."""
-        start = PERF_START_S + UNIX_MINUS_PERF_S - self.mocap.lead_s
-        return start + np.asarray(mocap_s) / (1.0 + self.mocap.drift_ppm * 1e-6)
+        return self.mocap.unix_time(mocap_s, PERF_START_S + UNIX_MINUS_PERF_S - self.mocap.lead_s)
 
 
 def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceConfig = DeviceConfig()
@@ -43,10 +42,10 @@ def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceC
     rest, hold = round(device.rest_s * rate), round(device.hold_s * rate)
     samples, markers, truth = [], [], []
     for n, reach in enumerate(simulated_reaches(device.seed, device.device_seed, tuple(cells))):
-        after = hold + (rest if n + 1 == len(cells) else 0)
+        last = n + 1 == len(cells)
         truth.append({"cell": reach.target_cell, "final_wrist_m": reach.final_wrist_m, "first": len(samples) + rest})
-        markers.append(played_frames(reach.markers_m, rest, after))
-        for values in played_frames(reach.imu, rest, after):
+        markers.append(played_frames(reach.markers_m, rest, hold, last))
+        for values in played_frames(reach.imu, rest, hold, last):
             k = len(samples)
             samples.append(ImuSample(values=values, received_s=PERF_START_S + k / rate, seq=k % 65536,
                                      device_time_s=k / rate))

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
+from imureach.atomic import write_json
 from imureach.robot.study import ROBOTS, StudyConfig, Trial
 from imureach.robot.trials import PAPER_SUCCESS, TRAINED
 
@@ -91,8 +90,4 @@ def write_results(summary: dict, trials: list[Trial], config: StudyConfig, model
                                            "speed_scale": config.planner.speed_scale,
                                            "handover_offset_m": config.planner.handover_offset_m},
                 "summary": summary, "trials": [t.to_dict() for t in trials]}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    staging = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    staging.write_text(json.dumps(document, indent=1) + "\n")
-    os.replace(staging, path)
-    return path
+    return write_json(path, document)

@@ -90,9 +90,11 @@ def simulated_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | N
         yield waiting[cell].pop(0)
 
 
-def played_frames(frames: np.ndarray, rest: int, hold: int) -> np.ndarray:
-    """The reach's first frame ``rest`` times, the reach, then its last frame ``hold`` times."""
-    return np.concatenate([np.repeat(frames[:1], rest, axis=0), frames, np.repeat(frames[-1:], hold, axis=0)])
+def played_frames(frames: np.ndarray, rest: int, hold: int, last: bool = False) -> np.ndarray:
+    """The reach's first frame ``rest`` times, the reach, then its last frame ``hold`` times; after
+    the last reach the arm rests ``rest`` longer, as a person would, before the link closes."""
+    after = hold + (rest if last else 0)
+    return np.concatenate([np.repeat(frames[:1], rest, axis=0), frames, np.repeat(frames[-1:], after, axis=0)])
 
 
 class SimulatedDevice:
@@ -179,11 +181,10 @@ class SimulatedDevice:
             for number, reach in enumerate(reaches):
                 if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):
                     break
-                # after the last reach the arm rests a while longer, as a person would, before the link closes
-                after = hold + (rest if number + 1 == self._reach_count() else 0)
-                frames = played_frames(reach.imu, rest, after)
+                last = number + 1 == self._reach_count()
+                frames = played_frames(reach.imu, rest, hold, last)
                 if mocap is not None:
-                    mocap.add(seq, played_frames(reach.markers_m, rest, after))
+                    mocap.add(seq, played_frames(reach.markers_m, rest, hold, last))
                 record = {"reach": number, "first_seq": seq + rest, "onset_seq": seq + rest + reach.onset_frame,
                           "target_cell": reach.target_cell, "target_m": [round(float(v), 6) for v in reach.target_m],
                           "final_wrist_m": [round(float(v), 6) for v in reach.final_wrist_m],

@@ -7,8 +7,6 @@ same configuration and seed, which gives the same weights.
 
 from __future__ import annotations
 
-import json
-import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +15,7 @@ from typing import Any
 import optuna
 from optuna.trial import FrozenTrial, TrialState
 
+from imureach.atomic import write_json
 from imureach.config import to_dict
 from imureach.models.checkpoint import Checkpoint, CheckpointError, load_checkpoint, save_checkpoint
 from imureach.tune.objective import TrialSetup
@@ -84,8 +83,4 @@ def _config(study: optuna.Study, trial: FrozenTrial, checkpoint: Checkpoint, sou
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    staging = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    staging.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(staging, path)  # atomic: readers see the old file or the new one
-    return path
+    return write_json(path, data, indent=2)  # atomic: readers see the old file or the new one
