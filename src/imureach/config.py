@@ -12,10 +12,12 @@ import types
 import typing
 from typing import Any, TypeVar
 
+from imureach.errors import ImureachError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(ImureachError, ValueError):
     """A config value or key that cannot be used; the message names the key and the fix."""
 
 

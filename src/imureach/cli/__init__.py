@@ -5,9 +5,21 @@ from __future__ import annotations
 import argparse
 import sys
 
+import errno
+
 from imureach.cli import data, models, realtime, record, robot, study, tune
-from imureach.config import ConfigError
-from imureach.data.errors import DatasetError
+from imureach.errors import ImureachError
+
+_OS_FIXES = {
+    errno.EACCES: "check its permissions or choose another path",
+    errno.EPERM: "check its permissions or choose another path",
+    errno.EROFS: "the file system is read-only; choose another path",
+    errno.ENOSPC: "the disk is full; free some space or choose another path",
+    errno.ENOENT: "check the path",
+    errno.ENOTDIR: "a part of the path is a file, not a folder; check the path",
+    errno.EISDIR: "it is a folder; name a file",
+    errno.EEXIST: "it already exists; choose another path",
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -19,12 +31,24 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.run(args) or 0
-    except (DatasetError, ConfigError, ValueError, FileNotFoundError) as error:  # CheckpointError too
+    except ImureachError as error:  # bad input: one line; real bugs keep their traceback
         print(f"imureach: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        print(f"imureach: error: {os_error_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("imureach: interrupted", file=sys.stderr)
         return 130
+
+
+def os_error_message(error: OSError) -> str:
+    """One line for an operating-system error: the path, what went wrong and the fix."""
+    if error.filename is None:
+        return str(error)
+    path = error.filename if error.filename2 is None else f"{error.filename} -> {error.filename2}"
+    fix = _OS_FIXES.get(error.errno)
+    return f"{path}: {error.strerror or error}" + (f"; {fix}" if fix else "")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from imureach.cli import record
 from imureach.config import from_dict, to_dict
+from imureach.errors import InputError
 
 
 def _add_simulate(commands) -> None:
@@ -42,7 +43,7 @@ def simulator_config_from_args(args: argparse.Namespace):
     def people(names: str):
         unknown = [n for n in names.split(",") if n not in PAPER_PARTICIPANTS]
         if unknown:
-            raise ValueError(f"unknown participant(s) {unknown}; choose from {sorted(PAPER_PARTICIPANTS)} "
+            raise InputError(f"unknown participant(s) {unknown}; choose from {sorted(PAPER_PARTICIPANTS)} "
                              "or describe others in a --config file")
         return tuple(PAPER_PARTICIPANTS[n] for n in names.split(","))
 
@@ -89,7 +90,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(to_dict(config), indent=2))
         return 0
     if args.out is None:
-        raise ValueError("simulate: --out DIR is required (the dataset folder to write)")
+        raise InputError("simulate: --out DIR is required (the dataset folder to write)")
     start = time.perf_counter()
     dataset = simulate_dataset(config)
     write_dataset(dataset, args.out, overwrite=args.overwrite)

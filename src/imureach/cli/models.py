@@ -7,6 +7,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from imureach.errors import InputError
+
 
 def _add_train(commands) -> None:
     train = commands.add_parser("train", help="train the wrist-position or the target model")
@@ -58,7 +60,7 @@ def _fit_and_save(args: argparse.Namespace, train) -> int:
 
     state_dir = args.out.parent / f".{args.out.name}.training"
     if state_dir.exists() and not args.resume:
-        raise ValueError(f"{state_dir} holds an interrupted run; pass --resume to continue it or delete it")
+        raise InputError(f"{state_dir} holds an interrupted run; pass --resume to continue it or delete it")
     checkpoint = train(state_dir)
     save_checkpoint(checkpoint, args.out)
     shutil.rmtree(state_dir, ignore_errors=True)

@@ -10,6 +10,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from imureach.errors import InputError
+
 DEFAULT_LINK = Path(tempfile.gettempdir()) / "imureach-device"
 
 
@@ -120,7 +122,7 @@ def _source(args: argparse.Namespace, stop):
                             stop)
     if kind == "replay" and where:
         return ReplaySource(ReplayConfig(dataset=Path(where), realtime=args.realtime), stop)
-    raise ValueError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET_FOLDER")
+    raise InputError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET_FOLDER")
 
 
 def _run_stream(args: argparse.Namespace) -> int:

@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+from imureach.errors import InputError
+
 
 def add_commands(commands) -> None:
     p = commands.add_parser("record", help="a guided recording session with the band (and its motion capture)")
@@ -77,7 +79,7 @@ def _run_record(args: argparse.Namespace) -> int:
         print(f"wrote {args.out / 'plan.json'}: {len(header.plan)} prompts in {header.plan[-1].block + 1} block(s)")
         return 0
     if args.source is None:
-        raise ValueError("--source is needed: serial:PORT, e.g. serial:/dev/ttyACM0")
+        raise InputError("--source is needed: serial:PORT, e.g. serial:/dev/ttyACM0")
     summary = _record(args, header, prompts)
     if summary is None:
         print(f"nothing recorded: no sample came from {args.source} (check the port, the cable and --protocol)",
@@ -108,11 +110,11 @@ def _header_and_plan(args: argparse.Namespace):
         done = recording.done_prompts()
         left = [p for p in recording.header.plan if p.number not in done]
         if not left:
-            raise ValueError(f"nothing left to record: all {len(done)} prompts of {args.out} are done; label it with "
+            raise InputError(f"nothing left to record: all {len(done)} prompts of {args.out} are done; label it with "
                              f"`imureach import mocap {args.out} --mocap TAKE.csv --out DATASET`")
         return recording.header, left
     if (args.out / HEADER_FILE).exists() and not args.write_plan:
-        raise ValueError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
+        raise InputError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
     from imureach.data.board import Board
 
     board = Board()
@@ -137,7 +139,7 @@ def _record(args: argparse.Namespace, header, prompts):
 
     kind, _, port = args.source.partition(":")
     if kind != "serial" or not port:
-        raise ValueError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0)")
+        raise InputError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0)")
     options = {}
     if header.protocol == "legacy":
         gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]

@@ -6,6 +6,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
+from imureach.errors import InputError
+
 DEFAULT_OUT = Path("imureach-tune")
 JOURNAL = "study.journal"
 
@@ -78,7 +80,7 @@ def _check(args: argparse.Namespace):
     from imureach.tune.spec import check_trials
 
     if args.model is None:
-        raise ValueError("tune: --model is required (wrist or target)")
+        raise InputError("tune: --model is required (wrist or target)")
     model = tunable(args.model)
     check_trials(args.trials)
     return model
@@ -149,7 +151,7 @@ def _study_name(args: argparse.Namespace, storage) -> str:
         return args.study
     names = study_names(storage)
     if len(names) != 1:
-        raise ValueError(f"the storage holds {len(names)} studies ({', '.join(names) or 'none'}); name one with --study")
+        raise InputError(f"the storage holds {len(names)} studies ({', '.join(names) or 'none'}); name one with --study")
     return names[0]
 
 

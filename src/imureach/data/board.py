@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imureach.errors import InputError
+
 _CELL_PATTERN = re.compile(r"^([A-Z])(\d+)$")
 
 
@@ -27,11 +29,11 @@ class Board:
 
     def __post_init__(self) -> None:
         if not 1 <= self.columns <= 26:
-            raise ValueError(f"board.columns must be 1..26 (letters A-Z), got {self.columns}")
+            raise InputError(f"board.columns must be 1..26 (letters A-Z), got {self.columns}")
         if self.rows < 1:
-            raise ValueError(f"board.rows must be at least 1, got {self.rows}")
+            raise InputError(f"board.rows must be at least 1, got {self.rows}")
         if self.cell_size_m <= 0:
-            raise ValueError(f"board.cell_size_m must be positive, got {self.cell_size_m}")
+            raise InputError(f"board.cell_size_m must be positive, got {self.cell_size_m}")
 
     @property
     def n_cells(self) -> int:
@@ -53,10 +55,10 @@ class Board:
         """(column, row) of a cell name such as ``"C3"``."""
         match = _CELL_PATTERN.match(name)
         if not match:
-            raise ValueError(f"cell name {name!r} is not a column letter and a row number, e.g. 'C3'")
+            raise InputError(f"cell name {name!r} is not a column letter and a row number, e.g. 'C3'")
         column, row = ord(match.group(1)) - 65, int(match.group(2))
         if column >= self.columns or row >= self.rows:
-            raise ValueError(
+            raise InputError(
                 f"cell {name!r} is outside the {self.columns}x{self.rows} board "
                 f"(columns A-{chr(64 + self.columns)}, rows 0-{self.rows - 1})"
             )

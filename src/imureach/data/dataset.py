@@ -21,6 +21,7 @@ from imureach.data.errors import DatasetError
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
 from imureach.data.validate import validate_table
+from imureach.errors import InputError
 
 __all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
 
@@ -97,7 +98,7 @@ class Dataset:
         if split is None:
             return np.arange(self.table.num_rows)
         if split not in self.meta.splits:
-            raise ValueError(f"split {split!r} not in dataset (have {sorted(self.meta.splits)})")
+            raise InputError(f"split {split!r} not in dataset (have {sorted(self.meta.splits)})")
         return np.flatnonzero(self.column("split") == split)
 
 

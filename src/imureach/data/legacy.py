@@ -25,6 +25,7 @@ from imureach.data.legacy_units import LegacyUnits
 from imureach.data.meta import DatasetMeta, Participant
 from imureach.data.safe_pickle import load_data_pickle
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
 
 SPLIT_FOLDERS = {"train": "TRAIN", "test": "TEST"}
 MARKERS = {"shoulder": "shoulder_position", "elbow": "elbow_position", "wrist": "wrist_position"}
@@ -48,9 +49,9 @@ class LegacyImportConfig:
 
     def __post_init__(self) -> None:
         if self.board_fit not in ("cells", "none"):
-            raise ValueError(f"board_fit must be 'cells' or 'none', got {self.board_fit!r}")
+            raise InputError(f"board_fit must be 'cells' or 'none', got {self.board_fit!r}")
         if self.train_sessions < 1:
-            raise ValueError("train_sessions must be at least 1")
+            raise InputError("train_sessions must be at least 1")
 
 
 @dataclass

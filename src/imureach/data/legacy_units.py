@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imureach.errors import InputError
+
 STANDARD_GRAVITY_M_S2 = 9.80665
 # factor from each accepted raw unit to the dataset's unit (rad/s, m/s^2, uT)
 GYRO_TO_RAD_S = {"deg/s": math.pi / 180.0, "rad/s": 1.0}
@@ -18,7 +20,7 @@ MAG_TO_UT = {"mG": 0.1, "uT": 1.0, "gauss": 100.0}
 def _check_unit(field: str, unit: str, choices: dict[str, float]) -> None:
     if unit not in choices:
         expected = ", ".join(repr(c) for c in choices)
-        raise ValueError(f"LegacyUnits.{field}: unknown unit {unit!r} (expected one of {expected})")
+        raise InputError(f"LegacyUnits.{field}: unknown unit {unit!r} (expected one of {expected})")
 
 
 @dataclass(frozen=True)

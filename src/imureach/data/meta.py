@@ -10,6 +10,7 @@ from typing import Any
 from imureach.config import ConfigError, from_dict, to_dict
 from imureach.data.board import Board
 from imureach.data.schema import FORMAT_NAME, IMU_CHANNELS, SCHEMA_VERSION, UNITS
+from imureach.errors import InputError
 
 BOARD_FRAME = (
     "origin at the centre of the board surface; x to the right as seen by a person facing the "
@@ -30,16 +31,16 @@ class Participant:
 
     def __post_init__(self) -> None:
         if self.arm not in ("left", "right"):
-            raise ValueError(f"participant {self.name!r}: arm must be 'left' or 'right', got {self.arm!r}")
+            raise InputError(f"participant {self.name!r}: arm must be 'left' or 'right', got {self.arm!r}")
         for name in ("upper_arm_m", "forearm_m"):
             value = getattr(self, name)
             if not 0.1 <= value <= 0.6:
-                raise ValueError(
+                raise InputError(
                     f"participant {self.name!r}: {name} = {value} is not a human segment length "
                     "in metres (expected 0.1 to 0.6, e.g. 0.29)"
                 )
         if not 1.0 <= self.height_m <= 2.3:
-            raise ValueError(f"participant {self.name!r}: height_m = {self.height_m} (expected 1.0 to 2.3 m)")
+            raise InputError(f"participant {self.name!r}: height_m = {self.height_m} (expected 1.0 to 2.3 m)")
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ import pickle
 from pathlib import Path
 from typing import Any
 
+from imureach.errors import ImureachError
+
 # What numpy's own pickles of arrays, dtypes and scalars need (numpy 1.x and 2.x module names).
 _ALLOWED: dict[str, frozenset[str]] = {
     "numpy.core.multiarray": frozenset({"_reconstruct", "scalar"}),
@@ -24,7 +26,7 @@ _ALLOWED: dict[str, frozenset[str]] = {
 }
 
 
-class UnsafePickleError(pickle.UnpicklingError):
+class UnsafePickleError(ImureachError, pickle.UnpicklingError):
     """A pickle that asks for something other than data."""
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from imureach.data.schema import BANDS, IMU_CHANNELS
+from imureach.errors import InputError
 
 
 def _channels(bands: tuple[str, ...], sensors: tuple[str, ...]) -> tuple[str, ...]:
@@ -35,7 +36,7 @@ FEATURE_SET_LABELS: dict[str, str] = {
 
 def feature_channels(name: str) -> tuple[str, ...]:
     if name not in FEATURE_SETS:
-        raise ValueError(f"unknown feature set {name!r}; choose from {sorted(FEATURE_SETS)}")
+        raise InputError(f"unknown feature set {name!r}; choose from {sorted(FEATURE_SETS)}")
     return FEATURE_SETS[name]
 
 

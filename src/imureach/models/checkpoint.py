@@ -23,6 +23,7 @@ from imureach.atomic import write_folder
 from imureach.config import from_dict, to_dict
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import UNITS
+from imureach.errors import ImureachError
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.models.wrist import WristMLP, WristModelConfig
 
@@ -33,7 +34,7 @@ META_FILE = "checkpoint.json"
 WRIST_DIR = "wrist"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(ImureachError, ValueError):
     """A checkpoint that cannot be used, or used with this data; the message names the mismatch."""
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from imureach.errors import InputError
 from imureach.stream.onset import WRIST_GYRO
 
 MAX_RATE_RAD_S = 17.5  # an MPU-9250 at +/-1000 deg/s
@@ -36,7 +37,7 @@ class AlignConfig:
 
     def __post_init__(self) -> None:
         if self.grid_hz <= 0 or self.refine_range_s <= 0 or self.refine_margin_s < 0:
-            raise ValueError("align: grid_hz and refine_range_s must be positive, refine_margin_s not negative")
+            raise InputError("align: grid_hz and refine_range_s must be positive, refine_margin_s not negative")
 
 
 @dataclass(frozen=True)
@@ -225,7 +226,7 @@ def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elb
     imu_act = gyro_activity(gyro)
     offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, nominal_offset_s)
     if correlation < config.min_correlation:
-        raise ValueError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
+        raise InputError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
                          f"{correlation:.2f} at best (needs {config.min_correlation}); check that the take covers "
                          "this recording and that --markers names the elbow and wrist markers")
     axis = None

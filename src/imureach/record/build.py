@@ -17,6 +17,7 @@ import imureach
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS
+from imureach.errors import InputError
 from imureach.record.align import AlignConfig, ClockFit, bridge_gaps, fit_clock, wrist_gyro
 from imureach.record.mocap import MocapTake
 from imureach.record.recording import Recording, StreamPart
@@ -37,11 +38,11 @@ class BuildConfig:
 
     def __post_init__(self) -> None:
         if self.episodes not in ("events", "onsets"):
-            raise ValueError(f"episodes must be 'events' or 'onsets', got {self.episodes!r}")
+            raise InputError(f"episodes must be 'events' or 'onsets', got {self.episodes!r}")
         if self.anchor not in ("mocap", "imu"):
-            raise ValueError(f"anchor must be 'mocap' or 'imu', got {self.anchor!r}")
+            raise InputError(f"anchor must be 'mocap' or 'imu', got {self.anchor!r}")
         if self.split is not None and self.split not in SPLITS:
-            raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {self.split!r}")
+            raise InputError(f"split must be one of {', '.join(SPLITS)}, got {self.split!r}")
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
     times = {number: sample_times(segment) for number, segment in segments.items()}
     episodes = recorded_episodes(recording, config)
     if not episodes:
-        raise ValueError(f"{recording.folder}: no episodes recorded (use --episodes onsets to cut the stream at "
+        raise InputError(f"{recording.folder}: no episodes recorded (use --episodes onsets to cut the stream at "
                          "every motion onset)")
     clocks = [_clock(segments, times, take, episodes, recording, config) for take in takes]
     report.clocks = [{"take": take.source, **clock.to_dict()} for take, clock in zip(takes, clocks)]
@@ -118,7 +119,7 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
         built.append((episode, result))
     if not built:
         reasons = "; ".join(sorted({r["reason"] for r in report.rejected}))
-        raise ValueError(f"{recording.folder}: no episode could be labelled ({reasons})")
+        raise InputError(f"{recording.folder}: no episode could be labelled ({reasons})")
     report.built = len(built)
     return _dataset(built, recording, config, takes, report), report
 

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from imureach.data.schema import MARKERS
+from imureach.errors import InputError
 
 GENERIC_TIME = "time_s"
 BOARD_POSE_COLUMNS = ("board_qw", "board_qx", "board_qy", "board_qz", "board_x", "board_y", "board_z")
@@ -54,7 +55,7 @@ class MarkerNames:
         for item in filter(None, (text or "").split(",")):
             key, _, value = item.partition("=")
             if key not in MARKERS or not value:
-                raise ValueError(f"--markers: {item!r} is not MARKER=NAME with MARKER one of {', '.join(MARKERS)} "
+                raise InputError(f"--markers: {item!r} is not MARKER=NAME with MARKER one of {', '.join(MARKERS)} "
                                  "(e.g. wrist=LWRA)")
             names[key] = value
         return cls(**names, board_body=board_body)
@@ -83,11 +84,11 @@ def generic_columns(with_board_pose: bool = False) -> list[str]:
 def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
     rows = [r for r in rows if r and not r[0].startswith("#")]
     if not rows:
-        raise ValueError(f"{path}: empty motion-capture file")
+        raise InputError(f"{path}: empty motion-capture file")
     header, body = rows[0], rows[1:]
     missing = [c for c in generic_columns() if c not in header]
     if missing:
-        raise ValueError(f"{path}: columns {', '.join(missing)} missing; the generic layout is "
+        raise InputError(f"{path}: columns {', '.join(missing)} missing; the generic layout is "
                          f"{','.join(generic_columns())} (m, board frame), plus {','.join(BOARD_POSE_COLUMNS)} "
                          "when the markers are in the lab's frame, or a Motive CSV export")
     table = _numbers([[r[header.index(c)] if header.index(c) < len(r) else "" for c in header] for r in body], path, 2)
@@ -95,7 +96,7 @@ def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
     markers = {m: np.stack([column[f"{m}_{a}"] for a in "xyz"], axis=1) for m in MARKERS}
     partial = [c for c in BOARD_POSE_COLUMNS if c not in column]
     if 0 < len(partial) < len(BOARD_POSE_COLUMNS):
-        raise ValueError(f"{path}: board pose columns {', '.join(partial)} missing (give all of "
+        raise InputError(f"{path}: board pose columns {', '.join(partial)} missing (give all of "
                          f"{','.join(BOARD_POSE_COLUMNS)} for markers in the lab's frame, or none)")
     if not partial:
         rotation, translation = _board_pose(np.stack([column[c] for c in BOARD_POSE_COLUMNS], axis=1), path)
@@ -130,13 +131,13 @@ def write_generic(take: MocapTake, path: Path, board_pose: np.ndarray | None = N
 def _read_motive(rows: list[list[str]], path: Path, names: MarkerNames) -> MocapTake:
     settings = dict(zip(rows[0][::2], rows[0][1::2]))
     if len(rows) < 8:
-        raise ValueError(f"{path}: a Motive export needs 7 header lines and frames; this one has {len(rows)} lines")
+        raise InputError(f"{path}: a Motive export needs 7 header lines and frames; this one has {len(rows)} lines")
     if settings.get("Rotation Type", "Quaternion") != "Quaternion":
-        raise ValueError(f"{path}: rotations are {settings['Rotation Type']!r}; export again with Rotation Type "
+        raise InputError(f"{path}: rotations are {settings['Rotation Type']!r}; export again with Rotation Type "
                          "'Quaternion'")
     units = settings.get("Length Units", "Meters")
     if units not in MOTIVE_UNITS:
-        raise ValueError(f"{path}: Length Units {units!r} not understood (expected one of {', '.join(MOTIVE_UNITS)})")
+        raise InputError(f"{path}: Length Units {units!r} not understood (expected one of {', '.join(MOTIVE_UNITS)})")
     kinds, labels, quantities, axes = rows[2], rows[3], rows[5], rows[6]
     table = _numbers(rows[7:], path, 8)
     scale = MOTIVE_UNITS[units]
@@ -146,7 +147,7 @@ def _read_motive(rows: list[list[str]], path: Path, names: MarkerNames) -> Mocap
                  if _same_name(labels[i], label) and kinds[i].startswith(kind_prefix) and quantities[i] == quantity}
         if any(a not in found for a in want):
             have = sorted({labels[i] for i in range(2, len(labels)) if kinds[i].startswith(kind_prefix)})
-            raise ValueError(f"{path}: no {kind_prefix.lower()} {label!r} with {quantity} {'/'.join(want)} "
+            raise InputError(f"{path}: no {kind_prefix.lower()} {label!r} with {quantity} {'/'.join(want)} "
                              f"(have {', '.join(have) or 'none'}); name it with --markers or --board-body")
         return table[:, [found[a] for a in want]]
 
@@ -231,7 +232,7 @@ def _numbers(rows: list[list[str]], path: Path, first_line: int) -> np.ndarray:
                 try:
                     table[i, j] = float(text)
                 except ValueError:
-                    raise ValueError(f"{path}:{first_line + i}: {text!r} is not a number") from None
+                    raise InputError(f"{path}:{first_line + i}: {text!r} is not a number") from None
     return table
 
 
@@ -240,7 +241,7 @@ def _board_pose(pose: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
     frames where the board was seen (it does not move)."""
     seen = pose[~np.isnan(pose).any(axis=1)]
     if not len(seen):
-        raise ValueError(f"{path}: the board's pose is never given; track the board rigid body in the take")
+        raise InputError(f"{path}: the board's pose is never given; track the board rigid body in the take")
     quats = seen[:, :4] * np.sign(seen[:, :1] + 1e-12)  # one hemisphere, so the median is meaningful
     quat = np.median(quats, axis=0)
     return quat_to_matrix(quat / np.linalg.norm(quat)), np.median(seen[:, 4:], axis=0)
@@ -249,12 +250,12 @@ def _board_pose(pose: np.ndarray, path: Path) -> tuple[np.ndarray, np.ndarray]:
 def _checked(take: MocapTake, path: Path) -> MocapTake:
     time_s = take.time_s
     if len(time_s) < 2 or np.isnan(time_s).any() or (np.diff(time_s) <= 0).any():
-        raise ValueError(f"{path}: times must be present and increase from frame to frame")
+        raise InputError(f"{path}: times must be present and increase from frame to frame")
     wrist = take.markers["wrist"]
     seen = wrist[~np.isnan(wrist).any(axis=1)]
     if not len(seen):
-        raise ValueError(f"{path}: the wrist marker is never seen")
+        raise InputError(f"{path}: the wrist marker is never seen")
     if np.abs(seen).max() > 20.0:
-        raise ValueError(f"{path}: wrist positions up to {np.abs(seen).max():.0f} m from the board; the generic "
+        raise InputError(f"{path}: wrist positions up to {np.abs(seen).max():.0f} m from the board; the generic "
                          "layout is in metres (convert from millimetres by dividing by 1000)")
     return take

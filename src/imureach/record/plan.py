@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from imureach.data.board import Board
+from imureach.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -21,7 +22,7 @@ class PlanConfig:
 
     def __post_init__(self) -> None:
         if self.repeats_per_cell < 1 or self.blocks < 1:
-            raise ValueError(f"plan: repeats_per_cell and blocks must be at least 1, got "
+            raise InputError(f"plan: repeats_per_cell and blocks must be at least 1, got "
                              f"{self.repeats_per_cell} and {self.blocks}")
 
 
@@ -53,17 +54,17 @@ def plan_from_json(items: list, where: str, board: Board = Board()) -> list[Prom
     try:
         prompts = [Prompt(int(p["number"]), int(p["block"]), str(p["cell"])) for p in items]
     except (TypeError, KeyError, ValueError):
-        raise ValueError(f"{where}: plan entries must be objects with number, block and cell, e.g. "
+        raise InputError(f"{where}: plan entries must be objects with number, block and cell, e.g. "
                          '{"number": 0, "block": 0, "cell": "C3"}') from None
     if [p.number for p in prompts] != list(range(len(prompts))):
-        raise ValueError(f"{where}: plan numbers must run 0, 1, 2, ... in order")
+        raise InputError(f"{where}: plan numbers must run 0, 1, 2, ... in order")
     if any(b.block < a.block for a, b in zip(prompts, prompts[1:])) or (prompts and prompts[0].block < 0):
-        raise ValueError(f"{where}: plan blocks must start at 0 or more and never decrease")
+        raise InputError(f"{where}: plan blocks must start at 0 or more and never decrease")
     for prompt in prompts:
         try:
             board.cell_index(prompt.cell)
         except ValueError as error:
-            raise ValueError(f"{where}: prompt {prompt.number}: {error}") from None
+            raise InputError(f"{where}: prompt {prompt.number}: {error}") from None
     return prompts
 
 
@@ -77,8 +78,8 @@ def read_plan(path: Path) -> list[Prompt]:
     except FileNotFoundError:
         raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record --out DIR --write-plan`)") from None
     except json.JSONDecodeError as error:
-        raise ValueError(f"{path}: not valid JSON ({error})") from None
+        raise InputError(f"{path}: not valid JSON ({error})") from None
     items = data.get("plan") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
-        raise ValueError(f'{path}: expected {{"plan": [{{"number": 0, "block": 0, "cell": "C3"}}, ...]}}')
+        raise InputError(f'{path}: expected {{"plan": [{{"number": 0, "block": 0, "cell": "C3"}}, ...]}}')
     return plan_from_json(items, str(path))

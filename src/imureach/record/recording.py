@@ -29,6 +29,7 @@ from imureach.atomic import write_file
 from imureach.data.board import Board
 from imureach.data.meta import Participant
 from imureach.data.schema import IMU_CHANNELS, UNITS
+from imureach.errors import InputError
 from imureach.record.plan import Prompt, plan_from_json, plan_to_json
 
 FORMAT = "imureach.recording"
@@ -47,7 +48,7 @@ class EpisodeWindow:
 
     def __post_init__(self) -> None:
         if self.pre_onset_s < 0 or self.length < 30:
-            raise ValueError("episode window: pre_onset_s must be >= 0 and length >= 30 frames")
+            raise InputError("episode window: pre_onset_s must be >= 0 and length >= 30 frames")
 
 
 @dataclass(frozen=True)
@@ -76,20 +77,20 @@ class RecordingHeader:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as error:
-            raise ValueError(f"{where}: not valid JSON ({error})") from None
+            raise InputError(f"{where}: not valid JSON ({error})") from None
         if not isinstance(data, dict) or data.get("format") != FORMAT:
-            raise ValueError(f"{where}: not an imureach recording (expected \"format\": \"{FORMAT}\")")
+            raise InputError(f"{where}: not an imureach recording (expected \"format\": \"{FORMAT}\")")
         if data.get("version") != VERSION:
-            raise ValueError(f"{where}: recording version {data.get('version')!r}, this imureach reads {VERSION}")
+            raise InputError(f"{where}: recording version {data.get('version')!r}, this imureach reads {VERSION}")
         if data.get("channels") != list(IMU_CHANNELS):
-            raise ValueError(f"{where}: channels differ from imureach's 18 IMU channels")
+            raise InputError(f"{where}: channels differ from imureach's 18 IMU channels")
         try:
             return cls(participant=Participant(**data["participant"]), protocol=str(data["protocol"]),
                        sample_rate_hz=float(data["sample_rate_hz"]), plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
                        window=EpisodeWindow(**data["window"]), board=Board(**data["board"]),
                        split=str(data["split"]), created_unix_s=float(data["created_unix_s"]))
         except (KeyError, TypeError) as error:
-            raise ValueError(f"{where}: missing or malformed field ({error}); restore recording.json from a copy "
+            raise InputError(f"{where}: missing or malformed field ({error}); restore recording.json from a copy "
                              "(the samples and events beside it are intact)") from None
 
 
@@ -229,7 +230,7 @@ def _read_events(path: Path) -> list[dict]:
         except json.JSONDecodeError:
             if number == len(lines):
                 break  # a line cut short by a crash: everything before it is intact
-            raise ValueError(f"{path}:{number}: not a JSON event line; the file was edited or damaged "
+            raise InputError(f"{path}:{number}: not a JSON event line; the file was edited or damaged "
                              f"(remove or repair line {number})") from None
     return events
 

@@ -17,6 +17,7 @@ from typing import Callable, TextIO
 
 import numpy as np
 
+from imureach.errors import InputError
 from imureach.record.plan import Prompt
 from imureach.record.recording import RecordingWriter
 from imureach.record.segment import EpisodeSegmenter, Onset
@@ -35,7 +36,7 @@ class SessionConfig:
 
     def __post_init__(self) -> None:
         if self.countdown_s < 0 or self.prompt_timeout_s <= self.countdown_s:
-            raise ValueError("session: countdown_s must be >= 0 and prompt_timeout_s longer than it")
+            raise InputError("session: countdown_s must be >= 0 and prompt_timeout_s longer than it")
 
 
 @dataclass

@@ -15,6 +15,7 @@ import numpy as np
 
 from imureach.atomic import write_file
 from imureach.data.schema import MARKERS
+from imureach.errors import InputError
 from imureach.record.mocap import MocapTake, write_generic, write_motive
 
 # board axes in Motive's lab frame (Y up): board x -> X, board y (into the board) -> -Z, board z (up) -> Y
@@ -36,9 +37,9 @@ class MocapExportConfig:
 
     def __post_init__(self) -> None:
         if self.format not in ("motive", "generic"):
-            raise ValueError(f"mocap format must be 'motive' or 'generic', got {self.format!r}")
+            raise InputError(f"mocap format must be 'motive' or 'generic', got {self.format!r}")
         if self.rate_hz <= 0 or self.lead_s < 0:
-            raise ValueError("mocap: rate_hz must be positive and lead_s not negative")
+            raise InputError("mocap: rate_hz must be positive and lead_s not negative")
 
     def mocap_time(self, unix_s: np.ndarray, take_start_unix_s: float) -> np.ndarray:
         """The take's clock (s) at true Unix times."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from threading import Event
 
+from imureach.errors import InputError
 from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.workspace import sane_position
 from imureach.stream.listen import Listener
@@ -64,7 +65,7 @@ class LiveRobot:
             socket.bind(address)
         except zmq.ZMQError as error:
             socket.close()
-            raise ValueError(f"cannot publish the robot's state on {address}: {error}; choose another with --pub") from None
+            raise InputError(f"cannot publish the robot's state on {address}: {error}; choose another with --pub") from None
         return socket
 
     def run(self) -> Counter:

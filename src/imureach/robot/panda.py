@@ -15,6 +15,8 @@ from functools import cached_property
 
 import numpy as np
 
+from imureach.errors import InputError
+
 # rad; Franka datasheet
 Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
 Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
@@ -41,7 +43,7 @@ class PandaMount:
 
     def __post_init__(self) -> None:
         if self.base_m[1] <= 0:
-            raise ValueError(f"robot base y = {self.base_m[1]} m: the robot stands across the board from the "
+            raise InputError(f"robot base y = {self.base_m[1]} m: the robot stands across the board from the "
                              "person, at y > 0 (e.g. 0.5)")
 
     @property
@@ -81,7 +83,7 @@ class Panda:
         try:
             import roboticstoolbox as rtb
         except ImportError:
-            raise ValueError("the robot needs roboticstoolbox-python: pip install -e . (it is a dependency)") from None
+            raise InputError("the robot needs roboticstoolbox-python: pip install -e . (it is a dependency)") from None
         atexit.register(_release_kinematics_caches)
         return rtb.models.Panda()  # URDF and meshes ship in the rtb-data wheel: nothing is downloaded
 
@@ -90,7 +92,7 @@ class Panda:
         """(7,) rad: the posture with the hand at ``mount.home_tcp_m``."""
         q = self.ik(np.asarray(self.mount.home_tcp_m), _HOME_SEED)
         if q is None:
-            raise ValueError(f"the robot cannot reach its home {self.mount.home_tcp_m} from base {self.mount.base_m}; "
+            raise InputError(f"the robot cannot reach its home {self.mount.home_tcp_m} from base {self.mount.base_m}; "
                              "move the base or the home point")
         return q
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imureach.errors import InputError
 from imureach.robot.panda import A_MAX, DOF, J_MAX, Q_MAX, Q_MIN, V_MAX, Panda
 from imureach.robot.workspace import Workspace, sane_position
 
@@ -33,11 +34,11 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.speed_scale <= 1:
-            raise ValueError(f"speed_scale must be in (0, 1] (a fraction of the Panda's limits), got {self.speed_scale}")
+            raise InputError(f"speed_scale must be in (0, 1] (a fraction of the Panda's limits), got {self.speed_scale}")
         if self.rate_hz <= 0:
-            raise ValueError(f"rate_hz must be positive, got {self.rate_hz}")
+            raise InputError(f"rate_hz must be positive, got {self.rate_hz}")
         if not 0 <= self.handover_offset_m <= 0.1:
-            raise ValueError(f"handover_offset_m must be 0 to 0.1 m, got {self.handover_offset_m}")
+            raise InputError(f"handover_offset_m must be 0 to 0.1 m, got {self.handover_offset_m}")
 
     @property
     def limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

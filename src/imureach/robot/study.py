@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imureach.errors import InputError
 from imureach.robot.panda import Panda
 from imureach.robot.planner import PlannerConfig, RendezvousPlanner
 from imureach.robot.trials import PAPER_SUCCESS, Reaches
@@ -36,12 +37,12 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if self.reaches < 1:
-            raise ValueError(f"reaches must be at least 1, got {self.reaches}")
+            raise InputError(f"reaches must be at least 1, got {self.reaches}")
         unknown = [p for p in self.participants if p not in PAPER_SUCCESS]
         if unknown or not self.participants:
-            raise ValueError(f"unknown participant {(unknown or [''])[0]!r}: use one of {sorted(PAPER_SUCCESS)}")
+            raise InputError(f"unknown participant {(unknown or [''])[0]!r}: use one of {sorted(PAPER_SUCCESS)}")
         if self.success_mm <= 0 or self.window_s <= 0:
-            raise ValueError("success_mm and window_s must be positive")
+            raise InputError("success_mm and window_s must be positive")
 
 
 @dataclass(frozen=True)

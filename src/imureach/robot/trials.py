@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
 from imureach.sim.config import PAPER_PARTICIPANTS, ProtocolConfig, SimulatorConfig, StanceConfig
 from imureach.sim.simulator import simulate_dataset
 
@@ -59,9 +60,9 @@ class Reaches:
 
 def simulate_reaches(name: str, reaches: int, seed: int) -> Reaches:
     if name not in PAPER_SUCCESS:
-        raise ValueError(f"unknown participant {name!r}: use one of {sorted(PAPER_SUCCESS)}")
+        raise InputError(f"unknown participant {name!r}: use one of {sorted(PAPER_SUCCESS)}")
     if reaches < 1:
-        raise ValueError(f"reaches must be at least 1, got {reaches}")
+        raise InputError(f"reaches must be at least 1, got {reaches}")
     seed += list(PAPER_SUCCESS).index(name)  # each person their own reaches
     config = campaign(name, reaches, seed)
     dataset = simulate_dataset(config)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imureach.errors import InputError
+
 # A prediction farther than this from the board's centre is not a hand position (m): ignored.
 SANE_RANGE_M = 3.0
 
@@ -19,7 +21,7 @@ class Box:
 
     def __post_init__(self) -> None:
         if not all(lo < hi for lo, hi in zip(self.low, self.high)):
-            raise ValueError(f"box: low {self.low} must be below high {self.high} on every axis")
+            raise InputError(f"box: low {self.low} must be below high {self.high} on every axis")
 
     def clamp(self, point_m: np.ndarray) -> np.ndarray:
         return np.clip(point_m, self.low, self.high)
@@ -46,7 +48,7 @@ class Workspace:
 
     def __post_init__(self) -> None:
         if self.margin_m < 0:
-            raise ValueError(f"workspace margin_m must not be negative, got {self.margin_m}")
+            raise InputError(f"workspace margin_m must not be negative, got {self.margin_m}")
 
     @property
     def safe(self) -> Box:

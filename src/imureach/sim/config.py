@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from imureach.data.board import Board
 from imureach.data.meta import Participant
+from imureach.errors import InputError
 
 # The paper's participants (Table: arm lengths). Participant 1 recorded all training data.
 # Heights are not reported; these are typical for the arm lengths.
@@ -35,11 +36,11 @@ class ProtocolConfig:
 
     def __post_init__(self) -> None:
         if self.train_per_cell < 0 or self.test_per_cell < 0 or self.train_per_cell + self.test_per_cell == 0:
-            raise ValueError("protocol: train_per_cell and test_per_cell must be >= 0 and not both 0")
+            raise InputError("protocol: train_per_cell and test_per_cell must be >= 0 and not both 0")
         if self.train_sessions < 1 or self.test_sessions < 1:
-            raise ValueError("protocol: train_sessions and test_sessions must be at least 1")
+            raise InputError("protocol: train_sessions and test_sessions must be at least 1")
         if self.episode_length < 30 or self.sample_rate_hz <= 0:
-            raise ValueError("protocol: episode_length must be >= 30 frames and sample_rate_hz > 0")
+            raise InputError("protocol: episode_length must be >= 30 frames and sample_rate_hz > 0")
 
     @property
     def duration_s(self) -> float:
@@ -68,7 +69,7 @@ class StanceConfig:
     def __post_init__(self) -> None:
         total = self.p_facing + self.p_turned + self.p_sitting
         if abs(total - 1.0) > 1e-6:
-            raise ValueError(f"stance: p_facing + p_turned + p_sitting must be 1, got {total}")
+            raise InputError(f"stance: p_facing + p_turned + p_sitting must be 1, got {total}")
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,6 @@ class SimulatorConfig:
     def __post_init__(self) -> None:
         names = [p.name for p in self.participants + self.heldout_participants]
         if not self.participants and not self.heldout_participants:
-            raise ValueError("simulator: at least one participant is needed")
+            raise InputError("simulator: at least one participant is needed")
         if len(set(names)) != len(names):
-            raise ValueError(f"simulator: participant names must be unique, got {names}")
+            raise InputError(f"simulator: participant names must be unique, got {names}")

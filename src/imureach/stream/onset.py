@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
 
 WRIST_GYRO = [IMU_CHANNELS.index(f"wrist_gyro_{axis}") for axis in "xyz"]
 
@@ -26,7 +27,7 @@ class OnsetConfig:
 
     def __post_init__(self) -> None:
         if self.threshold_rad_s <= 0 or self.confirm_samples < 1 or self.rest_s <= 0 or self.still_window_s <= 0:
-            raise ValueError("onset: threshold_rad_s, still_window_s and rest_s must be positive and "
+            raise InputError("onset: threshold_rad_s, still_window_s and rest_s must be positive and "
                              "confirm_samples at least 1")
 
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import ImureachError, InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError
 from imureach.models.target import TargetModelConfig
 from imureach.stream.onset import OnsetConfig, OnsetDetector
@@ -23,7 +24,7 @@ from imureach.stream.sample import ImuSample
 ONSET_MODES = ("detect", "none")
 
 
-class StreamError(ValueError):
+class StreamError(ImureachError, ValueError):
     """A stream that this model cannot be used on; the message names the mismatch and the fix."""
 
 
@@ -42,11 +43,11 @@ class PredictorConfig:
 
     def __post_init__(self) -> None:
         if self.onset not in ONSET_MODES:
-            raise ValueError(f"onset must be one of {ONSET_MODES}, got {self.onset!r}")
+            raise InputError(f"onset must be one of {ONSET_MODES}, got {self.onset!r}")
         if self.pre_onset_s < 0 or self.max_fill_samples < 0:
-            raise ValueError("pre_onset_s and max_fill_samples must not be negative")
+            raise InputError("pre_onset_s and max_fill_samples must not be negative")
         if self.hold_after_s is not None and self.hold_after_s <= 0:
-            raise ValueError("hold_after_s must be positive (or None)")
+            raise InputError("hold_after_s must be positive (or None)")
 
 
 @dataclass(frozen=True, slots=True)

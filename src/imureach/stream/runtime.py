@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError
 from imureach.models.export import INPUT_NAME, ONNX_FILE, WEIGHTS_KEY, onnx_session
 
@@ -54,4 +55,4 @@ def make_runtime(name: str, checkpoint: Checkpoint, exported_with: Path | None =
         return TorchRuntime(checkpoint)
     if name == "onnx":
         return OnnxRuntime(checkpoint, exported_with)
-    raise ValueError(f"unknown runtime {name!r} (expected one of {', '.join(RUNTIMES)})")
+    raise InputError(f"unknown runtime {name!r} (expected one of {', '.join(RUNTIMES)})")

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import os
 
+from imureach.errors import InputError
+
 
 def pin(cpu: int | None = None) -> None:
     """Run this process on ``cpu`` only (None: leave the affinity alone)."""
@@ -15,5 +17,5 @@ def pin(cpu: int | None = None) -> None:
         return
     allowed = sorted(os.sched_getaffinity(0))
     if cpu not in allowed:
-        raise ValueError(f"--cpu {cpu}: this process may run on CPUs {allowed} only")
+        raise InputError(f"--cpu {cpu}: this process may run on CPUs {allowed} only")
     os.sched_setaffinity(0, {cpu})

@@ -11,6 +11,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Protocol, TextIO
 
+from imureach.errors import InputError
 from imureach.stream.message import encode
 
 DEFAULT_PUB = "tcp://127.0.0.1:5556"
@@ -35,7 +36,7 @@ def _msgpack():
     try:
         import msgpack
     except ImportError:
-        raise ValueError("msgpack encoding needs the msgpack package: pip install msgpack") from None
+        raise InputError("msgpack encoding needs the msgpack package: pip install msgpack") from None
     return msgpack
 
 
@@ -47,7 +48,7 @@ class ZmqSink:
         import zmq
 
         if encoding not in ("json", "msgpack"):
-            raise ValueError(f"zmq sink encoding must be 'json' or 'msgpack', got {encoding!r}")
+            raise InputError(f"zmq sink encoding must be 'json' or 'msgpack', got {encoding!r}")
         self._pack = _msgpack().packb if encoding == "msgpack" else encode
         self._suffix = MSGPACK_SUFFIX if encoding == "msgpack" else b""
 
@@ -61,7 +62,7 @@ class ZmqSink:
             self.socket.bind(address)
         except zmq.ZMQError as error:
             self.socket.close()
-            raise ValueError(f"cannot publish on {address}: {error}; choose another with --sink zmq:ADDRESS") from None
+            raise InputError(f"cannot publish on {address}: {error}; choose another with --sink zmq:ADDRESS") from None
         self.address = address
 
     def _send(self, topic: bytes, payload: bytes) -> None:
@@ -108,7 +109,7 @@ class LslSink:
         try:
             import pylsl
         except ImportError:
-            raise ValueError("the lsl sink needs pylsl: pip install pylsl") from None
+            raise InputError("the lsl sink needs pylsl: pip install pylsl") from None
         info = pylsl.StreamInfo(name, "Position", 7, pylsl.IRREGULAR_RATE, pylsl.cf_float32, f"{name}-predictions")
         self.outlet = pylsl.StreamOutlet(info)
         self.counters: Counter[str] = Counter()
@@ -133,4 +134,4 @@ def make_sink(spec: str) -> Sink:
         return JsonLinesSink(Path(argument) if argument else None)
     if kind == "lsl":
         return LslSink(argument or "imureach")
-    raise ValueError(f"unknown sink {spec!r}: use zmq[:ADDRESS], zmq+msgpack[:ADDRESS], jsonl[:FILE] or lsl")
+    raise InputError(f"unknown sink {spec!r}: use zmq[:ADDRESS], zmq+msgpack[:ADDRESS], jsonl[:FILE] or lsl")

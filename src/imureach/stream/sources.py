@@ -17,6 +17,7 @@ import numpy as np
 
 from imureach.data.dataset import read_dataset
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
 from imureach.stream.protocol import make_decoder
 from imureach.stream.protocol.framed import channels_of_blocks
 from imureach.stream.sample import ImuSample
@@ -57,7 +58,7 @@ class SerialSource:
 
     def __init__(self, config: SerialConfig, stop: Event | None = None) -> None:
         if config.poll not in ("block", "spin"):
-            raise ValueError(f"poll must be 'block' or 'spin', got {config.poll!r}")
+            raise InputError(f"poll must be 'block' or 'spin', got {config.poll!r}")
         self.config = config
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from imureach.config import to_dict
 from imureach.data.dataset import read_dataset, write_dataset
+from imureach.errors import InputError
 from imureach.sim.simulator import simulate_dataset
 from imureach.study.jobs import plan_jobs
 from imureach.study.profiles import PROFILES, StudyProfile
@@ -32,9 +33,9 @@ def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int
               workers: int | None = None, force: bool = False, command: str = "") -> int:
     """Run (or reuse) every run of the study and write the report; returns the exit status."""
     if profile_name not in PROFILES:
-        raise ValueError(f"unknown profile {profile_name!r}; choose from {sorted(PROFILES)}")
+        raise InputError(f"unknown profile {profile_name!r}; choose from {sorted(PROFILES)}")
     if seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+        raise InputError(f"--seeds must be at least 1, got {seeds}")
     profile = PROFILES[profile_name]()
     cache = out / CACHE
     cache.mkdir(parents=True, exist_ok=True)

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+from imureach.errors import InputError
+
 
 @dataclass(frozen=True)
 class CurriculumConfig:
@@ -24,7 +26,7 @@ class CurriculumConfig:
 
     def __post_init__(self) -> None:
         if self.block < 1 or self.max_epochs_per_stage < 1 or self.threshold_mm <= 0:
-            raise ValueError("curriculum: block and max_epochs_per_stage must be >= 1, threshold_mm > 0")
+            raise InputError("curriculum: block and max_epochs_per_stage must be >= 1, threshold_mm > 0")
 
 
 class State(str, Enum):

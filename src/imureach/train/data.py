@@ -8,6 +8,7 @@ import numpy as np
 
 from imureach.data.dataset import Dataset
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,7 @@ def split_by_session(arrays: EpisodeArrays, val_sessions: int) -> tuple[EpisodeA
     """Hold out the last ``val_sessions`` donning sessions for validation: never split a session."""
     sessions = np.unique(arrays.session)
     if val_sessions < 1 or val_sessions >= len(sessions):
-        raise ValueError(
+        raise InputError(
             f"validation needs 1 to {len(sessions) - 1} of the {len(sessions)} training sessions, got "
             f"val_sessions={val_sessions}; simulate more sessions (--train-sessions) or change val_sessions"
         )

@@ -16,6 +16,7 @@ from safetensors.torch import load_file, save_file
 from tqdm import tqdm
 
 from imureach.atomic import write_folder
+from imureach.errors import InputError
 from imureach.train.curriculum import CurriculumConfig, Event, ReverseCurriculum, State
 
 
@@ -38,7 +39,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0:
-            raise ValueError("training: epochs and batch_size must be >= 1 and learning_rate > 0")
+            raise InputError("training: epochs and batch_size must be >= 1 and learning_rate > 0")
 
 
 class Task(Protocol):

@@ -16,6 +16,7 @@ import torch
 
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
+from imureach.errors import InputError
 from imureach.features.normalizer import Normalizer
 from imureach.features.sets import feature_channels
 from imureach.models.checkpoint import Checkpoint, check_compatible
@@ -75,7 +76,7 @@ def train_target(
     progress: bool = True,
 ) -> Checkpoint:
     if model_config.uses_positions and wrist is None:
-        raise ValueError(f"target model input {model_config.input!r} needs a wrist model (--wrist CKPT)")
+        raise InputError(f"target model input {model_config.input!r} needs a wrist model (--wrist CKPT)")
     if wrist is not None:
         check_compatible(wrist, dataset.meta)
     arrays = episode_arrays(dataset, "train")

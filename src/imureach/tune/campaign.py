@@ -9,6 +9,7 @@ from pathlib import Path
 from imureach.data.dataset import Dataset, read_dataset, write_dataset
 from imureach.data.meta import DatasetMeta
 from imureach.data.summary import summarize
+from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from imureach.models.wrist import WristModelConfig
 from imureach.sim.simulator import simulate_dataset
@@ -22,7 +23,7 @@ def default_dataset(out: Path, seed: int) -> Path:
     if (path / "dataset.json").exists():
         made = DatasetMeta.from_json((path / "dataset.json").read_text(), str(path / "dataset.json")).source.get("seed")
         if made != seed:
-            raise ValueError(f"{path} was simulated with seed {made}, not --seed {seed}; choose another --out for "
+            raise InputError(f"{path} was simulated with seed {made}, not --seed {seed}; choose another --out for "
                              f"this seed, or pass --data {path} to tune on that dataset")
     else:
         config = dataclasses.replace(quick().simulator, seed=seed)
@@ -39,7 +40,7 @@ def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True)
     if (path / "checkpoint.json").exists():
         made = load_checkpoint(path)  # refuses a damaged one now rather than in every worker
         if made.train_config.get("seed") != seed or made.data_hash != dataset.meta.content_hash:
-            raise ValueError(f"{path} was trained with seed {made.train_config.get('seed')} on dataset "
+            raise InputError(f"{path} was trained with seed {made.train_config.get('seed')} on dataset "
                              f"{made.data_hash}, not --seed {seed} on {dataset.meta.content_hash}; choose another "
                              f"--out, or pass --wrist {path} to use that model")
     else:

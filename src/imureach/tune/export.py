@@ -17,6 +17,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from imureach.atomic import write_json
 from imureach.config import to_dict
+from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError, load_checkpoint, save_checkpoint
 from imureach.tune.objective import TrialSetup
 
@@ -35,7 +36,7 @@ class Exported:
 def best_trial(study: optuna.Study) -> FrozenTrial:
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not complete:
-        raise ValueError(f"study {study.study_name!r} has no complete trial yet; run workers on it first "
+        raise InputError(f"study {study.study_name!r} has no complete trial yet; run workers on it first "
                          "(`imureach tune worker`)")
     return min(complete, key=lambda t: (t.value, t.number))
 

@@ -11,6 +11,7 @@ from typing import Any
 from optuna.distributions import BaseDistribution
 
 from imureach.data.dataset import Dataset
+from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.target import space as target_space
 from imureach.models.wrist import space as wrist_space
@@ -56,5 +57,5 @@ TUNABLES: dict[str, Tunable] = {
 
 def tunable(name: str) -> Tunable:
     if name not in TUNABLES:
-        raise ValueError(f"tune: unknown model {name!r}; choose from {sorted(TUNABLES)}")
+        raise InputError(f"tune: unknown model {name!r}; choose from {sorted(TUNABLES)}")
     return TUNABLES[name]

@@ -21,6 +21,7 @@ from optuna.exceptions import DuplicatedStudyError, UpdateFinishedTrialError
 from optuna.storages import BaseStorage
 from optuna.trial import FrozenTrial, TrialState
 
+from imureach.errors import InputError
 from imureach.tune.spec import TuneSpec, spec_of, store_spec
 from imureach.tune.storage import study_names
 
@@ -41,7 +42,7 @@ def create_or_resume(storage: BaseStorage, name: str, spec: TuneSpec) -> tuple[o
         existing = _check_same(study, spec)
         reserved = sum(count(storage, name, RESERVED).values())
         if spec.trials < reserved:  # finished or running trials cannot be taken back
-            raise ValueError(f"--trials can only grow: study {name!r} already has {reserved} trials queued or "
+            raise InputError(f"--trials can only grow: study {name!r} already has {reserved} trials queued or "
                              f"finished; resume it with --trials {reserved} or more")
         if existing.trials != spec.trials:  # a rerun with a larger --trials extends the study
             store_spec(study, dataclasses.replace(existing, trials=spec.trials))
@@ -58,7 +59,7 @@ def _check_same(study: optuna.Study, spec: TuneSpec) -> TuneSpec:
     existing = spec_of(study)
     for key in ("model", "data_hash", "wrist_hash", "feature_set", "seed", "train"):
         if getattr(existing, key) != getattr(spec, key):
-            raise ValueError(f"study {study.study_name!r} exists with another {key} "
+            raise InputError(f"study {study.study_name!r} exists with another {key} "
                              f"({getattr(existing, key)!r}, not {getattr(spec, key)!r}); "
                              "resume it with the same options, or choose a new --study name")
     return existing
@@ -83,7 +84,7 @@ def load(storage: BaseStorage, name: str, **kwargs) -> optuna.Study:
         return optuna.load_study(study_name=name, storage=storage, **kwargs)
     except KeyError:
         names = study_names(storage)
-        raise ValueError(f"no study {name!r} in this storage (studies: {', '.join(names) or 'none'}); "
+        raise InputError(f"no study {name!r} in this storage (studies: {', '.join(names) or 'none'}); "
                          "create it first with `imureach tune` or `imureach tune create`") from None
 
 

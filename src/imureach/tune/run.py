@@ -9,6 +9,7 @@ from pathlib import Path
 from optuna.trial import TrialState
 from tqdm import tqdm
 
+from imureach.errors import InputError
 from imureach.tune.export import Exported, export_best
 from imureach.tune.queue import FINISHED, count, create_or_resume, load
 from imureach.tune.spec import TuneSpec, spec_of
@@ -19,7 +20,7 @@ from imureach.tune.worker import interrupt, load_setup, spawn_workers
 def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress: bool = True) -> Exported:
     """Run ``workers`` processes until the study has ``spec.trials`` finished trials; export the best."""
     if workers < 1:
-        raise ValueError(f"tune: --workers must be at least 1, got {workers}")
+        raise InputError(f"tune: --workers must be at least 1, got {workers}")
     storage = open_storage(url)
     _, created = create_or_resume(storage, name, spec)
     done = sum(count(storage, name, FINISHED).values())
@@ -50,7 +51,7 @@ def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int,
         bar.close()
     broken = [f"{p.name} (exit code {p.exitcode})" for p in processes if p.exitcode != 0]
     if broken:
-        raise ValueError(f"worker(s) {', '.join(broken)} stopped with an error (printed above); fix it and rerun "
+        raise InputError(f"worker(s) {', '.join(broken)} stopped with an error (printed above); fix it and rerun "
                          "the same command to resume the study")
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import optuna
 
 from imureach.config import from_dict, to_dict
+from imureach.errors import InputError
 from imureach.train.loop import TrainConfig
 from imureach.tune.models import Tunable, tunable
 
@@ -33,9 +34,9 @@ class TuneSpec:
         tunable(self.model)  # names the known models if not one
         check_trials(self.trials)
         if self.model == "target" and not self.wrist:
-            raise ValueError("tune: the target model needs a wrist model (--wrist CKPT)")
+            raise InputError("tune: the target model needs a wrist model (--wrist CKPT)")
         if not 0 < self.heartbeat_s < self.grace_s:
-            raise ValueError(f"tune: need 0 < heartbeat_s < grace_s, got {self.heartbeat_s} and {self.grace_s}")
+            raise InputError(f"tune: need 0 < heartbeat_s < grace_s, got {self.heartbeat_s} and {self.grace_s}")
 
     @property
     def tunable(self) -> Tunable:
@@ -47,13 +48,13 @@ class TuneSpec:
 
 def check_trials(trials: int) -> None:
     if trials < 1:
-        raise ValueError(f"tune: --trials must be at least 1, got {trials}")
+        raise InputError(f"tune: --trials must be at least 1, got {trials}")
 
 
 def spec_of(study: optuna.Study) -> TuneSpec:
     text = study.user_attrs.get(ATTR)
     if text is None:
-        raise ValueError(f"study {study.study_name!r} was not created by `imureach tune` (no {ATTR} attribute); "
+        raise InputError(f"study {study.study_name!r} was not created by `imureach tune` (no {ATTR} attribute); "
                          "create it with `imureach tune create`")
     return from_dict(TuneSpec, json.loads(text), f"study {study.study_name}")
 

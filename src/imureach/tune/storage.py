@@ -15,6 +15,8 @@ import optuna
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend
 
+from imureach.errors import InputError
+
 # postgresql:// means psycopg 3 here, whatever SQLAlchemy's own default driver is
 DRIVER_MODULES = {"postgresql": "psycopg", "postgresql+psycopg": "psycopg", "postgresql+psycopg2": "psycopg2"}
 INSTALL_POSTGRES = "pip install 'imureach[postgres]'"
@@ -33,12 +35,12 @@ def open_storage(url: str, create: bool = True) -> BaseStorage:
         return _journal(Path(url), create)
     if scheme == "sqlite" or scheme in DRIVER_MODULES:
         return _database(url, scheme)
-    raise ValueError(f"storage {redact(url)!r}: unsupported scheme {scheme!r}; use {USAGE}")
+    raise InputError(f"storage {redact(url)!r}: unsupported scheme {scheme!r}; use {USAGE}")
 
 
 def _journal(path: Path, create: bool) -> JournalStorage:
     if path.is_dir():
-        raise ValueError(f"storage {str(path)!r} is a folder; give the journal file in it, e.g. {path / 'study.journal'}")
+        raise InputError(f"storage {str(path)!r} is a folder; give the journal file in it, e.g. {path / 'study.journal'}")
     if not create and not path.exists():
         raise FileNotFoundError(f"{path}: no study file here; create a study with `imureach tune` (or "
                                 "`imureach tune create`), or pass its --storage")
@@ -50,14 +52,14 @@ def _database(url: str, scheme: str) -> RDBStorage:
     module = DRIVER_MODULES.get(scheme)
     if module is not None and importlib.util.find_spec(module) is None:
         install = INSTALL_POSTGRES if module == "psycopg" else "pip install psycopg2-binary"
-        raise ValueError(f"storage {redact(url)!r} needs the PostgreSQL driver {module}: {install}")
+        raise InputError(f"storage {redact(url)!r} needs the PostgreSQL driver {module}: {install}")
     engine_url = "postgresql+psycopg://" + url.partition("://")[2] if scheme == "postgresql" else url
     try:
         # pre-ping: a worker that waited on a long trial finds its pooled connection still usable
         return RDBStorage(engine_url, engine_kwargs={"pool_pre_ping": True})
     except Exception as error:  # SQLAlchemy's connection and URL errors
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ValueError(f"storage {redact(url)!r}: cannot open it ({redact(reason)}); check that the server "
+        raise InputError(f"storage {redact(url)!r}: cannot open it ({redact(reason)}); check that the server "
                          f"runs and the URL is {USAGE.split(' or ')[-1]}") from None
 
 

@@ -22,6 +22,7 @@ from optuna.storages import BaseStorage
 from optuna.trial import TrialState
 
 from imureach.data.dataset import read_dataset
+from imureach.errors import InputError
 from imureach.models.checkpoint import check_compatible, load_checkpoint
 from imureach.tune.objective import TrialSetup, run_trial
 from imureach.tune.queue import HEARTBEAT, count, load, pop_waiting, recover_stale, retry
@@ -51,13 +52,13 @@ def load_setup(spec: TuneSpec, out: Path, data: Path | None = None, wrist: Path 
                                 f"--data DIR (content hash {spec.data_hash})")
     dataset = read_dataset(folder)
     if dataset.meta.content_hash != spec.data_hash:
-        raise ValueError(f"{folder}: content hash {dataset.meta.content_hash} differs from the study's dataset "
+        raise InputError(f"{folder}: content hash {dataset.meta.content_hash} differs from the study's dataset "
                          f"({spec.data_hash}); pass the same dataset with --data DIR")
     checkpoint = None
     if spec.wrist:
         checkpoint = load_checkpoint(wrist or spec.wrist)
         if checkpoint.weights_hash != spec.wrist_hash:
-            raise ValueError(f"{wrist or spec.wrist}: not the study's wrist model (weights {spec.wrist_hash}); "
+            raise InputError(f"{wrist or spec.wrist}: not the study's wrist model (weights {spec.wrist_hash}); "
                              "pass the same one with --wrist CKPT")
         check_compatible(checkpoint, dataset.meta)
     return TrialSetup(spec, dataset, checkpoint, Path(out))

@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 from imureach.data.board import Board  # noqa: E402
 from imureach.data.dataset import Dataset  # noqa: E402
 from imureach.data.schema import AXES, BANDS, MARKER_COLUMNS, SENSORS, TARGET_COLUMNS  # noqa: E402
+from imureach.errors import InputError
 
 SENSOR_LABELS = {"gyro": "gyroscope (rad/s)", "accel": "accelerometer (m/s²)", "mag": "magnetometer (µT)"}
 AXIS_COLOURS = {"x": "tab:red", "y": "tab:green", "z": "tab:blue"}
@@ -22,7 +23,7 @@ def _episode_row(dataset: Dataset, episode: int) -> int:
     matches = np.flatnonzero(dataset.episodes().episode_index == episode)
     if not len(matches):
         ids = dataset.episodes().episode_index
-        raise ValueError(f"episode {episode} not in dataset (episode_index runs {ids.min()}..{ids.max()})")
+        raise InputError(f"episode {episode} not in dataset (episode_index runs {ids.min()}..{ids.max()})")
     return int(matches[0])
 
 

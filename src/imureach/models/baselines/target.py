@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from imureach.errors import InputError
 from imureach.sim.reach import minimum_jerk
 
 
@@ -92,7 +93,7 @@ class NearestNeighbour:
 
     def fit(self, final_wrist: np.ndarray, wrist_estimates: np.ndarray | None = None) -> "NearestNeighbour":
         if wrist_estimates is None:
-            raise ValueError("nearest_neighbour needs the training episodes' wrist estimates")
+            raise InputError("nearest_neighbour needs the training episodes' wrist estimates")
         self.templates_ = wrist_estimates.astype(np.float32)  # (N, T, 3)
         self.targets_ = final_wrist.astype(np.float32)
         return self

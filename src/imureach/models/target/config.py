@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from imureach.errors import InputError
 from imureach.features.sets import FEATURE_SETS
 
 # What each window step feeds the LSTMs: the paper's eq. (11), eq. (12), and the plain LSTM.
@@ -28,12 +29,12 @@ class TargetModelConfig:
 
     def __post_init__(self) -> None:
         if self.input not in TARGET_INPUTS:
-            raise ValueError(f"target model: input must be one of {TARGET_INPUTS}, got {self.input!r}")
+            raise InputError(f"target model: input must be one of {TARGET_INPUTS}, got {self.input!r}")
         if self.feature_set not in FEATURE_SETS:
-            raise ValueError(f"target model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
+            raise InputError(f"target model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
         for name in ("window", "branches", "rows", "hidden_size", "cnn_channels", "head_hidden"):
             if getattr(self, name) < 1:
-                raise ValueError(f"target model: {name} must be at least 1, got {getattr(self, name)}")
+                raise InputError(f"target model: {name} must be at least 1, got {getattr(self, name)}")
 
     @property
     def uses_positions(self) -> bool:

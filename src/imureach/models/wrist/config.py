@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from imureach.errors import InputError
 from imureach.features.sets import FEATURE_SETS
 
 
@@ -17,8 +18,8 @@ class WristModelConfig:
 
     def __post_init__(self) -> None:
         if self.feature_set not in FEATURE_SETS:
-            raise ValueError(f"wrist model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
+            raise InputError(f"wrist model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:
-            raise ValueError(f"wrist model: hidden_sizes must be positive widths, got {self.hidden_sizes}")
+            raise InputError(f"wrist model: hidden_sizes must be positive widths, got {self.hidden_sizes}")
         if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"wrist model: dropout must be in [0, 1), got {self.dropout}")
+            raise InputError(f"wrist model: dropout must be in [0, 1), got {self.dropout}")

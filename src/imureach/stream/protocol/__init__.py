@@ -12,6 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
+from imureach.errors import InputError
 from imureach.stream.protocol.framed import FramedDecoder, FramedEncoder
 from imureach.stream.protocol.legacy import LegacyDecoder, LegacyEncoder, LegacyUnits
 from imureach.stream.sample import ImuSample
@@ -38,7 +39,7 @@ class Encoder(Protocol):
 def _check_name(name: str) -> None:
     if name not in PROTOCOLS:
         expected = ", ".join(repr(p) for p in PROTOCOLS)
-        raise ValueError(f"unknown protocol {name!r} (expected one of {expected})")
+        raise InputError(f"unknown protocol {name!r} (expected one of {expected})")
 
 
 def make_decoder(name: str, **options) -> Decoder:

@@ -16,6 +16,7 @@ import numpy as np
 from cobs import cobs
 
 from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import ImureachError, InputError
 from imureach.stream.sample import N_VALUES, ImuSample
 
 VERSION = 1
@@ -40,7 +41,7 @@ def crc16(data: bytes) -> int:
 
 def _check_blocks(blocks: int) -> None:
     if not isinstance(blocks, int) or not 0 <= blocks <= ALL_BLOCKS:
-        raise ValueError(f"blocks must be a bit mask from 0 to 0x{ALL_BLOCKS:02X} (0x3F = all six), got {blocks!r}")
+        raise InputError(f"blocks must be a bit mask from 0 to 0x{ALL_BLOCKS:02X} (0x3F = all six), got {blocks!r}")
 
 
 def _present(blocks: int) -> np.ndarray:
@@ -68,10 +69,10 @@ def pack_packet(values: np.ndarray, seq: int, device_time_us: int, blocks: int =
     """The 82-byte packet before COBS; absent blocks are written as NaN (0x7FC00000)."""
     _check_blocks(blocks)
     if not 0 <= seq < SEQ_MODULUS or not 0 <= device_time_us < TIME_MODULUS_US:
-        raise ValueError(f"seq must be in [0, 65536) and device_time_us in [0, 2**32), got {seq}, {device_time_us}")
+        raise InputError(f"seq must be in [0, 65536) and device_time_us in [0, 2**32), got {seq}, {device_time_us}")
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (N_VALUES,):
-        raise ValueError(f"values must have shape ({N_VALUES},) in IMU_CHANNELS order, got {values.shape}")
+        raise InputError(f"values must have shape ({N_VALUES},) in IMU_CHANNELS order, got {values.shape}")
     sent = np.where(_present(blocks), values, np.nan).astype("<f4")
     body = HEADER.pack(VERSION, blocks, seq, device_time_us) + sent.tobytes()
     return body + CRC.pack(crc16(body))
@@ -82,7 +83,7 @@ def encode_frame(values: np.ndarray, seq: int, device_time_us: int, blocks: int 
     return cobs.encode(pack_packet(values, seq, device_time_us, blocks)) + b"\x00"
 
 
-class FrameError(ValueError):
+class FrameError(ImureachError, ValueError):
     """A rejected frame; ``counter`` names the counter it is counted under."""
 
     def __init__(self, counter: str) -> None:

@@ -14,6 +14,7 @@ from collections import Counter
 import numpy as np
 
 from imureach.data.legacy_units import LegacyUnits
+from imureach.errors import InputError
 from imureach.stream.sample import N_VALUES, ImuSample
 
 # wrist gyro, accel, mag, upper-arm gyro, accel, mag: the order of IMU_CHANNELS
@@ -34,7 +35,7 @@ def pack_raw(raw: np.ndarray) -> bytes:
 def _check_values(values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=np.float64)
     if values.shape != (N_VALUES,):
-        raise ValueError(f"values must have shape ({N_VALUES},) in IMU_CHANNELS order, got {values.shape}")
+        raise InputError(f"values must have shape ({N_VALUES},) in IMU_CHANNELS order, got {values.shape}")
     return values
 
 
