@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ def _fill(text: str):
     return fill
 
 
-def _killed_between_the_renames(target: Path, monkeypatch) -> None:
+def _killed_between_the_renames(target: Path, monkeypatch, write=None) -> None:
     """An overwrite whose process dies right after moving the old folder aside: every rename
     after the first fails, so nothing of the swap's own clean-up runs."""
     real_rename, calls = Path.rename, []
@@ -31,7 +32,7 @@ def _killed_between_the_renames(target: Path, monkeypatch) -> None:
 
     monkeypatch.setattr(Path, "rename", rename)
     with pytest.raises(KeyboardInterrupt):
-        write_folder(target, _fill("new"))
+        write() if write else write_folder(target, _fill("new"))
     monkeypatch.undo()
 
 
@@ -83,3 +84,16 @@ def test_a_leftover_file_staging_copy_is_removed_by_the_next_write(tmp_path):
     (tmp_path / ".x.json.tmp-99999999").write_text("half")
     write_file(tmp_path / "x.json", lambda staging: staging.write_text("{}"))
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
+
+
+def test_a_dataset_left_hidden_by_a_killed_overwrite_is_read_back_and_kept(small_dataset, small_dataset_dir,
+                                                                            tmp_path, monkeypatch):
+    from imureach.data.dataset import DatasetError, read_dataset, write_dataset
+
+    target = tmp_path / "ds"
+    shutil.copytree(small_dataset_dir, target)
+    _killed_between_the_renames(target, monkeypatch, write=lambda: write_dataset(small_dataset, target, True))
+    assert not target.exists()
+    with pytest.raises(DatasetError, match="already exists"):
+        write_dataset(small_dataset, target)  # the hidden copy is the dataset: not replaced without --overwrite
+    assert read_dataset(target).meta.content_hash == read_dataset(small_dataset_dir).meta.content_hash

@@ -16,7 +16,7 @@ def _add_train(commands) -> None:
     wrist = models.add_parser("wrist", help="the wrist-position MLP (paper's map Gamma)")
     _train_common(wrist)
     wrist.add_argument("--hidden", default="512,512,512", help="hidden layer widths (default 512,512,512)")
-    wrist.set_defaults(run=_run_train_wrist)
+    wrist.set_defaults(run=_run_train_wrist, kind="wrist")
     target = models.add_parser("target", help="LSTM-Pos, or the plain LSTM with --input raw (paper's map Phi)")
     _train_common(target)
     target.add_argument("--wrist", type=Path, help="wrist model checkpoint (needed unless --input raw)")
@@ -25,12 +25,13 @@ def _add_train(commands) -> None:
     target.add_argument("--branches", type=int, help="a, parallel LSTM layers per row (default 4)")
     target.add_argument("--rows", type=int, help="b, rows of LSTM layers (default 2)")
     target.add_argument("--hidden-size", type=int, help="m, LSTM hidden size (default 24)")
-    target.set_defaults(run=_run_train_target)
+    target.set_defaults(run=_run_train_target, kind="target")
 
 
 def _train_common(p) -> None:
     p.add_argument("--data", type=Path, required=True, help="dataset folder (its train split is used)")
     p.add_argument("--out", type=Path, required=True, help="checkpoint folder to write")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it holds a checkpoint of this kind")
     p.add_argument("--feature-set", default="all", help="all, accel, accel_mag, gyro, mag, wrist_only, upper_arm_only")
     p.add_argument("--epochs", type=int)
     p.add_argument("--batch-size", type=int)
@@ -57,7 +58,10 @@ def _train_config(args: argparse.Namespace, base):
 
 def _fit_and_save(args: argparse.Namespace, train) -> int:
     from imureach.models.checkpoint import save_checkpoint
+    from imureach.outputs import check_replace, checkpoint_kind
 
+    # before hours of training: --out must be new, empty, or this kind of checkpoint with --overwrite
+    check_replace(args.out, checkpoint_kind(args.kind), args.overwrite, command="train")
     state_dir = args.out.parent / f".{args.out.name}.training"
     if state_dir.exists() and not args.resume:
         raise InputError(f"{state_dir} holds an interrupted run; pass --resume to continue it or delete it")
@@ -118,10 +122,18 @@ def _run_evaluate(args: argparse.Namespace) -> int:
     from imureach.eval.evaluate import evaluate_checkpoint
     from imureach.models.checkpoint import load_checkpoint
 
+    _check_results_folder(args.out, "evaluate")
     dataset = read_dataset(args.data)
     results = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]
     _report(results, dataset, args.out)
     return 0
+
+
+def _check_results_folder(out: Path, command: str) -> None:
+    """results.json and figures go into --out: never into a dataset, a checkpoint or another report."""
+    from imureach.outputs import EVALUATION, check_into
+
+    check_into(out, EVALUATION, command=command)
 
 
 def _report(results, dataset, out: Path) -> None:
@@ -164,6 +176,7 @@ def _run_baselines(args: argparse.Namespace) -> int:
     from imureach.eval.evaluate import evaluate_baselines, evaluate_checkpoint
     from imureach.models.checkpoint import load_checkpoint
 
+    _check_results_folder(args.out, "baselines")
     dataset = read_dataset(args.data)
     models = [evaluate_checkpoint(load_checkpoint(path), dataset, args.split) for path in args.model]
     baselines = evaluate_baselines(dataset, load_checkpoint(args.wrist), args.split, args.window)

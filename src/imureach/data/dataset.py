@@ -15,13 +15,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from imureach.atomic import write_folder
+from imureach.atomic import recover, write_folder
 from imureach.config import ConfigError
 from imureach.data.errors import DatasetError
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
 from imureach.data.validate import validate_table
 from imureach.errors import InputError
+from imureach.outputs import DATASET, check_replace
 
 __all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
 
@@ -113,10 +114,12 @@ def file_hash(path: Path) -> str:
 def write_dataset(dataset: Dataset, path: str | os.PathLike, overwrite: bool = False) -> DatasetMeta:
     """Write atomically to folder ``path``; returns the metadata as written (with its hash)."""
     target = Path(path)
+    recover(target)  # first: a previous copy a killed writer left hidden counts as existing
     if target.exists() and not target.is_dir():
         raise DatasetError(f"{target}: exists and is not a folder; choose another path for the dataset")
     if target.exists() and not overwrite:
         raise DatasetError(f"{target}: already exists; choose another folder, or pass --overwrite to replace it")
+    check_replace(target, DATASET, overwrite=True)  # --overwrite replaces a dataset, never a checkpoint or a recording
     return write_folder(target, lambda staging: _write_files(dataset, staging))
 
 
@@ -136,6 +139,7 @@ def _write_files(dataset: Dataset, folder: Path) -> DatasetMeta:
 def read_dataset(path: str | os.PathLike, verify_hash: bool = True) -> Dataset:
     """Read and validate a dataset folder; any problem raises DatasetError naming the fix."""
     folder = Path(path)
+    recover(folder)  # a writer killed mid-swap left the previous copy hidden beside it
     meta_path, frames_path = folder / META_FILE, folder / FRAMES_FILE
     if not folder.is_dir():
         raise DatasetError(
