@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import tempfile
@@ -99,6 +98,7 @@ def _add_stream(commands) -> None:
                    help="serial reads: block (default) or spin, which spends a core to cut latency by a third")
     p.add_argument("--cpu", type=int, help="run the loop on this CPU only")
     p.add_argument("--count", type=int, help="stop after this many samples")
+    _threads_option(p)
     p.set_defaults(run=_run_stream)
 
 
@@ -125,7 +125,16 @@ def _source(args: argparse.Namespace, stop):
     raise InputError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET_FOLDER")
 
 
+def _threads_option(p) -> None:
+    from imureach.stream.threads import add_threads_option
+
+    add_threads_option(p)
+
+
 def _run_stream(args: argparse.Namespace) -> int:
+    from imureach.stream.threads import pin_threads
+
+    pin_threads(args.threads)  # first: NumPy's and PyTorch's pools start at this size when they load
     from threading import Event
 
     from imureach.models.checkpoint import load_checkpoint
@@ -136,7 +145,8 @@ def _run_stream(args: argparse.Namespace) -> int:
 
     pin(args.cpu)
     stop = Event()
-    predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset))
+    predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset,
+                                                                             onnx_threads=args.threads))
     source = _source(args, stop)
     sinks = [make_sink(spec) for spec in (args.sink or ["zmq"])]
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -171,15 +181,15 @@ def _add_listen(commands) -> None:
 
 
 def _run_listen(args: argparse.Namespace) -> int:
-    from imureach.stream.listen import Listener
+    from imureach.stream.listen import Listener, json_line
 
     listener = Listener(args.sub, truth=args.truth)
     print(f"listening on {args.sub}; Ctrl-C stops", file=sys.stderr, flush=True)
-    received = 0
+    received = 0  # predictions: the stream's status messages are shown, not counted
     try:
         for message in listener.messages():
-            received += 1
-            line = json.dumps(message) if args.json else listener.describe(message, args.every)
+            received += "topic" not in message
+            line = json_line(message) if args.json else listener.describe(message, args.every)
             if line:
                 print(line, flush=True)
             if args.count is not None and received >= args.count:
@@ -188,4 +198,7 @@ def _run_listen(args: argparse.Namespace) -> int:
         pass
     finally:
         listener.close()
+    skipped = listener.undecodable + listener.targets_ignored
+    print(f"listen stopped: {received} predictions" + (f", skipped {listener.undecodable} undecodable, "
+          f"{listener.targets_ignored} targets unreadable" if skipped else ""), file=sys.stderr, flush=True)
     return 0

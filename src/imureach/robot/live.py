@@ -3,6 +3,8 @@
 Each control cycle (60 Hz by default) takes every message that arrived since the last one,
 keeps the newest target prediction, retargets, advances the trajectory one cycle and logs the
 robot's state. A motion onset sends the robot back home to wait for the new reach's prediction.
+No message, however built, stops the loop: one that cannot be used is skipped and counted, and
+the log holds only what the robot took (the target it accepted), so each line stays small.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from threading import Event
 from imureach.errors import InputError
 from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.workspace import sane_position
-from imureach.stream.listen import Listener
+from imureach.stream.listen import Listener, point
 
 STATE_TOPIC = b"imureach.robot"
 
@@ -30,14 +32,16 @@ class LiveConfig:
     duration_s: float | None = None  # stop after this long (None: until stopped)
 
 
-def state_record(state: RobotState, newest: dict | None, counters: Counter) -> dict:
+def state_record(state: RobotState, accepted: dict, counters: Counter) -> dict:
+    """One log line: the robot's state, the target it took (``target_m``, null after an onset
+    or before any) and the newest prediction's reach: numbers only, whatever was received."""
     def rounded(values) -> list[float] | None:
         return None if values is None else [round(float(v), 6) for v in values]
 
     return {"time_s": round(state.time_s, 6), "q": rounded(state.q), "dq": rounded(state.dq),
             "ddq": rounded(state.ddq), "tcp_m": rounded(state.tcp_m), "goal_m": rounded(state.goal_m),
-            "target_m": None if newest is None else newest.get("target_m"),
-            "reach": None if newest is None else newest.get("reach"), "predictions": counters["predictions"]}
+            "target_m": rounded(accepted.get("target_m")), "reach": accepted.get("reach"),
+            "predictions": counters["predictions"]}
 
 
 class LiveRobot:
@@ -46,6 +50,7 @@ class LiveRobot:
         self.config = config
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()
+        self.accepted: dict = {"target_m": None, "reach": None}  # what the log reports (state_record)
         self.listener = Listener(config.sub)
         self._log = self._pub = None
         try:
@@ -71,13 +76,11 @@ class LiveRobot:
     def run(self) -> Counter:
         period = 1.0 / self.planner.config.rate_hz
         started = time.perf_counter()
-        newest: dict | None = None
         cycle = 0
         while not self.stop.is_set():
             if self.config.duration_s is not None and cycle * period >= self.config.duration_s:
                 break
-            newest = self._take_messages(newest)
-            self._emit(state_record(self.planner.step(), newest, self.counters))
+            self.cycle()
             cycle += 1
             delay = started + cycle * period - time.perf_counter()
             if delay > 0:
@@ -88,30 +91,43 @@ class LiveRobot:
         self.counters.update({f"planner_{k}": v for k, v in self.planner.counters.items()})
         return self.counters
 
-    def _take_messages(self, newest: dict | None) -> dict | None:
+    def cycle(self) -> None:
+        """One control cycle, without waiting: take the messages, step, log."""
+        self._take_messages()
+        self._emit(state_record(self.planner.step(), self.accepted, self.counters))
+
+    def _take_messages(self) -> None:
         """Drain the socket; retarget on the newest prediction that carries a well-formed target
         (a malformed one, counted, does not hide a good one earlier in the batch)."""
         target = None
         skipped = self.listener.undecodable
         for message in self.listener.messages(timeout_s=0):
-            if message.get("topic") == "counters":
+            topic = message.get("topic")
+            if topic is not None:  # counters, or the stream's status while it has no samples
+                self.counters["stream_status"] += topic == "status"
                 continue
             self.counters["predictions"] += 1
-            flags = message.get("flags")
-            if isinstance(flags, list) and "onset" in flags:
+            self.accepted["reach"] = message.get("reach")  # an int or None: checked by the listener
+            if "onset" in (message.get("flags") or ()):
                 target = None
+                self.accepted["target_m"] = None
                 self.planner.go_home()
                 self.counters["onsets"] += 1
-            point = sane_position(message.get("target_m"))
-            if point is not None:
-                target = point
-            elif message.get("target_m") is not None:
+            raw = message.get("target_m")
+            xyz = point(raw)  # three finite numbers, whatever the size of what came
+            position = None if xyz is None else sane_position(xyz)
+            if position is not None:
+                target = position
+            elif raw is not None:
                 self.counters["targets_ignored"] += 1
-            newest = message
-        self.counters["malformed"] += self.listener.undecodable - skipped  # skipped by the listener
-        if target is not None and not self.planner.set_target(target):
+        # undecodable, or a prediction whose fields have the wrong types: skipped by the listener
+        self.counters["malformed"] += self.listener.undecodable - skipped
+        if target is None:
+            return
+        if self.planner.set_target(target):
+            self.accepted["target_m"] = target
+        else:
             self.counters["targets_refused"] += 1
-        return newest
 
     def _emit(self, record: dict) -> None:
         if self._log is not None:

@@ -17,6 +17,7 @@ from imureach.stream.message import encode
 DEFAULT_PUB = "tcp://127.0.0.1:5556"
 PREDICTION_TOPIC = b"imureach.prediction"
 COUNTERS_TOPIC = b"imureach.counters"
+STATUS_TOPIC = b"imureach.status"  # while no samples arrive: what the stream waits for (docs/streaming.md)
 
 
 class Sink(Protocol):
@@ -25,6 +26,8 @@ class Sink(Protocol):
     def publish(self, message: dict) -> None: ...
 
     def publish_counters(self, counters: dict[str, int]) -> None: ...
+
+    def publish_status(self, status: dict) -> None: ...
 
     def close(self) -> None: ...
 
@@ -77,6 +80,9 @@ class ZmqSink:
     def publish_counters(self, counters: dict[str, int]) -> None:
         self._send(COUNTERS_TOPIC + self._suffix, self._pack(counters))
 
+    def publish_status(self, status: dict) -> None:
+        self._send(STATUS_TOPIC + self._suffix, self._pack(status))
+
     def close(self) -> None:
         self.socket.close()
 
@@ -95,6 +101,9 @@ class JsonLinesSink:
 
     def publish_counters(self, counters: dict[str, int]) -> None:
         pass  # counters reach a file user through the summary at exit
+
+    def publish_status(self, status: dict) -> None:
+        self.publish(status)  # a line of its own schema, imureach.status/1
 
     def close(self) -> None:
         if self._own:
@@ -120,6 +129,9 @@ class LslSink:
 
     def publish_counters(self, counters: dict[str, int]) -> None:
         pass
+
+    def publish_status(self, status: dict) -> None:
+        pass  # an irregular-rate outlet: silence is the outage
 
     def close(self) -> None:
         del self.outlet
