@@ -72,7 +72,7 @@ def test_wrist_round_trip(tiny_wrist: Checkpoint, saved_wrist_dir: Path, written
 
 def test_checkpoint_json_describes_the_model(saved_wrist_dir: Path, written_dataset: Dataset) -> None:
     meta = json.loads((saved_wrist_dir / "checkpoint.json").read_text())
-    assert meta["format"] == "imureach.checkpoint" and meta["version"] == 1 and meta["kind"] == "wrist"
+    assert meta["format"] == "imureach.checkpoint" and meta["version"] == 2 and meta["kind"] == "wrist"
     assert meta["channels"] == list(IMU_CHANNELS)
     assert meta["units"] == {k: UNITS[k] for k in ("gyro", "accel", "mag", "position")}
     assert meta["n_inputs"] == 18
@@ -80,6 +80,10 @@ def test_checkpoint_json_describes_the_model(saved_wrist_dir: Path, written_data
     assert meta["data_hash"] == written_dataset.meta.content_hash
     digest = hashlib.sha256((saved_wrist_dir / "model.safetensors").read_bytes()).hexdigest()
     assert meta["weights_hash"] == f"sha256:{digest}"
+    covered = {k: meta[k] for k in ("kind", "model_config", "channels", "units", "sample_rate_hz", "n_inputs",
+                                    "weights_hash")}
+    text = json.dumps({**covered, "wrist_model": None}, sort_keys=True, separators=(",", ":"))
+    assert meta["model_hash"] == "sha256:" + hashlib.sha256(text.encode()).hexdigest()
     assert meta["metrics"]["status"] == "complete"
     assert meta["metrics"]["validation_sessions"] == [1]
 
@@ -105,7 +109,9 @@ def test_target_round_trip_carries_its_wrist_model(tiny_target: Checkpoint, save
     assert loaded.wrist is not None and loaded.wrist.kind == "wrist"
     assert loaded.wrist.weights_hash == tiny_target.wrist.weights_hash
     meta = json.loads((saved_target_dir / "checkpoint.json").read_text())
-    assert meta["wrist_model"] == {"weights_hash": loaded.wrist.weights_hash, "path": "wrist"}
+    assert meta["wrist_model"] == {"weights_hash": loaded.wrist.weights_hash, "model_hash": loaded.wrist.model_hash,
+                                   "path": "wrist"}
+    assert loaded.model_hash == tiny_target.model_hash == meta["model_hash"] != loaded.wrist.model_hash
     np.testing.assert_array_equal(predict_wrist(loaded.wrist, imu), predict_wrist(tiny_target.wrist, imu))
 
 
@@ -188,12 +194,13 @@ def test_a_replaced_wrist_model_is_refused(tiny_wrist: Checkpoint, target_copy: 
 def test_a_foreign_json_is_refused(wrist_copy: Path) -> None:
     meta_path = wrist_copy / "checkpoint.json"
     meta = json.loads(meta_path.read_text())
-    meta["version"] = 2
+    meta["version"] = 3
     meta_path.write_text(json.dumps(meta))
     with pytest.raises(CheckpointError) as error:
         load_checkpoint(wrist_copy)
-    assert message(error) == (f"{meta_path}: not an imureach checkpoint of version 1 "
-                              "(format 'imureach.checkpoint', version 2)")
+    assert message(error) == (f"{meta_path}: not an imureach checkpoint of version 1 or 2 "
+                              "(format 'imureach.checkpoint', version 3); upgrade imureach to read a newer version, "
+                              "or retrain")
 
 
 def test_compatible_with_its_own_data(saved_target_dir: Path, written_dataset: Dataset) -> None:

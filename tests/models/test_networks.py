@@ -91,10 +91,10 @@ def test_target_config_names_and_inputs() -> None:
     ("build", "message"),
     [
         (lambda: TargetModelConfig(input="imu"), "target model: input must be one of ('positions', 'raw+positions', 'raw'), got 'imu'"),
-        (lambda: TargetModelConfig(window=0), "target model: window must be at least 1, got 0"),
+        (lambda: TargetModelConfig(window=0), "target model: window must be a whole number from 1 to 600, got 0"),
         (lambda: TargetModelConfig(feature_set="x"), "target model: unknown feature_set 'x'; choose from"),
         (lambda: WristModelConfig(feature_set="x"), "wrist model: unknown feature_set 'x'; choose from"),
-        (lambda: WristModelConfig(hidden_sizes=()), "wrist model: hidden_sizes must be positive widths, got ()"),
+        (lambda: WristModelConfig(hidden_sizes=()), "wrist model: hidden_sizes must hold 1 to 8 layer widths, got 0"),
         (lambda: WristModelConfig(dropout=1.0), "wrist model: dropout must be in [0, 1), got 1.0"),
     ],
 )
@@ -102,3 +102,44 @@ def test_config_validation_messages(build, message: str) -> None:
     with pytest.raises(ValueError) as error:
         build()
     assert str(error.value).startswith(message)
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [  # sizes that would take gigabytes or hours to build are refused, naming the bound
+        (lambda: TargetModelConfig(window=10**9), "target model: window must be a whole number from 1 to 600, "
+                                                  "got 1000000000"),
+        (lambda: TargetModelConfig(branches=10**7), "target model: branches must be a whole number from 1 to 16, "
+                                                    "got 10000000"),
+        (lambda: TargetModelConfig(rows=5), "target model: rows must be a whole number from 1 to 4, got 5"),
+        (lambda: TargetModelConfig(hidden_size=257), "target model: hidden_size must be a whole number from 1 to 256, "
+                                                     "got 257"),
+        (lambda: TargetModelConfig(cnn_channels=65), "target model: cnn_channels must be a whole number from 1 to 64, "
+                                                     "got 65"),
+        (lambda: TargetModelConfig(head_hidden=10**6), "target model: head_hidden must be a whole number from 1 to "
+                                                       "256, got 1000000"),
+        (lambda: TargetModelConfig(window=60.5), "target model: window must be a whole number from 1 to 600, got 60.5"),
+        (lambda: TargetModelConfig(dropout=float("nan")), "target model: dropout must be in [0, 1), got nan"),
+        (lambda: WristModelConfig(hidden_sizes=(512,) * 9), "wrist model: hidden_sizes must hold 1 to 8 layer widths, "
+                                                            "got 9"),
+        (lambda: WristModelConfig(hidden_sizes=(512, 10**7)), "wrist model: hidden_sizes must be whole widths from 1 "
+                                                              "to 2048, got [512, 10000000]"),
+        (lambda: WristModelConfig(hidden_sizes=(0,)), "wrist model: hidden_sizes must be whole widths from 1 to 2048, "
+                                                      "got [0]"),
+        (lambda: WristModelConfig(dropout=float("nan")), "wrist model: dropout must be in [0, 1), got nan"),
+    ],
+)
+def test_sizes_are_bounded(build, message: str) -> None:
+    with pytest.raises(ValueError) as error:
+        build()
+    assert str(error.value) == message
+
+
+def test_the_largest_configs_build_within_memory() -> None:
+    from imureach.models.target.config import SIZE_BOUNDS
+    from imureach.models.wrist.config import MAX_LAYERS, MAX_WIDTH
+
+    target = TargetLSTM(TargetModelConfig(input="raw+positions", **SIZE_BOUNDS), 21)
+    wrist = WristMLP(WristModelConfig(hidden_sizes=(MAX_WIDTH,) * MAX_LAYERS), 18)
+    for model in (target, wrist):
+        assert sum(p.numel() for p in model.parameters()) < 40_000_000  # under 160 MB of float32

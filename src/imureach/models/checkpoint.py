@@ -2,36 +2,47 @@
 
 The JSON holds everything needed to use and to trust the weights: the model kind and config,
 the input channels with units and sample rate, the training data's content hash, the training
-config and history, final metrics and a hash of the weights. A target model's checkpoint holds
-the wrist model it depends on in ``wrist/`` (and names it by hash), so one folder is all a
-deployment needs. Loading imports no training code.
+config and history, final metrics, a hash of the weights, and (version 2) ``model_hash``, a hash
+over the weights' hash and everything in the JSON that defines the model's behaviour. A target
+model's checkpoint holds the wrist model it depends on in ``wrist/`` (and names it by hash), so
+one folder is all a deployment needs. Loading checks every field, the sizes (the configs'
+bounds), the tensors and their values before building anything. Loading imports no training code.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 import imureach
 from imureach.atomic import write_folder
-from imureach.config import from_dict, to_dict
+from imureach.config import ConfigError, from_dict, to_dict
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import UNITS
+from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.errors import ImureachError
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.models.wrist import WristMLP, WristModelConfig
 
 FORMAT = "imureach.checkpoint"
-VERSION = 1
+VERSION = 2  # 2 adds model_hash; version 1 (the weights' hash only) is still read
+READ_VERSIONS = (1, 2)
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "checkpoint.json"
 WRIST_DIR = "wrist"
+QUANTITIES = ("gyro", "accel", "mag", "position")
+# what model_hash covers: every field that changes what the model computes (the input and
+# output normalisation are buffers among the weights)
+HASHED = ("kind", "model_config", "channels", "units", "sample_rate_hz", "n_inputs", "weights_hash", "wrist_model")
+RESTORE = "restore the checkpoint or retrain"
 
 
 class CheckpointError(ImureachError, ValueError):
@@ -50,6 +61,7 @@ class Checkpoint:
     metrics: dict[str, Any] = field(default_factory=dict)
     wrist: "Checkpoint | None" = None  # a target model's wrist model
     weights_hash: str = ""
+    model_hash: str = ""  # weights and behaviour-defining metadata; "" for a version 1 checkpoint
     path: Path | None = None
 
     @property
@@ -61,12 +73,40 @@ def _weights_hash(path: Path) -> str:
     return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _model_hash(meta: dict[str, Any]) -> str:
+    """sha256 over the weights' hash and the fields of ``meta`` that define the model (HASHED)."""
+    covered = {key: meta.get(key) for key in HASHED}
+    text = json.dumps(covered, sort_keys=True, separators=(",", ":"))  # NaN too: the checks come after
+    return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
+
+
 def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
-    """Write atomically to folder ``path`` (replacing it); returns the path."""
+    """Write atomically to folder ``path`` (replacing it); returns the path.
+
+    Refuses weights holding NaN or infinite values (a diverged training run): nothing is written.
+    """
     target = Path(path)
+    _refuse_nonfinite_weights(checkpoint, target)
     write_folder(target, lambda staging: _write(checkpoint, staging))
     checkpoint.path = target
     return target
+
+
+def _refuse_nonfinite_weights(checkpoint: Checkpoint, target: Path) -> None:
+    bad = _nonfinite_tensors(checkpoint.model.state_dict())
+    if bad:
+        raise CheckpointError(f"{target}: not written, the {checkpoint.kind} model's weights hold NaN or infinite "
+                              f"values ({_names(bad)}); the training diverged: lower --lr, or check the data")
+    if checkpoint.wrist is not None:
+        _refuse_nonfinite_weights(checkpoint.wrist, target / WRIST_DIR)
+
+
+def _nonfinite_tensors(tensors: dict[str, torch.Tensor]) -> list[str]:
+    return [name for name, value in tensors.items() if not bool(torch.isfinite(value).all())]
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
 def _write(checkpoint: Checkpoint, folder: Path) -> None:
@@ -80,58 +120,185 @@ def _write(checkpoint: Checkpoint, folder: Path) -> None:
         "imureach_version": imureach.__version__,
         "model_config": to_dict(checkpoint.model.config),
         "channels": list(checkpoint.channels),
-        "units": {k: UNITS[k] for k in ("gyro", "accel", "mag", "position")},
+        "units": {k: UNITS[k] for k in QUANTITIES},
         "sample_rate_hz": checkpoint.sample_rate_hz,
         "n_inputs": int(checkpoint.model.input_mean.numel()),
         "parameter_count": checkpoint.parameter_count,
         "data_hash": checkpoint.data_hash,
         "weights_hash": checkpoint.weights_hash,
-        "train_config": checkpoint.train_config,
-        "history": checkpoint.history,
-        "metrics": checkpoint.metrics,
     }
     if checkpoint.wrist is not None:
         (folder / WRIST_DIR).mkdir()
         _write(checkpoint.wrist, folder / WRIST_DIR)
-        meta["wrist_model"] = {"weights_hash": checkpoint.wrist.weights_hash, "path": WRIST_DIR}
+        meta["wrist_model"] = {"weights_hash": checkpoint.wrist.weights_hash,
+                               "model_hash": checkpoint.wrist.model_hash, "path": WRIST_DIR}
+    checkpoint.model_hash = meta["model_hash"] = _model_hash(meta)
+    meta.update(train_config=checkpoint.train_config, history=checkpoint.history, metrics=checkpoint.metrics)
     (folder / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
 
 
 def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
-    folder = Path(path)
+    """Read a checkpoint folder; every defect (missing or damaged files, a changed field, sizes
+    beyond the configs' bounds, NaN weights) is a CheckpointError naming the file and the fix."""
+    return _load(Path(path))
+
+
+def _load(folder: Path, kind: str | None = None) -> Checkpoint:
+    """``kind``: the kind the folder must hold (a target model's wrist/ holds a wrist model)."""
     meta_path, weights_path = folder / META_FILE, folder / WEIGHTS_FILE
     for file in (meta_path, weights_path):
         if not file.is_file():
             raise CheckpointError(f"{file}: missing; a checkpoint folder holds {META_FILE} and {WEIGHTS_FILE} "
                                   "(train one with `imureach train wrist` or `imureach train target`)")
-    meta = json.loads(meta_path.read_text())
-    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-        raise CheckpointError(f"{meta_path}: not an imureach checkpoint of version {VERSION} "
-                              f"(format {meta.get('format')!r}, version {meta.get('version')!r})")
+    meta = _read_meta(meta_path)
+    if kind is not None and meta["kind"] != kind:
+        raise CheckpointError(f"{folder}: holds a {meta['kind']} model, expected the {kind} model; {RESTORE}")
     if _weights_hash(weights_path) != meta["weights_hash"]:
         raise CheckpointError(f"{weights_path}: weights differ from the hash in {META_FILE}; the file was "
                               "changed or damaged, restore it or retrain")
+    if meta["version"] >= 2 and _model_hash(meta) != meta["model_hash"]:
+        raise CheckpointError(f"{meta_path}: the model's description differs from its model_hash; the file was "
+                              f"changed or damaged, {RESTORE}")
     model = _build_model(meta, meta_path)
-    model.load_state_dict(load_file(weights_path))
+    _load_weights(model, weights_path)
     model.eval()
-    wrist = None
-    if meta["kind"] == "target":
-        wrist = load_checkpoint(folder / meta["wrist_model"]["path"])
-        if wrist.weights_hash != meta["wrist_model"]["weights_hash"]:
-            raise CheckpointError(f"{folder / WRIST_DIR}: wrist model is not the one this target model was trained on")
+    wrist = _load_wrist(meta, folder) if "wrist_model" in meta else None
+    if wrist is None and getattr(model.config, "uses_positions", False):
+        raise CheckpointError(f"{meta_path}: wrist_model missing; a target model on input "
+                              f"{model.config.input!r} needs its wrist model in {WRIST_DIR}/, {RESTORE}")
     return Checkpoint(
         model=model, kind=meta["kind"], channels=tuple(meta["channels"]), sample_rate_hz=meta["sample_rate_hz"],
         data_hash=meta["data_hash"], train_config=meta["train_config"], history=meta["history"],
-        metrics=meta["metrics"], wrist=wrist, weights_hash=meta["weights_hash"], path=folder,
+        metrics=meta["metrics"], wrist=wrist, weights_hash=meta["weights_hash"],
+        model_hash=meta.get("model_hash", ""), path=folder,
     )
 
 
+# --- checkpoint.json, field by field --------------------------------------------------------------
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_rate(value: Any) -> bool:
+    return _is_number(value) and math.isfinite(value) and value > 0
+
+
+# field -> (valid?, what is expected); wrist_model is checked on its own
+_FIELDS: dict[str, tuple[Any, str]] = {
+    "kind": (lambda v: v in ("wrist", "target"), "'wrist' or 'target'"),
+    "model_config": (lambda v: isinstance(v, dict), "an object"),
+    "channels": (lambda v: isinstance(v, list) and all(isinstance(c, str) and c in IMU_CHANNELS for c in v)
+                 and len(set(v)) == len(v), "a list of distinct IMU channel names"),
+    "units": (lambda v: v == {k: UNITS[k] for k in QUANTITIES}, f"{ {k: UNITS[k] for k in QUANTITIES} }"),
+    "sample_rate_hz": (_is_rate, "a finite positive rate in Hz, e.g. 60"),
+    "n_inputs": (lambda v: isinstance(v, int) and not isinstance(v, bool), "a whole number"),
+    "data_hash": (lambda v: isinstance(v, str), "a string"),
+    "weights_hash": (lambda v: isinstance(v, str), "a string"),
+    "train_config": (lambda v: isinstance(v, dict), "an object"),
+    "history": (lambda v: isinstance(v, list), "a list"),
+    "metrics": (lambda v: isinstance(v, dict), "an object"),
+}
+_V2_FIELDS = {"model_hash": (lambda v: isinstance(v, str), "a string")}
+
+
+def _read_meta(meta_path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise CheckpointError(f"{meta_path}: not UTF-8 text; {RESTORE}") from None
+    except json.JSONDecodeError as error:
+        raise CheckpointError(f"{meta_path}: not valid JSON ({error}); {RESTORE}") from None
+    except RecursionError:
+        raise CheckpointError(f"{meta_path}: nested too deeply to be a checkpoint; {RESTORE}") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{meta_path}: expected a JSON object at the top level; {RESTORE}")
+    version = meta.get("version")
+    if meta.get("format") != FORMAT or isinstance(version, bool) or version not in READ_VERSIONS:
+        raise CheckpointError(f"{meta_path}: not an imureach checkpoint of version 1 or 2 (format "
+                              f"{_short(meta.get('format'))}, version {_short(version)}); "
+                              "upgrade imureach to read a newer version, or retrain")
+    fields = {**_FIELDS, **(_V2_FIELDS if version >= 2 else {})}
+    for key, (valid, expected) in fields.items():
+        if key not in meta:
+            raise CheckpointError(f"{meta_path}: {key} missing (expected {expected}); {RESTORE}")
+        if not valid(meta[key]):
+            raise CheckpointError(f"{meta_path}: {key} is {_short(meta[key])} (expected {expected}); {RESTORE}")
+    if "wrist_model" in meta:
+        _check_wrist_link(meta, meta_path)
+    return meta
+
+
+def _check_wrist_link(meta: dict[str, Any], meta_path: Path) -> None:
+    link = meta["wrist_model"]
+    keys = ("weights_hash", "model_hash") if meta["version"] >= 2 else ("weights_hash",)
+    expected = f"{{'path': '{WRIST_DIR}', " + ", ".join(f"'{k}': a string" for k in keys) + "}"
+    if (meta["kind"] != "target" or not isinstance(link, dict) or link.get("path") != WRIST_DIR
+            or not all(isinstance(link.get(k), str) for k in keys)):
+        raise CheckpointError(f"{meta_path}: wrist_model is {_short(link)} (expected {expected}, in a target "
+                              f"model only); {RESTORE}")
+
+
+def _short(value: Any, limit: int = 100) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
 def _build_model(meta: dict[str, Any], where: Path) -> WristMLP | TargetLSTM:
-    if meta["kind"] == "wrist":
-        return WristMLP(from_dict(WristModelConfig, meta["model_config"], str(where)), meta["n_inputs"])
-    if meta["kind"] == "target":
-        return TargetLSTM(from_dict(TargetModelConfig, meta["model_config"], str(where)), meta["n_inputs"])
-    raise CheckpointError(f"{where}: unknown model kind {meta['kind']!r} (expected 'wrist' or 'target')")
+    """The model of ``meta``, after its config (sizes within the bounds) and input count are checked."""
+    kind = meta["kind"]
+    cls, config_cls = (WristMLP, WristModelConfig) if kind == "wrist" else (TargetLSTM, TargetModelConfig)
+    try:
+        config = from_dict(config_cls, meta["model_config"], f"{where} model_config")
+    except ConfigError as error:
+        raise CheckpointError(f"{error}; {RESTORE}") from None
+    expected = _n_inputs(kind, config, meta["channels"])
+    if meta["n_inputs"] != expected:
+        raise CheckpointError(f"{where}: n_inputs is {meta['n_inputs']}, but a {kind} model on these channels and "
+                              f"config reads {expected}; {RESTORE}")
+    return cls(config, expected)
+
+
+def _n_inputs(kind: str, config: WristModelConfig | TargetModelConfig, channels: list[str]) -> int:
+    if kind == "wrist":
+        return len(channels)
+    return (len(channels) if config.uses_raw else 0) + (3 if config.uses_positions else 0)
+
+
+def _load_weights(model: WristMLP | TargetLSTM, weights_path: Path) -> None:
+    try:
+        tensors = load_file(weights_path)
+    except SafetensorError as error:
+        raise CheckpointError(f"{weights_path}: not a readable safetensors file ({error}); {RESTORE}") from None
+    expected = model.state_dict()
+    missing, unexpected = sorted(set(expected) - set(tensors)), sorted(set(tensors) - set(expected))
+    if missing or unexpected:
+        found = ([f"missing {_names(missing)}"] if missing else []) + ([f"unexpected {_names(unexpected)}"]
+                                                                        if unexpected else [])
+        raise CheckpointError(f"{weights_path}: tensors do not match the model in {META_FILE} ({'; '.join(found)}); "
+                              f"{RESTORE}")
+    for name, value in expected.items():
+        tensor = tensors[name]
+        if tensor.shape != value.shape or not tensor.is_floating_point():
+            raise CheckpointError(f"{weights_path}: tensor {name} is {tensor.dtype} {list(tensor.shape)}, the model "
+                                  f"in {META_FILE} needs floating point {list(value.shape)}; {RESTORE}")
+    bad = _nonfinite_tensors(tensors)
+    if bad:
+        raise CheckpointError(f"{weights_path}: tensors {_names(bad)} hold NaN or infinite values; the model "
+                              f"diverged in training or the file was changed, {RESTORE}")
+    for name in ("input_scale", "output_scale"):
+        if not bool((tensors[name] != 0).all()):
+            raise CheckpointError(f"{weights_path}: {name} holds zeros (inputs would be divided by zero); {RESTORE}")
+    model.load_state_dict(tensors)
+
+
+def _load_wrist(meta: dict[str, Any], folder: Path) -> Checkpoint:
+    link = meta["wrist_model"]
+    wrist = _load(folder / WRIST_DIR, kind="wrist")
+    if wrist.weights_hash != link["weights_hash"] or ("model_hash" in link and wrist.model_hash != link["model_hash"]):
+        raise CheckpointError(f"{folder / WRIST_DIR}: wrist model is not the one this target model was trained on")
+    return wrist
 
 
 def check_compatible(checkpoint: Checkpoint, meta: DatasetMeta, where: str = "dataset") -> None:
@@ -140,7 +307,7 @@ def check_compatible(checkpoint: Checkpoint, meta: DatasetMeta, where: str = "da
     missing = [c for c in checkpoint.channels if c not in meta.channels]
     if missing:
         raise CheckpointError(f"{name} reads channels {missing} that {where} does not have")
-    for quantity in ("gyro", "accel", "mag", "position"):
+    for quantity in QUANTITIES:
         if meta.units.get(quantity) != UNITS[quantity]:
             raise CheckpointError(f"{name} expects {quantity} in {UNITS[quantity]}, {where} has {meta.units.get(quantity)}")
     if abs(meta.sample_rate_hz - checkpoint.sample_rate_hz) > 1e-6:

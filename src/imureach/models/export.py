@@ -1,8 +1,8 @@
 """ONNX export of a checkpoint: ``model.onnx`` beside ``model.safetensors`` in each model folder.
 
 The exported graph is the model's ``predict`` (normalisation included), with a free batch
-dimension. Each file names the weights it was exported from, so a runtime refuses a stale
-export, and the export is checked against PyTorch on probe inputs before it is kept.
+dimension. Each file names the weights (and model hash) it was exported from, so a runtime
+refuses a stale export, and the export is checked against PyTorch on probe inputs before it is kept.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from imureach.models.checkpoint import Checkpoint, CheckpointError
 
 ONNX_FILE = "model.onnx"
 WEIGHTS_KEY = "imureach.weights_hash"
+MODEL_KEY = "imureach.model_hash"  # weights and config (checkpoint version 2)
 INPUT_NAME, OUTPUT_NAME = "inputs", "outputs"
 OPSET = 17
 TOLERANCE_M = 1e-4  # 0.1 mm: float32 kernels differ between runtimes, models err by tens of mm
@@ -33,15 +34,13 @@ class _Predict(nn.Module):
         return self.model.predict(inputs)
 
 
-def onnx_session(path: Path, threads: int = 1):
-    """An ONNX Runtime session on the CPU, single-threaded by default."""
+def onnx_session(path: Path, threads: int | None = 1):
+    """An ONNX Runtime session on the CPU, single-threaded by default (None: a thread per core)."""
     import onnxruntime as ort
 
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads  # one sample at a time: threads only add hand-off latency
-    options.inter_op_num_threads = 1
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    from imureach.stream.threads import onnx_session_options
+
+    return ort.InferenceSession(str(path), onnx_session_options(threads), providers=["CPUExecutionProvider"])
 
 
 def example_inputs(checkpoint: Checkpoint, batch: int, seed: int = 0) -> np.ndarray:
@@ -75,7 +74,8 @@ def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
                           output_names=[OUTPUT_NAME], dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
                           opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(staging))
-    onnx.helper.set_model_props(graph, {WEIGHTS_KEY: checkpoint.weights_hash, "imureach.kind": checkpoint.kind})
+    onnx.helper.set_model_props(graph, {WEIGHTS_KEY: checkpoint.weights_hash, MODEL_KEY: checkpoint.model_hash,
+                                        "imureach.kind": checkpoint.kind})
     onnx.save(graph, str(staging))
     _check_against_torch(checkpoint, staging)
     os.replace(staging, target)

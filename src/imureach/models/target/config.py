@@ -10,6 +10,11 @@ from imureach.features.sets import FEATURE_SETS
 # What each window step feeds the LSTMs: the paper's eq. (11), eq. (12), and the plain LSTM.
 TARGET_INPUTS = ("positions", "raw+positions", "raw")
 
+# Upper bounds of the sizes, so that no config (from a command line, a search or a checkpoint
+# file) builds a model beyond memory: all at once are 34 M parameters (136 MB), and a window of
+# 10 s at 60 Hz. The search space (space.py) and the paper's models lie well inside.
+SIZE_BOUNDS = {"window": 600, "branches": 16, "rows": 4, "hidden_size": 256, "cnn_channels": 64, "head_hidden": 256}
+
 
 @dataclass(frozen=True)
 class TargetModelConfig:
@@ -32,9 +37,12 @@ class TargetModelConfig:
             raise InputError(f"target model: input must be one of {TARGET_INPUTS}, got {self.input!r}")
         if self.feature_set not in FEATURE_SETS:
             raise InputError(f"target model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
-        for name in ("window", "branches", "rows", "hidden_size", "cnn_channels", "head_hidden"):
-            if getattr(self, name) < 1:
-                raise InputError(f"target model: {name} must be at least 1, got {getattr(self, name)}")
+        for name, bound in SIZE_BOUNDS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= bound:
+                raise InputError(f"target model: {name} must be a whole number from 1 to {bound}, got {value!r}")
+        if not 0.0 <= self.dropout < 1.0:  # NaN fails too
+            raise InputError(f"target model: dropout must be in [0, 1), got {self.dropout}")
 
     @property
     def uses_positions(self) -> bool:
