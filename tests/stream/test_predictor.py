@@ -161,3 +161,40 @@ def test_a_stream_joined_mid_reach_finds_every_later_reach(tiny_target: Checkpoi
     assert len(detected) == 2
     for found, true in zip(detected, onsets):
         assert true <= found <= true + 12
+
+
+def test_nonfinite_predictions_are_counted_and_never_published(tiny_target: Checkpoint, test_imu: np.ndarray) -> None:
+    import copy
+    import io
+    import json
+    from collections import Counter
+
+    import torch
+
+    from imureach.stream.pipeline import Pipeline
+    from imureach.stream.sinks import JsonLinesSink
+
+    poisoned = copy.copy(tiny_target)
+    poisoned.model = copy.deepcopy(tiny_target.model)
+    with torch.no_grad():
+        poisoned.model.head[-1].bias[1] = float("nan")  # as weights from a diverged run would
+    predictor = StreamingPredictor(poisoned, REPLAY)
+    window, samples = tiny_target.model.config.window, len(test_imu[0])
+    predictions = stream_episode(predictor, test_imu[0])
+    assert all(p.target_m is None for p in predictions)
+    assert all(p.wrist_m is not None and np.isfinite(p.wrist_m).all() for p in predictions)  # the wrist model is sound
+    assert [("nonfinite" in p.flags) for p in predictions] == [t >= window - 1 for t in range(samples)]
+    assert predictor.counters["nonfinite_predictions"] == samples - window + 1
+
+    class Source:
+        channels, sample_rate_hz, description, counters = IMU_CHANNELS, 60.0, "memory", Counter()
+
+        def __iter__(self):
+            return iter(ImuSample(values=v, received_s=0.0) for v in test_imu[0])
+
+    out = io.StringIO()
+    counters = Pipeline(Source(), StreamingPredictor(poisoned, REPLAY), [JsonLinesSink(stream=out)]).run()
+    assert counters["nonfinite_predictions"] == samples - window + 1
+    strict = [json.loads(line, parse_constant=lambda name: pytest.fail(f"{name} published"))
+              for line in out.getvalue().splitlines()]
+    assert len(strict) == samples and all(m["target_m"] is None for m in strict)

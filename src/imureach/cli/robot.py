@@ -65,10 +65,16 @@ def _add_robot(commands) -> None:
     p.add_argument("--pub", help="also publish the state on this ZeroMQ address (topic imureach.robot)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     _planner_options(p)
+    from imureach.stream.threads import add_threads_option
+
+    add_threads_option(p)
     p.set_defaults(run=_run_robot)
 
 
 def _run_robot(args: argparse.Namespace) -> int:
+    from imureach.stream.threads import pin_threads
+
+    pin_threads(args.threads)  # first: NumPy's and PyTorch's pools start at this size when they load
     from threading import Event
 
     from imureach.robot.live import LiveConfig, LiveRobot

@@ -124,6 +124,7 @@ class Pipeline:
 
     def all_counters(self) -> Counter[str]:
         merged = Counter(self.counters)
+        merged.update(getattr(self.predictor, "counters", {}))
         merged.update(getattr(self.source, "counters", {}))
         decoder = getattr(self.source, "decoder", None)
         if decoder is not None:

@@ -9,6 +9,7 @@ Loads a checkpoint; imports no training code.
 from __future__ import annotations
 
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +21,7 @@ from imureach.models.target import TargetModelConfig
 from imureach.stream.onset import OnsetConfig, OnsetDetector
 from imureach.stream.runtime import make_runtime
 from imureach.stream.sample import ImuSample
+from imureach.stream.threads import check_threads
 
 ONSET_MODES = ("detect", "none")
 
@@ -40,6 +42,9 @@ class PredictorConfig:
     # the models learnt from 2 s episodes: later in a reach the target is held at its last value
     # (flag "held") rather than predicted from windows unlike any seen in training; None: never hold
     hold_after_s: float | None = 2.0
+    # ONNX Runtime's threads per model (None: one per core); PyTorch's are the process's, see
+    # imureach.stream.threads. One: a sample at a time gains nothing from more (docs/streaming.md)
+    onnx_threads: int | None = 1
 
     def __post_init__(self) -> None:
         if self.onset not in ONSET_MODES:
@@ -48,6 +53,8 @@ class PredictorConfig:
             raise InputError("pre_onset_s and max_fill_samples must not be negative")
         if self.hold_after_s is not None and self.hold_after_s <= 0:
             raise InputError("hold_after_s must be positive (or None)")
+        if self.onnx_threads is not None:
+            check_threads(self.onnx_threads, "onnx_threads")
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,7 +69,7 @@ class Prediction:
     reach: int  # reaches started since the last reset; -1 before the first
     reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
     compute_s: float  # model time for this sample
-    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled", "held"
+    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled", "held", "nonfinite"
 
 
 class StreamingPredictor:
@@ -70,9 +77,11 @@ class StreamingPredictor:
         self.config = config
         self.sample_rate_hz = checkpoint.sample_rate_hz
         self.target_model, self.wrist_model = _split(checkpoint)
-        top = checkpoint.path
-        self._target = make_runtime(config.runtime, self.target_model, top) if self.target_model else None
-        self._wrist = make_runtime(config.runtime, self.wrist_model, top) if self.wrist_model else None
+        top, threads = checkpoint.path, config.onnx_threads
+        self._target = make_runtime(config.runtime, self.target_model, top, threads) if self.target_model else None
+        self._wrist = make_runtime(config.runtime, self.wrist_model, top, threads) if self.wrist_model else None
+        # nonfinite_predictions: samples whose wrist estimate or target held NaN or infinity (never published)
+        self.counters: Counter[str] = Counter()
         self.window = self.target_model.model.config.window if self.target_model else 1
         target_config: TargetModelConfig | None = self.target_model.model.config if self.target_model else None
         self._uses_positions = bool(target_config and target_config.uses_positions)
@@ -130,6 +139,10 @@ class StreamingPredictor:
         target = self._predict_target()
         if self._held is not None:
             flags.add("held")
+        wrist, target = _finite_or_none(wrist), _finite_or_none(target)
+        if (wrist is None and self._wrist is not None) or (target is None and self._target_due()):
+            flags.add("nonfinite")
+            self.counters["nonfinite_predictions"] += 1
         return Prediction(
             received_s=sample.received_s, seq=sample.seq, device_time_s=sample.device_time_s,
             wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
@@ -185,16 +198,21 @@ class StreamingPredictor:
     def _reach_samples(self) -> int:
         return 0 if self._reach_start is None else self._count - self._reach_start
 
+    def _target_due(self) -> bool:
+        return self._target is not None and self._reach_samples() >= self.window
+
     def _predict_target(self) -> np.ndarray | None:
-        if self._target is None or self._reach_samples() < self.window:
+        if not self._target_due():
             return None
         if self._held is not None:
             return self._held
         if self._hold_after is not None and self._reach_samples() > self._hold_after and self._last_target is not None:
             self._held = self._last_target
             return self._held
-        self._last_target = self._target(self._window())[0]
-        return self._last_target
+        target = self._target(self._window())[0]
+        if np.isfinite(target).all():
+            self._last_target = target  # only a finite target is ever held
+        return target
 
     def _window(self) -> np.ndarray:
         """(1, H, n_in) view of the last H step inputs, oldest first: the ring holds each row twice."""
@@ -208,6 +226,11 @@ def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None
     if checkpoint.kind == "target":
         return checkpoint, checkpoint.wrist
     raise CheckpointError(f"{checkpoint.path}: unknown model kind {checkpoint.kind!r}")
+
+
+def _finite_or_none(position: np.ndarray | None) -> np.ndarray | None:
+    """A model's output, or None where it holds NaN or infinity (diverged weights, extreme inputs)."""
+    return position if position is not None and np.isfinite(position).all() else None
 
 
 def _indices(channels: tuple[str, ...]) -> np.ndarray:
