@@ -1,4 +1,4 @@
-"""``imureach reproduce --profile quick``: every table row and figure filled, resumable, failures reported."""
+"""``imureach reproduce`` (the tiny profile): every table row and figure filled, resumable, failures reported."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from imureach.cli import main
 from imureach.study.jobs import Job, plan_jobs
-from imureach.study.profiles import full, quick
+from imureach.study.profiles import full, quick, tiny
 
 
 class _Page(HTMLParser):
@@ -62,9 +62,9 @@ def test_the_plan_covers_the_papers_study() -> None:
 
 
 @pytest.mark.slow
-def test_quick_profile_fills_every_row_and_figure_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_tiny_profile_fills_every_row_and_figure_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "report"
-    assert main(["reproduce", "--profile", "quick", "--out", str(out)]) == 0
+    assert main(["reproduce", "--profile", "tiny", "--out", str(out)]) == 0
     page = _Page()
     page.feed((out / "index.html").read_text())
     number = re.compile(r"^\d+\.\d ± \d+\.\d")
@@ -80,11 +80,11 @@ def test_quick_profile_fills_every_row_and_figure_and_resumes(tmp_path: Path, ca
     for figure in ("fig7_error_vs_window", "fig8_error_over_time", "fig9_heatmaps_lstm", "fig10_heatmaps_lstm_pos"):
         assert (out / "figures" / f"{figure}.png").exists() and figure in markdown
     results = json.loads((out / "results.json").read_text())
-    assert results["failures"] == [] and len(results["runs"]) == len(plan_jobs(quick(), [0]))
+    assert results["failures"] == [] and len(results["runs"]) == len(plan_jobs(tiny(), [0]))
     assert "48.62 ± 5.07" in markdown and "59.99 ± 12.01" in markdown  # the paper's values beside ours
     capsys.readouterr()
     # a second run reuses every finished run and writes the same numbers
-    assert main(["reproduce", "--profile", "quick", "--out", str(out)]) == 0
+    assert main(["reproduce", "--profile", "tiny", "--out", str(out)]) == 0
     again = json.loads((out / "results.json").read_text())
     assert all(run.get("cached") for run in again["runs"])
     assert again["tables"] == results["tables"]

@@ -44,10 +44,25 @@ def quick() -> StudyProfile:
     )
 
 
+def tiny() -> StudyProfile:
+    """Every table row and figure of ``quick`` on the least data that fills them: about a minute
+    on 2 cores, for the test suite and a first look (its numbers mean little)."""
+    return StudyProfile(
+        name="tiny",
+        simulator=SimulatorConfig(protocol=ProtocolConfig(train_per_cell=2, test_per_cell=1, train_sessions=2,
+                                                          test_sessions=1)),
+        wrist_train=WristTrainConfig(epochs=2, curriculum=CurriculumConfig(block=60, threshold_mm=250.0,
+                                                                            max_epochs_per_stage=1)),
+        target_train=TargetTrainConfig(epochs=2, window_stride=8, val_stride=8,
+                                       curriculum=CurriculumConfig(block=61, threshold_mm=400.0, max_epochs_per_stage=1)),
+        windows=(10, 30),
+    )
+
+
 def full() -> StudyProfile:
     """The paper's protocol: the default dataset (840 / 336 reaches) and the default training."""
     return StudyProfile(name="full", simulator=SimulatorConfig(), wrist_train=WristTrainConfig(),
                         target_train=TargetTrainConfig())
 
 
-PROFILES = {"quick": quick, "full": full}
+PROFILES = {"tiny": tiny, "quick": quick, "full": full}
