@@ -107,9 +107,10 @@ def test_state_dict_round_trip_continues_identically() -> None:
     assert restored.state is original.state is State.DISQUALIFIED
 
 
-@pytest.mark.parametrize("changes", [{"block": 0}, {"max_epochs_per_stage": 0}, {"threshold_mm": 0.0}])
+@pytest.mark.parametrize("changes", [{"block": 0}, {"max_epochs_per_stage": 0}, {"threshold_mm": 0.0},
+                                     {"threshold_mm": float("nan")}, {"threshold_mm": float("inf")}])
 def test_config_validation(changes) -> None:
-    with pytest.raises(ValueError, match="block and max_epochs_per_stage must be >= 1, threshold_mm > 0"):
+    with pytest.raises(ValueError, match="block and max_epochs_per_stage must be >= 1, threshold_mm finite and > 0"):
         CurriculumConfig(**changes)
 
 

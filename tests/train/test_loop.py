@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 
 import numpy as np
@@ -116,7 +117,28 @@ def test_resuming_a_disqualified_run_trains_nothing(tmp_path) -> None:
     assert again.history == first.history
 
 
-@pytest.mark.parametrize("changes", [{"epochs": 0}, {"batch_size": 0}, {"learning_rate": 0.0}])
-def test_train_config_validation(changes) -> None:
-    with pytest.raises(ValueError, match="epochs and batch_size must be >= 1 and learning_rate > 0"):
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"epochs": 0}, "training: epochs (--epochs) is 0; expected a whole number from 1 to 100000"),
+    ({"epochs": 10**9}, "training: epochs (--epochs) is 1000000000; expected a whole number from 1 to 100000"),
+    ({"batch_size": 0}, "training: batch_size (--batch-size) is 0; expected a whole number from 1 to 1048576"),
+    ({"learning_rate": 0.0}, "training: learning_rate (--lr) is 0.0; expected a finite rate > 0, e.g. 0.001"),
+    ({"learning_rate": math.inf}, "training: learning_rate (--lr) is inf; expected a finite rate > 0, e.g. 0.001"),
+    ({"learning_rate": math.nan}, "training: learning_rate (--lr) is nan; expected a finite rate > 0, e.g. 0.001"),
+    ({"weight_decay": math.nan}, "training: weight_decay is nan; expected a finite number >= 0, e.g. 1e-5"),
+    ({"grad_clip": math.inf}, "training: grad_clip is inf; expected a finite gradient norm > 0, e.g. 1"),
+    ({"lr_factor": 1.0}, "training: lr_factor is 1.0; expected a factor between 0 and 1, e.g. 0.8"),
+    ({"val_sessions": 0}, "training: val_sessions is 0; expected a whole number from 1 to 100000"),
+])
+def test_train_config_validation(changes, message: str) -> None:
+    with pytest.raises(ValueError) as error:
         TrainConfig(**changes)
+    assert str(error.value) == message
+
+
+def test_target_train_config_validation() -> None:
+    from imureach.train.target import TargetTrainConfig
+
+    with pytest.raises(ValueError, match="training: window_stride is 0; expected a whole number from 1 to 100000"):
+        TargetTrainConfig(window_stride=0)
+    with pytest.raises(ValueError, match=r"training: learning_rate \(--lr\) is inf"):
+        TargetTrainConfig(learning_rate=math.inf)

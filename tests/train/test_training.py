@@ -162,3 +162,37 @@ def test_target_resume_equals_an_uninterrupted_run(written_dataset: Dataset, tin
     assert [h["epoch"] for h in resumed.history] == [1, 2, 3]
     assert resumed.history == straight.history
     assert_same_weights(weights(resumed), weights(straight))
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--lr", "inf"], "training: learning_rate (--lr) is inf; expected a finite rate > 0, e.g. 0.001"),
+    (["--lr", "nan"], "training: learning_rate (--lr) is nan; expected a finite rate > 0, e.g. 0.001"),
+    (["--lr", "-1"], "training: learning_rate (--lr) is -1.0; expected a finite rate > 0, e.g. 0.001"),
+    (["--epochs", "0"], "training: epochs (--epochs) is 0; expected a whole number from 1 to 100000"),
+    (["--curriculum-threshold", "nan"], "curriculum: block and max_epochs_per_stage must be >= 1, threshold_mm finite "
+                                        "and > 0 (got block 10, max_epochs_per_stage 10, threshold_mm nan; "
+                                        "--curriculum-block, --curriculum-threshold)"),
+    (["--hidden", "8,100000"], "wrist model: hidden_sizes must be whole widths from 1 to 2048, got [8, 100000]"),
+])
+def test_train_refuses_unusable_options(small_dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+                                        options: list[str], message: str) -> None:
+    from imureach.cli import main
+
+    out = tmp_path / "wrist"
+    argv = ["train", "wrist", "--data", str(small_dataset_dir), "--out", str(out), "--quiet", "--epochs", "1", *options]
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"imureach: error: {message}\n"
+    assert not out.exists()
+
+
+def test_a_diverged_run_writes_no_model(small_dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from imureach.cli import main
+
+    out = tmp_path / "wrist"
+    argv = ["train", "wrist", "--data", str(small_dataset_dir), "--out", str(out), "--quiet", "--epochs", "2",
+            "--hidden", "8", "--no-curriculum", "--lr", "1e30"]  # finite, but the weights overflow to NaN
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (f"imureach: error: {out}: not written, the wrist model's weights hold NaN or "
+                                       "infinite values (net.0.weight, net.0.bias, net.2.weight and 1 more); the "
+                                       "training diverged: lower --lr, or check the data\n")
+    assert not out.exists()

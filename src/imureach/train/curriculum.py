@@ -11,6 +11,7 @@ States: ``training`` (some steps not yet admitted) -> ``complete`` (all admitted
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -25,8 +26,10 @@ class CurriculumConfig:
     max_epochs_per_stage: int = 10
 
     def __post_init__(self) -> None:
-        if self.block < 1 or self.max_epochs_per_stage < 1 or self.threshold_mm <= 0:
-            raise InputError("curriculum: block and max_epochs_per_stage must be >= 1, threshold_mm > 0")
+        if self.block < 1 or self.max_epochs_per_stage < 1 or not 0 < self.threshold_mm < math.inf:  # NaN fails
+            raise InputError("curriculum: block and max_epochs_per_stage must be >= 1, threshold_mm finite and > 0 "
+                             f"(got block {self.block}, max_epochs_per_stage {self.max_epochs_per_stage}, "
+                             f"threshold_mm {self.threshold_mm}; --curriculum-block, --curriculum-threshold)")
 
 
 class State(str, Enum):

@@ -38,8 +38,31 @@ class TrainConfig:
         return dataclasses.replace(self, curriculum=dataclasses.replace(self.curriculum, enabled=False))
 
     def __post_init__(self) -> None:
-        if self.epochs < 1 or self.batch_size < 1 or self.learning_rate <= 0:
-            raise InputError("training: epochs and batch_size must be >= 1 and learning_rate > 0")
+        check_count("epochs", self.epochs, 1, MAX_EPOCHS, "--epochs")
+        check_count("batch_size", self.batch_size, 1, MAX_BATCH, "--batch-size")
+        check_number("learning_rate", self.learning_rate, "a finite rate > 0, e.g. 0.001", lambda v: v > 0, "--lr")
+        check_number("weight_decay", self.weight_decay, "a finite number >= 0, e.g. 1e-5", lambda v: v >= 0)
+        check_number("grad_clip", self.grad_clip, "a finite gradient norm > 0, e.g. 1", lambda v: v > 0)
+        check_number("lr_factor", self.lr_factor, "a factor between 0 and 1, e.g. 0.8", lambda v: 0 < v < 1)
+        check_count("lr_patience", self.lr_patience, 0, MAX_EPOCHS)
+        check_count("val_sessions", self.val_sessions, 1, MAX_EPOCHS)
+
+
+MAX_EPOCHS = 100_000
+MAX_BATCH = 1 << 20
+
+
+def check_count(name: str, value: int, low: int, high: int, flag: str = "") -> None:
+    """A whole number from ``low`` to ``high``, or an InputError naming the field (and its flag)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise InputError(f"training: {name}{f' ({flag})' if flag else ''} is {value!r}; expected a whole number "
+                         f"from {low} to {high}")
+
+
+def check_number(name: str, value: float, expected: str, within, flag: str = "") -> None:
+    """A finite number for which ``within`` holds (NaN and infinity never do: they train a NaN model)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not within(value):
+        raise InputError(f"training: {name}{f' ({flag})' if flag else ''} is {value!r}; expected {expected}")
 
 
 class Task(Protocol):

@@ -24,7 +24,7 @@ from imureach.models.inference import predict_wrist, step_inputs, windows_of
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
-from imureach.train.loop import TrainConfig, fit
+from imureach.train.loop import MAX_EPOCHS, TrainConfig, check_count, fit
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,11 @@ class TargetTrainConfig(TrainConfig):
     window_stride: int = 1  # train on every n-th window (quick profiles)
     # the original runs admitted 2 windows per stage; 10 keeps training to minutes on 2 cores
     curriculum: CurriculumConfig = field(default_factory=lambda: CurriculumConfig(block=10, threshold_mm=120.0))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_count("val_stride", self.val_stride, 1, MAX_EPOCHS)
+        check_count("window_stride", self.window_stride, 1, MAX_EPOCHS)
 
 
 class TargetTask:
