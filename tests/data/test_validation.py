@@ -90,10 +90,21 @@ def scaled(table: pa.Table, names: list[str], factor: float) -> pa.Table:
 # --- the helper itself ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("content_hash", ["recompute", "clear"])
-def test_good_table_through_helper_reads(good_table, meta, tmp_path, content_hash) -> None:
-    folder = write_folder(tmp_path / "ds", good_table, meta, content_hash)
+def test_good_table_through_helper_reads(good_table, meta, tmp_path) -> None:
+    folder = write_folder(tmp_path / "ds", good_table, meta)
     assert read_dataset(folder).table.equals(good_table)
+
+
+@pytest.mark.parametrize("change", ["clear", "delete"])
+def test_a_missing_content_hash_is_refused(good_table, meta, tmp_path, change) -> None:
+    folder = write_folder(tmp_path / "ds", good_table, meta, "clear")
+    if change == "delete":
+        meta.pop("content_hash")
+        (folder / META_FILE).write_text(json.dumps(meta))
+    assert_error(folder, f"{folder / META_FILE}: content_hash missing, so {FRAMES_FILE} cannot be checked; re-create "
+                         f'the dataset, or set "content_hash" to "sha256:" followed by the output of '
+                         f"`sha256sum {folder / FRAMES_FILE}`")
+    assert read_dataset(folder, verify_hash=False).table.equals(good_table)
 
 
 # --- the folder and dataset.json --------------------------------------------------------------
@@ -195,10 +206,13 @@ def test_sample_rate_not_a_number(good_table, meta, tmp_path) -> None:
     assert_error(folder, f"{folder / META_FILE}.sample_rate_hz: expected a number, got '60 Hz'")
 
 
-def test_non_positive_sample_rate(good_table, meta, tmp_path) -> None:
-    meta["sample_rate_hz"] = 0
+@pytest.mark.parametrize("rate, shown", [(0, "0.0"), (-60, "-60.0"), (math.inf, "inf"), (1e9, "1000000000.0"),
+                                         (0.5, "0.5"), (math.nan, "nan")])
+def test_implausible_sample_rate(good_table, meta, tmp_path, rate, shown) -> None:
+    meta["sample_rate_hz"] = rate  # json writes Infinity and NaN, which json reads back
     folder = write_folder(tmp_path / "ds", good_table, meta)
-    assert_error(folder, f"{folder / META_FILE}: sample_rate_hz must be positive, e.g. 60 (got 0.0)")
+    assert_error(folder, f"{folder / META_FILE}: sample_rate_hz is {shown} (expected a finite rate in Hz from 1 to "
+                         "10000, e.g. 60)")
 
 
 def test_unknown_key_in_json(good_table, meta, tmp_path) -> None:
@@ -433,14 +447,43 @@ def test_gyro_in_deg_per_s(good_table, meta, tmp_path) -> None:
     gyro = [f"{band}_gyro_{a}" for band in ("wrist", "upper_arm") for a in "xyz"]
     table = scaled(good_table, gyro, 180 / math.pi)
     cols = [table.column(f"wrist_gyro_{a}").to_numpy().astype(np.float64) for a in "xyz"]
-    peak = float(np.max(np.sqrt(sum(c * c for c in cols))))
+    peak = float(np.percentile(np.sqrt(sum(c * c for c in cols)), 99))
     assert peak > 60.0
     folder = write_folder(tmp_path / "ds", table, meta)
     assert_error(
         folder,
-        f"{folder / FRAMES_FILE}: wrist_gyro reaches {peak:.3g}, above any rad/s a human arm makes "
-        "(looks like deg/s: multiply by pi/180)",
+        f"{folder / FRAMES_FILE}: wrist_gyro's 99th percentile magnitude is {peak:.3g}, above any rad/s a human "
+        "arm makes (looks like deg/s: multiply by pi/180)",
     )
+
+
+@pytest.mark.parametrize("name, value, unit, limit", [
+    ("wrist_accel_y", 1e5, "m/s^2", "156.9"), ("upper_arm_accel_z", -180.0, "m/s^2", "156.9"),
+    ("wrist_mag_x", 1e6, "uT", "4912"), ("upper_arm_gyro_x", 40.0, "rad/s", "34.91"),
+])
+def test_a_single_frame_beyond_the_sensor_range_is_refused(good_table, meta, tmp_path, name, value, unit,
+                                                          limit) -> None:
+    values = column(good_table, name)
+    values[rows_of(5)][17] = value  # one frame: every median stays as it was
+    folder = write_folder(tmp_path / "ds", with_column(good_table, name, values), meta)
+    assert_error(folder, f"{folder / FRAMES_FILE}: column {name!r} reaches {abs(value):.4g} {unit} at episode 5, "
+                         f"frame 17, beyond the sensor's full range of {limit} {unit} (MPU-9250: 2000 deg/s, 16 g, "
+                         "4912 uT); a spike or a wrong unit: fix or drop that episode")
+
+
+def test_a_sensor_near_its_full_range_is_accepted(good_table, meta, tmp_path) -> None:
+    values = column(good_table, "wrist_gyro_z")
+    values[rows_of(5)][17] = -36.0  # 2000 deg/s is 34.9 rad/s; a calibration may add a few percent
+    folder = write_folder(tmp_path / "ds", with_column(good_table, "wrist_gyro_z", values), meta)
+    assert read_dataset(folder).n_episodes == N_EPISODES
+
+
+def test_a_single_marker_frame_far_away_is_refused(good_table, meta, tmp_path) -> None:
+    values = column(good_table, "elbow_x")
+    values[rows_of(3)][40] = 250.0
+    folder = write_folder(tmp_path / "ds", with_column(good_table, "elbow_x", values), meta)
+    assert_error(folder, f"{folder / FRAMES_FILE}: column 'elbow_x' is 250 m from the board origin at episode 3, "
+                         "frame 40, beyond 10 m (a spike or a wrong unit); fix or drop that episode")
 
 
 def test_markers_in_mm(good_table, meta, tmp_path) -> None:

@@ -153,14 +153,25 @@ def read_dataset(path: str | os.PathLike, verify_hash: bool = True) -> Dataset:
         meta = DatasetMeta.from_json(meta_path.read_text(), where=str(meta_path))
     except ConfigError as error:
         raise DatasetError(str(error)) from None
-    if verify_hash and meta.content_hash and file_hash(frames_path) != meta.content_hash:
+    if verify_hash:
+        _check_hash(meta, meta_path, frames_path)
+    table = _read_table(frames_path)
+    table = validate_table(table, meta, where=str(frames_path))
+    return Dataset(meta, table)
+
+
+def _check_hash(meta: DatasetMeta, meta_path: Path, frames_path: Path) -> None:
+    # every dataset imureach writes carries its hash; without one a changed file would go unnoticed
+    if not meta.content_hash:
+        raise DatasetError(
+            f"{meta_path}: content_hash missing, so {FRAMES_FILE} cannot be checked; re-create the dataset, or "
+            f'set "content_hash" to "sha256:" followed by the output of `sha256sum {frames_path}`'
+        )
+    if file_hash(frames_path) != meta.content_hash:
         raise DatasetError(
             f"{frames_path}: content hash differs from {META_FILE} (the file changed after it was "
             "written); restore it, or re-create the dataset so dataset.json describes it"
         )
-    table = _read_table(frames_path)
-    table = validate_table(table, meta, where=str(frames_path))
-    return Dataset(meta, table)
 
 
 def _read_table(path: Path) -> pa.Table:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,6 +12,19 @@ from imureach.config import ConfigError, from_dict, to_dict
 from imureach.data.board import Board
 from imureach.data.schema import FORMAT_NAME, IMU_CHANNELS, SCHEMA_VERSION, UNITS
 from imureach.errors import InputError
+
+# Sample rates a body-worn IMU can have, Hz: below 1 Hz no reach is seen, above 10 kHz no such band exists.
+MIN_RATE_HZ, MAX_RATE_HZ = 1.0, 10_000.0
+
+
+def check_sample_rate(rate: Any, name: str = "sample_rate_hz") -> float:
+    """``rate`` as a float when it is a finite rate in Hz from MIN_RATE_HZ to MAX_RATE_HZ; else InputError."""
+    plausible = isinstance(rate, (int, float)) and not isinstance(rate, bool) and math.isfinite(rate)
+    if not (plausible and MIN_RATE_HZ <= rate <= MAX_RATE_HZ):
+        raise InputError(f"{name} is {rate!r} (expected a finite rate in Hz from {MIN_RATE_HZ:g} to "
+                         f"{MAX_RATE_HZ:g}, e.g. 60)")
+    return float(rate)
+
 
 BOARD_FRAME = (
     "origin at the centre of the board surface; x to the right as seen by a person facing the "
@@ -59,6 +73,9 @@ class DatasetMeta:
     schema_version: int = SCHEMA_VERSION
     format: str = FORMAT_NAME
     board_frame: str = BOARD_FRAME
+
+    def __post_init__(self) -> None:
+        check_sample_rate(self.sample_rate_hz)
 
     @property
     def duration_s(self) -> float:

@@ -7,6 +7,7 @@ without reordering.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import pyarrow as pa
@@ -37,6 +38,11 @@ UNITS: dict[str, str] = {
     "time": "s",
     "quaternion": "1",
 }
+
+# Full-scale range of each sensor (the MPU-9250 at its widest settings: 2000 deg/s, 16 g, 4912 uT) in
+# dataset units: no reading can exceed it, so a larger value is a spike or a wrong unit.
+FULL_RANGE: dict[str, float] = {"gyro": math.radians(2000.0), "accel": 16 * 9.80665, "mag": 4912.0}
+MAX_POSITION_M = 10.0  # from the board's origin: beyond any room a reach happens in
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,17 @@ from imureach.data.meta import DatasetMeta
 from imureach.data.schema import (
     COLUMNS,
     COLUMNS_BY_NAME,
+    FULL_RANGE,
     IMU_CHANNELS,
+    MARKER_COLUMNS,
+    MAX_POSITION_M,
     REQUIRED_COLUMNS,
     SPLITS,
+    TARGET_COLUMNS,
+    UNITS,
 )
+
+RANGE_MARGIN = 1.1  # over a sensor's full range: what its calibration's scale and offset may add
 
 
 def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:
@@ -36,6 +43,7 @@ def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:
     _check_duplicate_content(table, starts, meta.episode_length, where)
     _check_labels(table, starts, meta, where)
     _check_unit_plausibility(table, where)
+    _check_full_range(table, where)
     return table
 
 
@@ -43,8 +51,6 @@ def _check_meta(meta: DatasetMeta, where: str) -> None:
     meta_file = Path(where).with_name("dataset.json")
     if tuple(meta.channels) != IMU_CHANNELS:
         raise DatasetError(f"{meta_file}: channels {list(meta.channels)} differ from the schema's {list(IMU_CHANNELS)}")
-    if not meta.sample_rate_hz > 0:
-        raise DatasetError(f"{meta_file}: sample_rate_hz must be positive, e.g. 60 (got {meta.sample_rate_hz})")
     if meta.episode_length < 2:
         raise DatasetError(f"{meta_file}: episode_length must be at least 2 frames (got {meta.episode_length})")
 
@@ -221,11 +227,11 @@ def _check_unit_plausibility(table: pa.Table, where: str) -> None:
             raise DatasetError(
                 f"{where}: {band}_accel median magnitude is {accel:.3g}, expected about 9.81 m/s^2{hint}"
             )
-        gyro = float(np.max(norms(f"{band}_gyro")))
+        gyro = float(np.percentile(norms(f"{band}_gyro"), 99))  # not the maximum: one spike is not a unit
         if gyro > 60.0:
             raise DatasetError(
-                f"{where}: {band}_gyro reaches {gyro:.3g}, above any rad/s a human arm makes "
-                "(looks like deg/s: multiply by pi/180)"
+                f"{where}: {band}_gyro's 99th percentile magnitude is {gyro:.3g}, above any rad/s a human arm "
+                "makes (looks like deg/s: multiply by pi/180)"
             )
         mag = float(np.median(norms(f"{band}_mag")))
         if not 5.0 <= mag <= 500.0:
@@ -237,4 +243,24 @@ def _check_unit_plausibility(table: pa.Table, where: str) -> None:
             raise DatasetError(
                 f"{where}: {marker} markers are {reach:.3g} from the board origin; positions must be in "
                 "metres relative to the board (looks like mm: divide by 1000)"
+            )
+
+
+def _check_full_range(table: pa.Table, where: str) -> None:
+    """Catch single-frame spikes the medians above miss: no reading beyond its sensor's full range,
+    no position beyond any room."""
+    for name in (*IMU_CHANNELS, *MARKER_COLUMNS, *TARGET_COLUMNS):
+        quantity = COLUMNS_BY_NAME[name].unit
+        values = np.abs(table.column(name).to_numpy())
+        row = int(np.argmax(values))
+        if quantity in FULL_RANGE and values[row] > FULL_RANGE[quantity] * RANGE_MARGIN:
+            raise DatasetError(
+                f"{where}: column {name!r} reaches {values[row]:.4g} {UNITS[quantity]} at {_row_label(table, row)}, "
+                f"beyond the sensor's full range of {FULL_RANGE[quantity]:.4g} {UNITS[quantity]} (MPU-9250: 2000 "
+                "deg/s, 16 g, 4912 uT); a spike or a wrong unit: fix or drop that episode"
+            )
+        if quantity == "position" and values[row] > MAX_POSITION_M:
+            raise DatasetError(
+                f"{where}: column {name!r} is {values[row]:.4g} m from the board origin at {_row_label(table, row)}, "
+                f"beyond {MAX_POSITION_M:g} m (a spike or a wrong unit); fix or drop that episode"
             )

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from imureach.data.board import Board
-from imureach.data.meta import Participant
+from imureach.data.meta import Participant, check_sample_rate
 from imureach.errors import InputError
 
 # The paper's participants (Table: arm lengths). Participant 1 recorded all training data.
@@ -39,8 +39,9 @@ class ProtocolConfig:
             raise InputError("protocol: train_per_cell and test_per_cell must be >= 0 and not both 0")
         if self.train_sessions < 1 or self.test_sessions < 1:
             raise InputError("protocol: train_sessions and test_sessions must be at least 1")
-        if self.episode_length < 30 or self.sample_rate_hz <= 0:
-            raise InputError("protocol: episode_length must be >= 30 frames and sample_rate_hz > 0")
+        check_sample_rate(self.sample_rate_hz)
+        if self.episode_length < 30:
+            raise InputError("protocol: episode_length must be >= 30 frames")
 
     @property
     def duration_s(self) -> float:
