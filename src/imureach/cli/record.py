@@ -101,7 +101,7 @@ def _run_record(args: argparse.Namespace) -> int:
 
 
 def _header_and_plan(args: argparse.Namespace):
-    from imureach.data.meta import Participant
+    from imureach.data.meta import Participant, check_sample_rate
     from imureach.record.plan import PlanConfig, make_plan, read_plan
     from imureach.record.recording import HEADER_FILE, EpisodeWindow, RecordingHeader, read_recording
 
@@ -117,6 +117,7 @@ def _header_and_plan(args: argparse.Namespace):
         raise InputError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
     from imureach.data.board import Board
 
+    check_sample_rate(args.rate, "--rate")  # before the 2 s window is counted in its samples
     board = Board()
     cells = tuple(args.cells.split(",")) if args.cells else None
     prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed,

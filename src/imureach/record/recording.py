@@ -27,7 +27,7 @@ import pyarrow.parquet as pq
 
 from imureach.atomic import write_file
 from imureach.data.board import Board
-from imureach.data.meta import Participant
+from imureach.data.meta import Participant, check_sample_rate
 from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.errors import InputError
 from imureach.record.plan import Prompt, plan_from_json, plan_to_json
@@ -62,6 +62,9 @@ class RecordingHeader:
     split: str = "train"
     created_unix_s: float = 0.0
 
+    def __post_init__(self) -> None:
+        check_sample_rate(self.sample_rate_hz)
+
     def to_json(self) -> str:
         return json.dumps({
             "format": FORMAT, "version": VERSION, "created_unix_s": self.created_unix_s,
@@ -89,7 +92,7 @@ class RecordingHeader:
                        sample_rate_hz=float(data["sample_rate_hz"]), plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
                        window=EpisodeWindow(**data["window"]), board=Board(**data["board"]),
                        split=str(data["split"]), created_unix_s=float(data["created_unix_s"]))
-        except (KeyError, TypeError) as error:
+        except (KeyError, TypeError, ValueError) as error:
             raise InputError(f"{where}: missing or malformed field ({error}); restore recording.json from a copy "
                              "(the samples and events beside it are intact)") from None
 
