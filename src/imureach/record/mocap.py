@@ -66,8 +66,14 @@ def read_mocap(path: str | Path, names: MarkerNames = MarkerNames()) -> MocapTak
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"motion-capture file {path} not found")
-    with open(path, newline="", encoding="utf-8-sig") as handle:
-        rows = list(csv.reader(handle))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            rows = list(csv.reader(handle))
+    except UnicodeDecodeError as error:
+        raise InputError(f"{path}: not UTF-8 text (byte {error.start} cannot be read); export the take again as "
+                         "CSV") from None
+    except csv.Error as error:
+        raise InputError(f"{path}: not a CSV file ({error}); export the take again as CSV") from None
     if rows and rows[0] and rows[0][0] == "Format Version":
         return _read_motive(rows, path, names)
     return _read_generic(rows, path)
@@ -86,6 +92,8 @@ def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
     if not rows:
         raise InputError(f"{path}: empty motion-capture file")
     header, body = rows[0], rows[1:]
+    if not body:
+        raise InputError(f"{path}: a header and no frames; export the take again with its frames")
     missing = [c for c in generic_columns() if c not in header]
     if missing:
         raise InputError(f"{path}: columns {', '.join(missing)} missing; the generic layout is "
@@ -138,8 +146,9 @@ def _read_motive(rows: list[list[str]], path: Path, names: MarkerNames) -> Mocap
     units = settings.get("Length Units", "Meters")
     if units not in MOTIVE_UNITS:
         raise InputError(f"{path}: Length Units {units!r} not understood (expected one of {', '.join(MOTIVE_UNITS)})")
-    kinds, labels, quantities, axes = rows[2], rows[3], rows[5], rows[6]
-    table = _numbers(rows[7:], path, 8)
+    width = max(2, *(len(row) for row in rows[2:7]))  # a frame's number and time, then the header's columns
+    kinds, labels, quantities, axes = (rows[i] + [""] * (width - len(rows[i])) for i in (2, 3, 5, 6))
+    table = _numbers(rows[7:], path, 8, width)
     scale = MOTIVE_UNITS[units]
 
     def columns(label: str, kind_prefix: str, quantity: str, want: str) -> np.ndarray:
@@ -223,8 +232,9 @@ def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(wxyz.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(wxyz.shape[:-1] + (3, 3))
 
 
-def _numbers(rows: list[list[str]], path: Path, first_line: int) -> np.ndarray:
-    width = max((len(r) for r in rows), default=0)
+def _numbers(rows: list[list[str]], path: Path, first_line: int, width: int = 0) -> np.ndarray:
+    """(len(rows), at least ``width``) floats; empty cells and short rows are NaN."""
+    width = max(width, *(len(r) for r in rows)) if rows else width
     table = np.full((len(rows), width), np.nan)
     for i, row in enumerate(rows):
         for j, text in enumerate(row):
