@@ -98,6 +98,8 @@ def _add_stream(commands) -> None:
                    help="serial reads: block (default) or spin, which spends a core to cut latency by a third")
     p.add_argument("--cpu", type=int, help="run the loop on this CPU only")
     p.add_argument("--count", type=int, help="stop after this many samples")
+    p.add_argument("--give-up-after", type=float, metavar="SECONDS",
+                   help="stop with an error after this long without samples (default: wait until stopped)")
     _threads_option(p)
     p.set_defaults(run=_run_stream)
 
@@ -144,6 +146,7 @@ def _run_stream(args: argparse.Namespace) -> int:
     from imureach.stream.sinks import make_sink
 
     pin(args.cpu)
+    give_up = _give_up_after(args)
     stop = Event()
     predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset,
                                                                              onnx_threads=args.threads))
@@ -153,7 +156,9 @@ def _run_stream(args: argparse.Namespace) -> int:
     where = ", ".join(getattr(s, "address", type(s).__name__) for s in sinks)
     print(f"streaming {source.description} through {args.model} ({args.runtime}) to {where}; Ctrl-C stops",
           file=sys.stderr, flush=True)
-    pipeline = Pipeline(source, predictor, sinks, PipelineConfig(max_samples=args.count))
+    pipeline = Pipeline(source, predictor, sinks, PipelineConfig(max_samples=args.count,
+                                                                 give_up_after_s=give_up),
+                        tell=lambda line: print(f"imureach stream: {line}", file=sys.stderr, flush=True))
     started = time.perf_counter()
     try:
         pipeline.run()
@@ -168,6 +173,13 @@ def _run_stream(args: argparse.Namespace) -> int:
     shown = ", ".join(f"{k} {v}" for k, v in sorted(counters.items()) if v)
     print(f"stream ended after {elapsed:.1f} s: {shown or 'nothing received'}", file=sys.stderr, flush=True)
     return 0
+
+
+def _give_up_after(args: argparse.Namespace) -> float | None:
+    seconds = args.give_up_after
+    if seconds is not None and not 0 < seconds < float("inf"):
+        raise InputError(f"--give-up-after {seconds:g}: expected a positive number of seconds, e.g. 30")
+    return seconds
 
 
 def _add_listen(commands) -> None:

@@ -42,5 +42,15 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
     }
 
 
+STATUS_SCHEMA = "imureach.status/1"
+
+
+def status_message(source: str, waiting_for: str, quiet_s: float) -> dict:
+    """What the stream tells its subscribers while it has nothing to predict from (at least once
+    a second): the source, what it waits for, and how long since the last prediction (s)."""
+    return {"schema": STATUS_SCHEMA, "state": "waiting", "source": source, "waiting_for": waiting_for,
+            "quiet_s": round(quiet_s, 3), "published_s": time.perf_counter(), "unix_time_s": time.time()}
+
+
 def encode(message: dict) -> bytes:
     return json.dumps(message, separators=(",", ":")).encode()

@@ -1,14 +1,16 @@
 """Where samples come from: a serial device (either protocol), or episodes of a dataset replayed.
 
 A source yields ``ImuSample``s and ``Boundary`` events (a replayed episode starts, the device
-came back after a disconnect): the pipeline resets the predictor on each boundary.
+came back after a disconnect): the pipeline resets the predictor on each boundary. A serial
+source that has no sample to give yields ``Waiting`` (what it waits for) at least every 0.25 s,
+so the pipeline can tell its subscribers, and give up, while the device is absent or silent.
 """
 
 from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event
@@ -36,6 +38,16 @@ class Idle:
 
 
 IDLE = Idle()
+
+
+@dataclass(frozen=True)
+class Waiting:
+    """Yielded by a source with no sample to give: what it waits for, in words."""
+
+    what: str  # e.g. "serial:/dev/ttyACM0 to open (... No such file or directory ...)"
+
+
+WAIT_SLICE_S = 0.25  # a source waiting longer (a reconnect backoff) yields Waiting this often
 
 
 @dataclass(frozen=True)
@@ -67,6 +79,8 @@ class SerialSource:
         self.decoder = make_decoder(config.protocol, **config.decoder_options)
         self._port = None
         self._last_data_s = 0.0
+        self._silent = Waiting(f"samples from {self.description}")
+        self._undecodable = Waiting(f"samples from {self.description} (bytes arrive, none decode as {config.protocol})")
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -80,7 +94,7 @@ class SerialSource:
         first = True
         while not self.stop.is_set():
             if self._port is None:
-                if not self._open(serial, first):
+                if not (yield from self._open(serial, first)):
                     return
                 if not first:
                     yield Boundary("reconnect")
@@ -93,10 +107,16 @@ class SerialSource:
                 self._close()
                 continue
             if data:
-                received = time.perf_counter()
-                yield from self.decoder.feed(data, received)
+                received, decoded = time.perf_counter(), False
+                for item in self.decoder.feed(data, received):
+                    decoded = True
+                    yield item
+                if not decoded:
+                    yield self._undecodable
             elif self.config.poll == "spin":
                 yield IDLE
+            else:
+                yield self._silent
 
     def _read(self) -> bytes:
         waiting = self._port.in_waiting
@@ -111,7 +131,8 @@ class SerialSource:
         self._last_data_s = time.perf_counter()
         return data
 
-    def _open(self, serial, first: bool) -> bool:
+    def _open(self, serial, first: bool) -> Generator[Waiting, None, bool]:
+        """Open the port, retrying with backoff; yields Waiting meanwhile, returns False if stopped."""
         delay = self.config.reconnect_initial_s
         while not self.stop.is_set():
             try:
@@ -120,9 +141,16 @@ class SerialSource:
                     self.counters["reconnects"] += 1
                     self.decoder = _fresh_decoder(self.decoder, self.config)  # resume mid-stream
                 return True
-            except (serial.SerialException, OSError):
+            except (serial.SerialException, OSError) as error:
                 self.counters["open_failures"] += 1
-                self.stop.wait(delay)
+                waiting = Waiting(f"{self.description} to open ({error})")
+                retry = time.perf_counter() + delay
+                while not self.stop.is_set():
+                    yield waiting
+                    left = retry - time.perf_counter()
+                    if left <= 0:
+                        break
+                    self.stop.wait(min(left, WAIT_SLICE_S))
                 delay = min(2 * delay, self.config.reconnect_max_s)
         return False
 
