@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
+from imureach.atomic import write_json
 from imureach.data.dataset import read_dataset, write_dataset
 from imureach.data.summary import summarize
 from imureach.eval.evaluate import (
@@ -20,6 +21,7 @@ from imureach.eval.figures import plot_error_over_time, plot_heatmaps
 from imureach.models.checkpoint import load_checkpoint, save_checkpoint
 from imureach.models.target import TargetModelConfig
 from imureach.models.wrist import WristModelConfig
+from imureach.outputs import DEMO, check_into
 from imureach.sim.config import SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.train.curriculum import CurriculumConfig
@@ -167,7 +169,9 @@ STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
 
 def run_demo(out: Path, seed: int = 0) -> int:
     ctx = DemoContext(out=Path(out), seed=seed)
-    ctx.out.mkdir(parents=True, exist_ok=True)
+    # the demo replaces its own dataset/ and models/: only in a new or empty folder, or an earlier demo's
+    check_into(ctx.out, DEMO, command="demo", strict=True)
+    write_json(ctx.out / DEMO.markers[0], {"seed": seed})
     started = time.perf_counter()
     for number, (title, stage) in enumerate(STAGES, start=1):
         print(f"[{number}/{len(STAGES)}] {title} ...", flush=True)

@@ -74,6 +74,13 @@ def _url(args: argparse.Namespace) -> str:
     return args.storage or str(args.out / JOURNAL)
 
 
+def _check_out(out: Path, command: str) -> None:
+    """The study's files go into --out: never into a dataset, a checkpoint or another command's folder."""
+    from imureach.outputs import TUNING, check_into
+
+    check_into(out, TUNING, command=command)
+
+
 def _check(args: argparse.Namespace):
     """The tunable model of --model, once the options are checked (before any file is made)."""
     from imureach.tune.models import tunable
@@ -121,6 +128,7 @@ def _run_tune(args: argparse.Namespace) -> int:
 
     _quiet_optuna()
     model = _check(args)
+    _check_out(args.out, "tune")
     open_storage(_url(args))  # a bad URL fails before any data is made
     spec = _spec(args, model)
     name = args.study or spec.model
@@ -135,6 +143,7 @@ def _run_create(args: argparse.Namespace) -> int:
 
     _quiet_optuna()
     model = _check(args)
+    _check_out(args.out, "tune create")
     storage = open_storage(_url(args))  # a bad URL fails before any data is made
     spec = _spec(args, model)
     name, url = args.study or spec.model, _url(args)
@@ -163,6 +172,7 @@ def _run_worker(args: argparse.Namespace) -> int:
     from imureach.tune.worker import load_setup
 
     _quiet_optuna()
+    _check_out(args.out, "tune worker")
     url = _url(args)
     storage = open_storage(url, create=False)
     name = _study_name(args, storage)
@@ -175,8 +185,10 @@ def _run_worker(args: argparse.Namespace) -> int:
 
 
 def _run_report(args: argparse.Namespace) -> int:
+    from imureach.outputs import TUNING_REPORT, check_into
     from imureach.tune.storage import open_storage
 
+    check_into(args.out, TUNING_REPORT, command="tune report")
     return _report(_study_name(args, open_storage(args.storage, create=False)), args.storage, args.out)
 
 
@@ -201,6 +213,7 @@ def _run_export(args: argparse.Namespace) -> int:
     from imureach.tune.storage import open_storage
     from imureach.tune.worker import load_setup
 
+    _check_out(args.out, "tune export")
     storage = open_storage(_url(args), create=False)
     study = load(storage, _study_name(args, storage))
     _print_export(export_best(study, load_setup(spec_of(study), args.out, args.data, args.wrist), args.out))

@@ -11,6 +11,7 @@ from pathlib import Path
 from imureach.config import to_dict
 from imureach.data.dataset import read_dataset, write_dataset
 from imureach.errors import InputError
+from imureach.outputs import REPORT, check_into
 from imureach.sim.simulator import simulate_dataset
 from imureach.study.jobs import plan_jobs
 from imureach.study.profiles import PROFILES, StudyProfile
@@ -36,6 +37,7 @@ def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int
         raise InputError(f"unknown profile {profile_name!r}; choose from {sorted(PROFILES)}")
     if seeds < 1:
         raise InputError(f"--seeds must be at least 1, got {seeds}")
+    check_into(out, REPORT, command="reproduce")  # never into a dataset, a checkpoint or another command's folder
     profile = PROFILES[profile_name]()
     cache = out / CACHE
     cache.mkdir(parents=True, exist_ok=True)

@@ -12,6 +12,7 @@ from imureach.data.summary import summarize
 from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from imureach.models.wrist import WristModelConfig
+from imureach.outputs import WRIST, check_replace
 from imureach.sim.simulator import simulate_dataset
 from imureach.study.profiles import quick
 from imureach.train.wrist import train_wrist
@@ -44,6 +45,7 @@ def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True)
                              f"{made.data_hash}, not --seed {seed} on {dataset.meta.content_hash}; choose another "
                              f"--out, or pass --wrist {path} to use that model")
     else:
+        check_replace(path, WRIST, overwrite=False, command="tune")  # new or empty: nothing of the user's is lost
         print(f"training the default wrist model into {path} (the target model reads its estimates) ...")
         config = dataclasses.replace(quick().wrist_train, seed=seed)
         checkpoint: Checkpoint = train_wrist(dataset, WristModelConfig(), config, progress=progress)

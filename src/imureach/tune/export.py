@@ -19,6 +19,7 @@ from imureach.atomic import write_json
 from imureach.config import to_dict
 from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError, load_checkpoint, save_checkpoint
+from imureach.outputs import check_replace, checkpoint_kind
 from imureach.tune.objective import TrialSetup
 
 BEST_DIR = "best"  # checkpoint folder, for `imureach evaluate --model` and the streaming predictor
@@ -43,6 +44,8 @@ def best_trial(study: optuna.Study) -> FrozenTrial:
 
 def export_best(study: optuna.Study, setup: TrialSetup, out: Path) -> Exported:
     trial = best_trial(study)
+    # best/ is this command's own: replaced by a later export, but only by a checkpoint of its kind
+    check_replace(out / BEST_DIR, checkpoint_kind(setup.spec.model), overwrite=True, command="tune export")
     checkpoint, source = _kept(trial), "trial checkpoint"
     if checkpoint is None:
         checkpoint, source = _retrain(trial, setup), "retrained"
