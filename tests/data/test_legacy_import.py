@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import pickle
 from pathlib import Path
 
@@ -135,3 +136,38 @@ def test_bad_files_name_the_problem(legacy_folder: Path, tmp_path: Path) -> None
     (bad / "TRAIN" / "episode.pkl").write_bytes(good.read_bytes())
     with pytest.raises(DatasetError, match=r"episode.pkl: no target cell in the file name; expected e.g. \"\('A', 0\)\""):
         import_legacy(bad)
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "ds"
+    assert main(["import", "legacy", str(legacy_folder), "--out", str(out)]) == 0
+    before = _snapshot(out)
+    capsys.readouterr()
+    # the folder was recorded in g: declaring m/s^2 gives accelerations a tenth of gravity's
+    assert main(["import", "legacy", str(legacy_folder), "--units", "deg/s,m/s^2,mG", "--out", str(out),
+                 "--overwrite"]) == 2
+    err = capsys.readouterr().err
+    assert "wrist_accel median magnitude is 1" in err or "wrist_accel median magnitude is 0.9" in err, err
+    assert "expected about 9.81 m/s^2 (looks like g: multiply by 9.80665) (imu_data was read as gyro deg/s, accel " \
+           "m/s^2, mag mG; if it holds other units, give them with --units GYRO,ACCEL,MAG); the imported dataset " \
+           "would not be readable, so nothing was written" in err
+    assert _snapshot(out) == before
+    # a dropped sample in one file: that file is named, and nothing changes either
+    broken = tmp_path / "broken"
+    shutil.copytree(legacy_folder, broken)
+    victim = sorted((broken / "TRAIN").iterdir())[2]
+    record = pickle.loads(victim.read_bytes())
+    record["imu_data"][3, 5] = np.nan
+    victim.write_bytes(pickle.dumps(record))
+    for extra in (["--overwrite"], []):
+        assert main(["import", "legacy", str(broken), "--out", str(out), *extra]) == 2
+        assert _snapshot(out) == before
+    assert f"imureach: error: {victim}: imu_data holds 1 NaN or infinite values (first at row 3 (wrist_accel_x), " \
+           "frame 5); repair the episode or move its file out of the folder" in capsys.readouterr().err
+    assert main(["import", "legacy", str(broken), "--out", str(tmp_path / "new")]) == 2
+    assert not (tmp_path / "new").exists()

@@ -17,31 +17,7 @@ from imureach.record.recording import RecordingWriter, read_recording
 from imureach.record.segment import detect_onsets
 from imureach.record.session import GuidedSession, SessionConfig
 from imureach.stream.sources import Boundary
-from tests.record.sessions import RATE, UNIX_MINUS_PERF, header_of, prompts_of, simulate_session
-
-CELLS = ["A0", "C3", "G5", "D2", "B4", "F1"]
-QUICK = SessionConfig(countdown_s=0.3, wait_for_enter=False)
-
-
-@pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    return simulate_session(CELLS, tmp_path_factory.mktemp("take"))
-
-
-def record(folder: Path, source, prompts=None, config: SessionConfig = QUICK, resume: bool = False):
-    header = read_recording(folder).header if resume else header_of(prompts_of(CELLS, per_block=3))
-    done = read_recording(folder).done_prompts() if resume else set()
-    writer = RecordingWriter(folder, header, resume=resume)
-    todo = [p for p in (prompts or header.plan) if p.number not in done]
-    return GuidedSession(writer, todo, config, out=io.StringIO(), unix_minus_perf_s=UNIX_MINUS_PERF).run(source)
-
-
-@pytest.fixture(scope="module")
-def recorded(session, tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("recordings") / "rec"
-    summary = record(folder, iter(session.samples))
-    assert (summary.recorded, summary.remaining, summary.interrupted) == (6, 0, False)
-    return folder
+from tests.record.sessions import CELLS, QUICK, RATE, UNIX_MINUS_PERF, header_of, prompts_of, record
 
 
 def test_every_prompt_is_one_episode_around_its_reach(recorded: Path, session) -> None:

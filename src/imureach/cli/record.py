@@ -182,6 +182,22 @@ def _from_first_sample(source, where: str):
     return None
 
 
+def clock_line(clock: dict, given: bool = False) -> str:
+    """One line on how a take's clock was put on the recording's (``BuildReport.clocks``)."""
+    if given:
+        return f"{clock['take']}: clock offset {clock['offset_s']:.3f} s as given (--clock-offset), not searched"
+    start = ""
+    if clock["start_error_s"] is not None:
+        start = f", Capture Start Time off by {clock['start_error_s']:+.2f} s"
+    line = (f"{clock['take']}: clock aligned on {clock['episodes_used']} of {clock['episodes_checked']} episodes "
+            f"({clock['episodes_measured']} lined up on their own): offset {clock['offset_s']:.3f} s{start}, drift "
+            f"{clock['drift_ppm']:+.1f} ppm, residual {clock['residual_ms']:.1f} ms (motion correlation "
+            f"{clock['correlation']:.2f})")
+    if clock["episodes_measured"] * 2 < clock["episodes_checked"]:
+        line += "; fewer than half its episodes line up: check that the take belongs to this recording"
+    return line
+
+
 def _run_import_mocap(args: argparse.Namespace) -> int:
     _build(args.recording, args, args.out, split=args.split, overwrite=args.overwrite)
     return 0
@@ -200,9 +216,11 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     config = BuildConfig(episodes=args.episodes, anchor=args.anchor, clock_offset_s=args.clock_offset, split=split)
     dataset, report = build_dataset(read_recording(folder), takes, config)
     for clock in report.clocks:
-        if clock["episodes_used"]:
-            print(f"{clock['take']}: clock aligned on {clock['episodes_used']} episodes, drift {clock['drift_ppm']:+.1f} "
-                  f"ppm, residual {clock['residual_ms']:.1f} ms (motion correlation {clock['correlation']:.2f})")
+        print(clock_line(clock, given=args.clock_offset is not None))
+    for moved in report.moved:
+        side = "later: the recording starts" if moved["samples"] > 0 else "earlier: the recording ends"
+        print(f"{moved['episode']}: window moved {abs(moved['samples'])} samples {side} inside it (the motion is "
+              "covered)", file=sys.stderr)
     for rejected in report.rejected:
         print(f"left out {rejected['episode']}: {rejected['reason']}", file=sys.stderr)
     if report.prompted_elsewhere:

@@ -19,6 +19,7 @@ import numpy as np
 import imureach
 from imureach.config import to_dict
 from imureach.data.board import Board
+from imureach.data.check import checked_dataset
 from imureach.data.dataset import Dataset
 from imureach.data.errors import DatasetError
 from imureach.data.legacy_units import LegacyUnits
@@ -84,15 +85,27 @@ def read_episode(path: Path, split: str, config: LegacyImportConfig, board: Boar
     missing = [k for k in (*MARKERS.values(), BOARD_MARKER) if k not in markers_in]
     if missing:
         raise DatasetError(f"{path}: marker_data lacks {missing}")
+    _finite(imu.T, path, "imu_data", lambda frame, column: f"row {column} ({IMU_CHANNELS[column]}), frame {frame}")
     board_position = _positions(markers_in[BOARD_MARKER], frames, path, BOARD_MARKER)
     markers = {name: _positions(markers_in[key], frames, path, key) - board_position for name, key in MARKERS.items()}
     return _Episode(path, split, cell_of_name(path, board), (imu.T * config.units.to_si()).astype(np.float32), markers)
+
+
+def _finite(values: np.ndarray, path: Path, key: str, where) -> None:
+    """A NaN or infinite value (a dropped sample, a lost marker) cannot enter a dataset: name the
+    file and the first place, so that episode can be repaired or left out."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        frame, column = (int(i) for i in np.argwhere(bad)[0])
+        raise DatasetError(f"{path}: {key} holds {int(bad.sum())} NaN or infinite values (first at "
+                           f"{where(frame, column)}); repair the episode or move its file out of the folder")
 
 
 def _positions(values, frames: int, path: Path, key: str) -> np.ndarray:
     array = np.asarray(values, dtype=np.float64)
     if array.shape != (frames, 3):
         raise DatasetError(f"{path}: marker_data[{key!r}] has shape {array.shape}, expected ({frames}, 3) like imu_data")
+    _finite(array, path, f"marker_data[{key!r}]", lambda frame, axis: f"frame {frame}, {AXES[axis]}")
     return array
 
 
@@ -124,7 +137,11 @@ def import_legacy(folder: str | Path, config: LegacyImportConfig = LegacyImportC
     rotation, offset, residual = np.eye(3), np.zeros(3), None
     if config.board_fit == "cells":
         rotation, offset, residual = fit_board_frame(episodes, board)
-    return _to_dataset(episodes, frames.pop(), rotation, offset, residual, config, board, folder)
+    dataset = _to_dataset(episodes, frames.pop(), rotation, offset, residual, config, board, folder)
+    units = config.units
+    hint = (f" (imu_data was read as gyro {units.gyro}, accel {units.accel}, mag {units.mag}; if it holds other "
+            "units, give them with --units GYRO,ACCEL,MAG)")
+    return checked_dataset(dataset, str(folder), hint)
 
 
 def _read_all(folder: Path, config: LegacyImportConfig, board: Board) -> list[_Episode]:

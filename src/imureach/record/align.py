@@ -13,6 +13,7 @@ that identity around each episode measures the offset there, and a straight line
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,12 +23,19 @@ from imureach.errors import InputError
 from imureach.stream.onset import WRIST_GYRO
 
 MAX_RATE_RAD_S = 17.5  # an MPU-9250 at +/-1000 deg/s
+RECHECK_S = 0.5  # the second coarse pass (with the forearm axis) stays this close to the first, s
 
 
 @dataclass(frozen=True)
 class AlignConfig:
     grid_hz: float = 240.0  # both envelopes are compared on a grid this fine
-    max_offset_s: float | None = None  # search within this of the take's start time, where the file gives one
+    # where the file gives the take's start time (Motive's Capture Start Time), the coarse search
+    # stays within this of it: the mocap computer's wall clock may be off by this much, s
+    max_offset_s: float = 5.0
+    # a take lines up farther than max_offset_s from its start time only with a correlation this
+    # high (a mocap computer's clock far off); a take of another session can reach 0.97 on a
+    # short session, so below this it is refused
+    overwhelming_correlation: float = 0.98
     refine_range_s: float = 0.08  # the fine search per episode, about the coarse offset
     refine_margin_s: float = 1.0  # the fine search looks this far beyond each episode
     max_marker_gap_s: float = 0.25  # shorter occlusions are bridged
@@ -36,8 +44,9 @@ class AlignConfig:
     forearm_axis: bool = True  # fit the forearm's axis and compare |w x u|; False: |w| alone (coarser)
 
     def __post_init__(self) -> None:
-        if self.grid_hz <= 0 or self.refine_range_s <= 0 or self.refine_margin_s < 0:
-            raise InputError("align: grid_hz and refine_range_s must be positive, refine_margin_s not negative")
+        if self.grid_hz <= 0 or self.refine_range_s <= 0 or self.refine_margin_s < 0 or not self.max_offset_s > 0:
+            raise InputError("align: grid_hz, refine_range_s and max_offset_s must be positive, refine_margin_s "
+                             "not negative")
 
 
 @dataclass(frozen=True)
@@ -49,7 +58,15 @@ class ClockFit:
     rate: float  # 1 + drift
     correlation: float  # of the two envelopes at the coarse offset
     residual_s: float  # rms of the per-episode offsets about the line
-    episodes_used: int
+    episodes_used: int  # episodes whose own offset was measured and kept in the line
+    episodes_checked: int = 0  # episodes the take covers, each checked for its own offset
+    episodes_measured: int = 0  # of those, the ones that lined up on their own (some may be outliers)
+    start_error_s: float | None = None  # how far the take's written start time was off, s (None: not given)
+
+    @property
+    def offset_s(self) -> float:
+        """Unix minus mocap time at the mocap clock's zero, s (what ``--clock-offset`` gives)."""
+        return float(self.to_unix(0.0))
 
     @property
     def drift_ppm(self) -> float:
@@ -65,7 +82,26 @@ class ClockFit:
     def to_dict(self) -> dict:
         return {"unix_at_ref_s": self.unix_at_ref_s, "ref_mocap_s": self.ref_mocap_s, "drift_ppm": self.drift_ppm,
                 "correlation": self.correlation, "residual_ms": self.residual_s * 1000.0,
-                "episodes_used": self.episodes_used}
+                "episodes_used": self.episodes_used, "episodes_checked": self.episodes_checked,
+                "episodes_measured": self.episodes_measured,
+                "offset_s": self.offset_s, "start_error_s": self.start_error_s}
+
+
+class StartTimeMismatch(InputError):
+    """The take's motion does not line up near where its written start time puts it: most likely
+    a take of another session. ``build`` names the times; here they are offsets (Unix - mocap, s)."""
+
+    def __init__(self, nominal_s: float, best_s: float, best_correlation: float, near_correlation: float,
+                 config: "AlignConfig") -> None:
+        self.nominal_s, self.best_s = nominal_s, best_s
+        self.best_correlation, self.near_correlation = best_correlation, near_correlation
+        near = (f"at most {near_correlation:.2f}, needs {config.min_correlation}" if near_correlation > -np.inf
+                else "no overlap with the recording")
+        shift = best_s - nominal_s
+        super().__init__(
+            f"the take's motion lines up best {abs(shift):.1f} s {'later' if shift > 0 else 'earlier'} than its start "
+            f"time says, with a correlation of only {max(best_correlation, 0.0):.2f} (that far off it needs "
+            f"{config.overwhelming_correlation}; within {config.max_offset_s:g} s of its start time: {near})")
 
 
 def wrist_gyro(values: np.ndarray) -> np.ndarray:
@@ -147,20 +183,47 @@ def _on_grid(time_s: np.ndarray, values: np.ndarray, start_s: float, count: int,
 
 
 def coarse_offset(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
-                  config: AlignConfig, nominal_offset_s: float | None = None) -> tuple[float, float]:
+                  config: AlignConfig, around_s: float | None = None, within_s: float | None = None
+                  ) -> tuple[float, float]:
     """(unix - mocap offset in s, correlation) from the whole session's envelopes: the lag with the
     highest Pearson correlation over the two signals' overlap (at least half the shorter one), so
-    a take that covers only part of the session lines up with that part, not the busiest one."""
+    a take that covers only part of the session lines up with that part, not the busiest one.
+    With ``around_s`` and ``within_s`` only offsets that close to ``around_s`` are searched."""
+    offsets, correlation = coarse_scores(imu_unix_s, imu_act, mocap_s, mocap_act, config)
+    if around_s is not None and within_s is not None:
+        correlation = np.where(np.abs(offsets - around_s) <= within_s, correlation, -np.inf)
+    best = int(np.argmax(correlation))
+    return float(offsets[best]), float(max(correlation[best], 0.0))
+
+
+def coarse_scores(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
+                  config: AlignConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Every offset the coarse search tries (unix - mocap, s) and the envelopes' correlation at it
+    (-inf where they overlap too little)."""
     f = config.grid_hz
     a, seen_a = _on_grid(imu_unix_s, imu_act, imu_unix_s[0], int((imu_unix_s[-1] - imu_unix_s[0]) * f) + 1, f)
     b, seen_b = _on_grid(mocap_s, mocap_act, mocap_s[0], int((mocap_s[-1] - mocap_s[0]) * f) + 1, f)
     correlation = _lagged_pearson(a, seen_a, b, seen_b)
     lags = signal.correlation_lags(len(a), len(b), mode="full")
-    offsets = imu_unix_s[0] - mocap_s[0] + lags / f  # a[n] ~ b[n - lag]
-    if nominal_offset_s is not None and config.max_offset_s is not None:
-        correlation = np.where(np.abs(offsets - nominal_offset_s) <= config.max_offset_s, correlation, -np.inf)
+    return imu_unix_s[0] - mocap_s[0] + lags / f, correlation  # a[n] ~ b[n - lag]
+
+
+def offset_near_start(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarray, mocap_act: np.ndarray,
+                      config: AlignConfig, nominal_s: float | None) -> tuple[float, float, float | None]:
+    """The coarse offset and its correlation, with the take's start time as a prior: ``nominal_s``
+    is the offset its start time gives (None: the file gives none). The best offset within
+    ``max_offset_s`` of it, when one there correlates at least ``min_correlation``; else the best
+    anywhere, with (third) the best correlation near the start time, -inf where the take placed
+    there does not overlap the recording (None: the offset returned is near the start time)."""
+    offsets, correlation = coarse_scores(imu_unix_s, imu_act, mocap_s, mocap_act, config)
     best = int(np.argmax(correlation))
-    return float(offsets[best]), float(max(correlation[best], 0.0))
+    if nominal_s is None:
+        return float(offsets[best]), float(max(correlation[best], 0.0)), None
+    near = np.where(np.abs(offsets - nominal_s) <= config.max_offset_s, correlation, -np.inf)
+    closest = int(np.argmax(near))
+    if near[closest] >= config.min_correlation:
+        return float(offsets[closest]), float(near[closest]), None
+    return float(offsets[best]), float(max(correlation[best], 0.0)), float(near[closest])
 
 
 def _lagged_pearson(a: np.ndarray, seen_a: np.ndarray, b: np.ndarray, seen_b: np.ndarray) -> np.ndarray:
@@ -190,10 +253,12 @@ def local_offset(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarra
     """The offset (s) that best lines up the envelopes within ``window`` (Unix s), searched within
     ``refine_range_s`` of ``around_s``; None when the window shows no motion to line up."""
     f = config.grid_hz
-    start, stop = window[0] - config.refine_margin_s, window[1] + config.refine_margin_s
+    # the margin stops at the recording's ends: the last episode may end with the recording
+    start = max(window[0] - config.refine_margin_s, float(imu_unix_s[0]))
+    stop = min(window[1] + config.refine_margin_s, float(imu_unix_s[-1]))
     grid = start + np.arange(int((stop - start) * f)) / f
     a = np.interp(grid, imu_unix_s, imu_act, left=np.nan, right=np.nan)
-    if np.isnan(a).any() or a.std() < 1e-6:
+    if len(a) < 2 or np.isnan(a).any() or a.std() < 1e-6:
         return None
     shifts = np.arange(-round(config.refine_range_s * f), round(config.refine_range_s * f) + 1) / f
     scores = np.array([_pearson(a, np.interp(grid - around_s - s, mocap_s, mocap_act, left=0.0, right=0.0))
@@ -219,12 +284,15 @@ def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elb
               nominal_offset_s: float | None = None) -> ClockFit:
     """The mocap clock on the Unix clock, from (N, 3) wrist gyro rates at (N,) Unix times (see
     ``wrist_gyro``), the take's (M,) times and (M, 3) elbow and wrist markers, and the episodes'
-    Unix windows."""
+    Unix windows; ``nominal_offset_s`` is the offset (s) the take's written start time gives, if any.
+    Refuses a take that does not line up with the recording, near its start time or at all, and
+    one that covers episodes of which none lines up on its own."""
     mocap_act = mocap_activity(mocap_s, elbow_m, wrist_m, config.max_marker_gap_s)
     swing = swing_rate(mocap_s, elbow_m, wrist_m, config.max_marker_gap_s)
     coarse_act = np.where(np.isnan(swing), np.nan, mocap_act)  # lost markers are missing, not still
     imu_act = gyro_activity(gyro)
-    offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, nominal_offset_s)
+    offset, correlation, near_start = offset_near_start(imu_unix_s, imu_act, mocap_s, coarse_act, config,
+                                                        nominal_offset_s)
     if correlation < config.min_correlation:
         raise InputError(f"cannot line up the motion capture with the IMU: the forearm's motion correlates only "
                          f"{correlation:.2f} at best (needs {config.min_correlation}); check that the take covers "
@@ -232,17 +300,30 @@ def fit_clock(imu_unix_s: np.ndarray, gyro: np.ndarray, mocap_s: np.ndarray, elb
     axis = None
     if config.forearm_axis:
         axis = forearm_axis(gyro, np.interp(imu_unix_s - offset, mocap_s, swing, left=np.nan, right=np.nan))
-    if axis is not None:
+    if axis is not None:  # the sharper envelope refines the offset, near where |w| put it
         imu_act = gyro_activity(gyro, axis)
-        offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, nominal_offset_s)
+        offset, correlation = coarse_offset(imu_unix_s, imu_act, mocap_s, coarse_act, config, offset, RECHECK_S)
+    if near_start is not None and correlation < config.overwhelming_correlation:  # far from its start time
+        raise StartTimeMismatch(nominal_offset_s, offset, correlation, near_start, config)
+    covered = [w for w in episodes if mocap_s[0] <= w[0] - offset and w[1] - offset <= mocap_s[-1]]
     unix, mocap = [], []
-    for window in episodes:
+    for window in covered:
         measured = local_offset(imu_unix_s, imu_act, mocap_s, mocap_act, window, offset, config)
         if measured is not None:
             middle = 0.5 * (window[0] + window[1])
             unix.append(middle)
             mocap.append(middle - measured)
-    return _line(np.array(unix), np.array(mocap), offset, correlation, config.min_drift_span_s)
+    if covered and not unix:
+        raise InputError(
+            f"none of the {len(covered)} episodes the take covers lines up on its own, although the whole take "
+            f"correlates {correlation:.2f} at {offset:.3f} s (each episode needs a clear peak of at least "
+            f"{config.min_correlation} within {config.refine_range_s * 1000:.0f} ms of that): most likely a take of "
+            "another session or a wrong marker; check the take and --markers, or give the offset with "
+            "--clock-offset SECONDS")
+    clock = _line(np.array(unix), np.array(mocap), offset, correlation, config.min_drift_span_s)
+    start_error = None if nominal_offset_s is None else float(offset - nominal_offset_s)
+    return dataclasses.replace(clock, episodes_checked=len(covered), episodes_measured=len(unix),
+                               start_error_s=start_error)
 
 
 def _line(unix: np.ndarray, mocap: np.ndarray, coarse_s: float, correlation: float,

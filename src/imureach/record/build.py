@@ -9,16 +9,18 @@ its reason in the dataset's ``source.rejected``.
 
 from __future__ import annotations
 
+import datetime
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import imureach
+from imureach.data.check import checked_dataset
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS
 from imureach.errors import InputError
-from imureach.record.align import AlignConfig, ClockFit, bridge_gaps, fit_clock, wrist_gyro
+from imureach.record.align import AlignConfig, ClockFit, StartTimeMismatch, bridge_gaps, fit_clock, wrist_gyro
 from imureach.record.mocap import MocapTake
 from imureach.record.recording import Recording, StreamPart
 from imureach.record.segment import detect_onsets
@@ -63,6 +65,8 @@ class BuildReport:
     rejected: list[dict] = field(default_factory=list)
     clocks: list[dict] = field(default_factory=list)
     prompted_elsewhere: int = 0  # episodes whose hand ended in another cell than the one prompted
+    # episodes whose window was moved to lie within the recorded samples: episode, samples (+ later, - earlier)
+    moved: list[dict] = field(default_factory=list)
 
 
 def sample_times(segment: StreamPart) -> np.ndarray:
@@ -121,7 +125,9 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
         reasons = "; ".join(sorted({r["reason"] for r in report.rejected}))
         raise InputError(f"{recording.folder}: no episode could be labelled ({reasons})")
     report.built = len(built)
-    return _dataset(built, recording, config, takes, report), report
+    report.moved = [{"episode": e.label, "samples": r["moved"]} for e, r in built if r["moved"]]
+    dataset = _dataset(built, recording, config, takes, report)
+    return checked_dataset(dataset, str(recording.folder)), report
 
 
 def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording: Recording,
@@ -136,8 +142,27 @@ def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording:
     starts = [_start_time(e, segments, times) for e in episodes]
     windows = [(start, start + length) for start in starts if np.isfinite(start)]
     nominal = None if take.start_unix_s is None else take.start_unix_s - take.time_s[0]
-    return fit_clock(unix[sort], gyro[sort], take.time_s, take.markers["elbow"], take.markers["wrist"], windows,
-                     config.align, nominal)
+    try:
+        return fit_clock(unix[sort], gyro[sort], take.time_s, take.markers["elbow"], take.markers["wrist"], windows,
+                         config.align, nominal)
+    except StartTimeMismatch as error:
+        raise InputError(_mismatch_message(take, float(unix[sort][0]), error)) from None
+    except InputError as error:
+        raise InputError(f"{take.source}: {error}") from None
+
+
+def _mismatch_message(take: MocapTake, recording_start_unix_s: float, error: StartTimeMismatch) -> str:
+    """Why a take whose start time is far from where its motion fits is refused: both times, and the way out."""
+    return (f"{take.source}: its Capture Start Time is {_clock_text(take.start_unix_s)} and the recording started "
+            f"at {_clock_text(recording_start_unix_s)}, but {error}: most likely a take of another session. Import "
+            f"the take of this session; if the mocap computer's clock was off, give the offset with --clock-offset "
+            f"SECONDS (Unix minus mocap time; {error.best_s:.3f} at the best match)")
+
+
+def _clock_text(unix_s: float) -> str:
+    """A wall-clock time in local time, to the millisecond, as the operator reads it."""
+    moment = datetime.datetime.fromtimestamp(unix_s)
+    return moment.strftime("%Y-%m-%d %H:%M:%S.") + f"{moment.microsecond // 1000:03d}"
 
 
 def _start_time(episode: Episode, segments, times) -> float:
@@ -159,9 +184,10 @@ def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, trac
         if span[0] < take.time_s[0] or span[1] > take.time_s[-1]:
             continue
         start = episode.start_counter
+        pre_onset = round(header.window.pre_onset_s * rate)
         if config.anchor == "mocap":
-            start = _motion_start(segment, times, onset, clock, take.time_s, track["wrist"], config, rate)
-            start -= round(header.window.pre_onset_s * rate)
+            start = _motion_start(segment, times, onset, clock, take.time_s, track["wrist"], config, rate) - pre_onset
+        start, moved = _within_recorded(start, length, segment.counter, pre_onset)
         first = int(np.searchsorted(segment.counter, start))
         counters = segment.counter[first:first + length]
         expected = start + np.arange(length)
@@ -172,8 +198,21 @@ def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, trac
         if np.isnan(values).any():
             return "the device sent no value for some channels"
         labels = _labelled(values, clock.to_mocap(times[first:first + length]), take.time_s, track, header, config)
-        return labels if isinstance(labels, str) else {**labels, "start_counter": start}
+        return labels if isinstance(labels, str) else {**labels, "start_counter": start, "moved": moved}
     return "no motion-capture take covers it"
+
+
+def _within_recorded(start: int, length: int, counter: np.ndarray, most: int) -> tuple[int, int]:
+    """The window's first counter moved to lie within the recorded samples, and by how many
+    samples (+ later, - earlier). The recording may start just before an episode's window, or,
+    killed right after an episode, end with the recorder's own window, which the mocap anchor may
+    pass by a few samples. It moves by at most ``most`` (the window's lead before the motion), so
+    the motion's start stays inside; the hand's rest at the end is checked with the labels."""
+    first, last = int(counter[0]), int(counter[-1])
+    shift = first - start if start < first else min(0, last - (start + length - 1))
+    if shift == 0 or abs(shift) > most or last - first + 1 < length:
+        return start, 0
+    return start + shift, shift
 
 
 def _motion_start(segment: StreamPart, times: np.ndarray, onset: int, clock: ClockFit, take_time_s: np.ndarray,
@@ -242,6 +281,7 @@ def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: Bu
         source={"kind": "recording", "imureach_version": imureach.__version__, "recording": recording.folder.name,
                 "protocol": header.protocol, "mocap": [t.source for t in takes], "clocks": report.clocks,
                 "episodes": config.episodes, "anchor": config.anchor, "rejected": report.rejected,
+                "moved": report.moved,
                 "windows": [{"segment": e.segment, "start_counter": r["start_counter"]} for e, r in built],
                 "labels": "onset_s and motion_end_s from the wrist marker's speed; target = wrist at the last frame"},
     )
