@@ -41,10 +41,12 @@ def _add_rendezvous(commands) -> None:
 
 def _run_rendezvous(args: argparse.Namespace) -> int:
     from imureach.models.checkpoint import load_checkpoint
+    from imureach.outputs import RENDEZVOUS, check_into
     from imureach.robot.models import default_model
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
 
+    check_into(args.out, RENDEZVOUS, command="rendezvous")  # never into a dataset, a checkpoint or a report
     config = StudyConfig(reaches=args.reaches, participants=tuple(args.participants.split(",")), seed=args.seed,
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args))
     if args.model is None:
