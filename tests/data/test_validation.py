@@ -152,6 +152,19 @@ def test_invalid_json(good_table, meta, tmp_path) -> None:
     )
 
 
+def test_json_that_is_not_utf8(good_table, meta, tmp_path) -> None:
+    folder = write_folder(tmp_path / "ds", good_table, meta)
+    (folder / META_FILE).write_bytes(b'{"format": "imureach.dataset\xff"}')
+    assert_error(folder, f"{folder / META_FILE}: not UTF-8 text (byte 28 cannot be read); restore it from a copy or "
+                         "re-create the dataset")
+
+
+def test_json_nested_too_deeply(good_table, meta, tmp_path) -> None:
+    folder = write_folder(tmp_path / "ds", good_table, meta)
+    (folder / META_FILE).write_text("[" * 100_000 + "]" * 100_000)
+    assert_error(folder, f"{folder / META_FILE}: JSON nested too deeply to be a dataset's; re-create the dataset")
+
+
 def test_json_not_an_object(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).write_text("[1, 2]")

@@ -35,10 +35,12 @@ def simulator_config_from_args(args: argparse.Namespace):
     import dataclasses
 
     from imureach.sim.config import PAPER_PARTICIPANTS, SimulatorConfig
+    from imureach.textfile import read_json
 
     config = SimulatorConfig()
     if args.config:
-        config = from_dict(SimulatorConfig, json.loads(Path(args.config).read_text()), where=str(args.config))
+        text = read_json(args.config, "write one with `imureach simulate --print-config > FILE`")
+        config = from_dict(SimulatorConfig, text, where=str(args.config))
 
     def people(names: str):
         unknown = [n for n in names.split(",") if n not in PAPER_PARTICIPANTS]

@@ -22,6 +22,7 @@ from imureach.data.meta import DatasetMeta
 from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
 from imureach.data.validate import validate_table
 from imureach.errors import InputError
+from imureach.textfile import read_text
 from imureach.outputs import DATASET, check_replace
 
 __all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
@@ -150,7 +151,8 @@ def read_dataset(path: str | os.PathLike, verify_hash: bool = True) -> Dataset:
         if not file.is_file():
             raise DatasetError(f"{file}: missing; a dataset folder holds both {META_FILE} and {FRAMES_FILE}")
     try:
-        meta = DatasetMeta.from_json(meta_path.read_text(), where=str(meta_path))
+        text = read_text(meta_path, "restore it from a copy or re-create the dataset", DatasetError)
+        meta = DatasetMeta.from_json(text, where=str(meta_path))
     except ConfigError as error:
         raise DatasetError(str(error)) from None
     if verify_hash:

@@ -99,6 +99,8 @@ class DatasetMeta:
             data = json.loads(text)
         except json.JSONDecodeError as error:
             raise ConfigError(f"{where}: not valid JSON ({error}); rewrite it or re-create the dataset") from None
+        except RecursionError:
+            raise ConfigError(f"{where}: JSON nested too deeply to be a dataset's; re-create the dataset") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{where}: expected a JSON object at the top level")
         _check_header(data, where)

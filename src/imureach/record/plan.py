@@ -11,6 +11,7 @@ import numpy as np
 
 from imureach.data.board import Board
 from imureach.errors import InputError
+from imureach.textfile import read_json
 
 
 @dataclass(frozen=True)
@@ -74,11 +75,9 @@ def write_plan(prompts: list[Prompt], path: Path) -> None:
 
 def read_plan(path: Path) -> list[Prompt]:
     try:
-        data = json.loads(Path(path).read_text())
+        data = read_json(path, "write one with `imureach record --out DIR --write-plan`")
     except FileNotFoundError:
         raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record --out DIR --write-plan`)") from None
-    except json.JSONDecodeError as error:
-        raise InputError(f"{path}: not valid JSON ({error})") from None
     items = data.get("plan") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
         raise InputError(f'{path}: expected {{"plan": [{{"number": 0, "block": 0, "cell": "C3"}}, ...]}}')

@@ -31,12 +31,14 @@ from imureach.data.meta import Participant, check_sample_rate
 from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.errors import InputError
 from imureach.record.plan import Prompt, plan_from_json, plan_to_json
+from imureach.textfile import read_text
 
 FORMAT = "imureach.recording"
 VERSION = 1
 HEADER_FILE = "recording.json"
 EVENTS_FILE = "events.jsonl"
 STREAM_FOLDER = "stream"
+RESTORE = "restore it from a copy (the files beside it are intact)"
 
 
 @dataclass(frozen=True)
@@ -216,7 +218,7 @@ def read_recording(folder: str | Path) -> Recording:
     if not header_path.is_file():
         raise FileNotFoundError(f"{header_path} not found: {folder} is not a recording "
                                 "(make one with `imureach record --out DIR`)")
-    header = RecordingHeader.from_json(header_path.read_text(), str(header_path))
+    header = RecordingHeader.from_json(read_text(header_path, RESTORE), str(header_path))
     events = _read_events(folder / EVENTS_FILE)
     parts = tuple(_read_part(p) for p in sorted((folder / STREAM_FOLDER).glob("part-*.parquet")))
     return Recording(folder, header, tuple(events), parts)
@@ -225,7 +227,7 @@ def read_recording(folder: str | Path) -> Recording:
 def _read_events(path: Path) -> list[dict]:
     if not path.exists():
         return []
-    lines = path.read_text().splitlines()
+    lines = read_text(path, RESTORE).splitlines()
     events = []
     for number, line in enumerate(lines, 1):
         try:
