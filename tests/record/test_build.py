@@ -175,3 +175,21 @@ def test_an_episode_far_outside_the_recording_is_still_left_out(recorded: Path, 
     assert report.rejected == [{"episode": "prompt 5 (F1)",
                                 "reason": "40 of its 120 samples were lost on the link or not recorded"}]
     assert report.moved == []
+
+
+def test_an_infinite_sample_leaves_its_episode_out(recorded: Path, session, tmp_path: Path) -> None:
+    broken = tmp_path / "rec"
+    shutil.copytree(recorded, broken)
+
+    def spoil(number: int, table: pa.Table) -> pa.Table:
+        if number != 1:  # the second episode's part: it ends with that episode's window
+            return table
+        accel = table.column("wrist_accel_x").to_numpy().copy()
+        accel[-60] = np.inf
+        return table.set_column(table.column_names.index("wrist_accel_x"), "wrist_accel_x", pa.array(accel))
+
+    rewrite_parts(broken, spoil)
+    dataset, report = build_dataset(read_recording(broken), [session.take])
+    assert report.rejected == [{"episode": "prompt 1 (C3)",
+                                "reason": "the device sent no value (or an infinite one) for some channels"}]
+    assert dataset.n_episodes == 5

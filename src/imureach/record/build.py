@@ -195,8 +195,8 @@ def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, trac
             missing = len(np.setdiff1d(expected, segment.counter))
             return f"{missing} of its {length} samples were lost on the link or not recorded"
         values = segment.values[first:first + length]
-        if np.isnan(values).any():
-            return "the device sent no value for some channels"
+        if not np.isfinite(values).all():
+            return "the device sent no value (or an infinite one) for some channels"
         labels = _labelled(values, clock.to_mocap(times[first:first + length]), take.time_s, track, header, config)
         return labels if isinstance(labels, str) else {**labels, "start_counter": start, "moved": moved}
     return "no motion-capture take covers it"
