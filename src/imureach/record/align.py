@@ -9,6 +9,9 @@ axis in the sensor's frame follows by least squares from |w|^2 - |du/dt|^2 = (w 
 gyroscope gives |w x u| itself, which matches the markers' rate sample by sample. A fine search of
 that identity around each episode measures the offset there, and a straight line through those
 (offset and drift, for clocks that run at slightly different rates) maps mocap times to Unix times.
+
+A take whose file gives its start time is searched near it: a short session's reaches look alike,
+so a take of another session can correlate well at some lag, but not where its start time says.
 """
 
 from __future__ import annotations
