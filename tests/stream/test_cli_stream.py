@@ -45,3 +45,14 @@ def test_stream_errors_name_the_fix(target_copy: Path, capsys: pytest.CaptureFix
     assert main(["stream", "--source", "serial:/dev/null", "--model", str(target_copy), "--protocol", "legacy",
                  "--legacy-units", "rpm,g,uT"]) == 2
     assert "LegacyUnits.gyro: unknown unit 'rpm'" in capsys.readouterr().err
+
+
+def test_device_simulate_refuses_an_unwritable_mocap_path_at_once(tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "file").write_text("")
+    link = tmp_path / "device"
+    for where, why in ((tmp_path / "file" / "take.csv", "cannot write the motion-capture file there ("),
+                       (tmp_path, "it is a folder; name the motion-capture file to write, e.g. ")):
+        assert main(["device", "simulate", "--mocap", str(where), "--link", str(link), "--reaches", "1"]) == 2
+        assert f"imureach: error: {where}: {why}" in capsys.readouterr().err
+        assert not link.exists()  # refused before the band was plugged in

@@ -165,3 +165,22 @@ def test_legacy_units_are_configurable(tmp_path: Path) -> None:
         runner.join()
         source.close()
     np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0)[:120])
+
+
+def test_the_band_waits_for_its_reader(tmp_path: Path) -> None:
+    """A recorder started after the band gets the first reach too: nothing is played to nobody."""
+    device = start_device(tmp_path, "framed", reaches=1)
+    runner = threading.Thread(target=device.run)
+    runner.start()
+    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed"))
+    expected = sent_values(1, 0.2)
+    try:
+        time.sleep(0.5)  # at 600 Hz, 300 samples would have been sent to nobody
+        assert device.counters["samples_sent"] == 0
+        samples = [i for i in collect(iter(source), len(expected)) if isinstance(i, ImuSample)]
+    finally:
+        device.close()
+        runner.join()
+        source.close()
+    assert [s.seq for s in samples] == list(range(len(expected)))
+    np.testing.assert_array_equal(np.array([s.values for s in samples]), expected)

@@ -64,7 +64,8 @@ def _run_device_simulate(args: argparse.Namespace) -> int:
                                           plan=plan, mocap=mocap), link=args.link, truth=args.truth)
     port = device.plug()
     signal.signal(signal.SIGTERM, lambda *_: device.stop.set())
-    print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}, 60 Hz; Ctrl-C stops", flush=True)
+    print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}, 60 Hz, from when a reader "
+          "opens it; Ctrl-C stops", flush=True)
 
     def announce(reach: dict) -> None:
         x, y, z = reach["target_m"]

@@ -1,15 +1,17 @@
 """A simulated wearable on a pseudo-terminal: the whole serial path runs without hardware.
 
 Simulated reaches (each preceded by a rest) stream through a pty at the device's rate in either
-protocol. The port is also reachable through a stable link, so a reader can find it again after
-the device is unplugged and plugged back (a new pty behind the same link). The truth of every
-reach (its target, and when it was sent) goes to a JSON-lines file for listeners and tests.
+protocol, from the moment a reader first opens the port (none is played to nobody). The port is
+also reachable through a stable link, so a reader can find it again after the device is
+unplugged and plugged back (a new pty behind the same link). The truth of every reach (its
+target, and when it was sent) goes to a JSON-lines file for listeners and tests.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import select
 import time
 import tty
 from collections import Counter
@@ -21,6 +23,7 @@ from threading import Event, Lock
 import numpy as np
 
 from imureach.data.board import Board
+from imureach.errors import InputError
 from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
 from imureach.sim.config import ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
@@ -42,6 +45,12 @@ class DeviceConfig:
     max_backlog_bytes: int = 16384
     plan: tuple[str, ...] | None = None  # reach these cells in this order (a guided session); None: any
     mocap: MocapExportConfig | None = None  # also export what a motion-capture system saw
+    # hold the first reach until a reader opens the port: a recorder started after the band
+    # would otherwise miss the first reach of a plan and wait for it forever
+    wait_for_reader: bool = True
+
+
+READER_SETTLE_S = 0.1  # after opening, a reader configures and flushes the port: send after that
 
 
 @dataclass(frozen=True)
@@ -110,6 +119,8 @@ class SimulatedDevice:
         self.port: str | None = None
         self._backlog = bytearray()
         self._lock = Lock()  # plug/unplug may come from another thread than the one writing
+        if config.mocap is not None:
+            _check_writable(config.mocap.path)  # now, not when the session is over
 
     def plug(self) -> str:
         """Open a new pseudo-terminal (and point the link at it); returns the port's path."""
@@ -142,6 +153,27 @@ class SimulatedDevice:
         if self.link is not None:
             self.link.unlink(missing_ok=True)
 
+    def wait_for_reader(self) -> bool:
+        """Until a reader has opened the port; False if stopped or unplugged first. A reader that
+        already holds it is found at once."""
+        with self._lock:
+            if self._slave is None:
+                return False
+            os.close(self._slave)  # with no other end open, the pty reports a hang-up...
+            self._slave = None
+            master, port = self._master, self.port
+        hangup = select.poll()
+        hangup.register(master, select.POLLIN)
+        while not self.stop.is_set():
+            with self._lock:
+                if self._master != master:
+                    return False  # unplugged meanwhile
+                if not any(events & select.POLLHUP for _, events in hangup.poll(0)):  # ...until a reader opens it
+                    self._slave = os.open(port, os.O_RDWR | os.O_NOCTTY)  # held again, as plug() holds it
+                    break
+            self.stop.wait(0.02)
+        return not self.stop.wait(READER_SETTLE_S)
+
     def write(self, data: bytes) -> None:
         """Non-blocking: a reader that does not keep up loses the oldest bytes, as over USB."""
         with self._lock:
@@ -173,6 +205,8 @@ class SimulatedDevice:
         rest = round(self.config.rest_s * self.config.sample_rate_hz)
         hold = round(self.config.hold_s * self.config.sample_rate_hz)
         truth = open(self.truth_path, "a", buffering=1) if self.truth_path else None
+        if self.config.wait_for_reader:
+            self.wait_for_reader()
         start, seq = time.perf_counter(), 0
         unix_start = time.time()  # sample k is due at unix_start + k * period
         mocap = MocapRecorder(self.config.mocap, unix_start, period) if self.config.mocap else None
@@ -218,3 +252,18 @@ class SimulatedDevice:
     def close(self) -> None:
         self.stop.set()
         self.unplug()
+
+
+def _check_writable(path: Path) -> None:
+    """Refuse a file that could not be written where it is to be written, as it will be (a hidden
+    staging file beside it, then a rename): a folder, or a folder that cannot hold it."""
+    if path.is_dir():
+        raise InputError(f"{path}: it is a folder; name the motion-capture file to write, e.g. {path / 'take.csv'}")
+    staging = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        staging.touch()
+        staging.unlink()
+    except OSError as error:
+        raise InputError(f"{path}: cannot write the motion-capture file there ({error.strerror or error}); "
+                         "choose a path in a writable folder") from None
