@@ -138,7 +138,8 @@ def test_an_invalid_recording_leaves_the_old_dataset_as_it_was(recorded: Path, s
 # --- item: a recording killed right after an episode ------------------------------------------------
 
 
-def test_an_episode_at_the_recordings_edge_is_moved_inside_it(recorded: Path, session, tmp_path: Path) -> None:
+def test_an_episode_at_the_recordings_edge_is_moved_inside_it(recorded: Path, session, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture) -> None:
     full, _ = build_dataset(read_recording(recorded), [session.take])
     starts = [w["start_counter"] for w in full.meta.source["windows"]]
     first_episode = read_recording(recorded).episodes()[0]["start_counter"]
@@ -164,6 +165,13 @@ def test_an_episode_at_the_recordings_edge_is_moved_inside_it(recorded: Path, se
     assert moved == [first_episode, *starts[1:5], starts[-1] - 2]
     expected = np.stack([session.markers_m[s:s + 120] for s in moved])  # labelled at the moved windows
     assert np.abs(dataset.frames(MARKER_COLUMNS) - expected).max() < 0.01
+    take = motive_file(session.take, tmp_path / "take.csv")
+    assert main(["import", "mocap", str(edge), "--mocap", str(take), "--out", str(tmp_path / "ds")]) == 0
+    err = capsys.readouterr().err
+    assert f"prompt 0 (A0): its window starts before the recording's first sample: moved " \
+           f"{first_episode - starts[0]} samples later, the motion is still covered" in err
+    assert "prompt 5 (F1): its window ends after the recording's last sample (stopped right after it?): moved 2 " \
+           "samples earlier, the motion is still covered" in err
 
 
 def test_an_episode_far_outside_the_recording_is_still_left_out(recorded: Path, session, tmp_path: Path) -> None:

@@ -218,9 +218,10 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     for clock in report.clocks:
         print(clock_line(clock, given=args.clock_offset is not None))
     for moved in report.moved:
-        side = "later: the recording starts" if moved["samples"] > 0 else "earlier: the recording ends"
-        print(f"{moved['episode']}: window moved {abs(moved['samples'])} samples {side} inside it (the motion is "
-              "covered)", file=sys.stderr)
+        edge = ("starts before the recording's first sample", "later") if moved["samples"] > 0 else \
+            ("ends after the recording's last sample (stopped right after it?)", "earlier")
+        print(f"{moved['episode']}: its window {edge[0]}: moved {abs(moved['samples'])} samples {edge[1]}, the motion "
+              "is still covered", file=sys.stderr)
     for rejected in report.rejected:
         print(f"left out {rejected['episode']}: {rejected['reason']}", file=sys.stderr)
     if report.prompted_elsewhere:
