@@ -385,7 +385,7 @@ def load_data_pickle(path: str | Path) -> Any:
     except UnsafePickleError:
         raise
     except _DAMAGE as error:
-        detail = " ".join(str(error).split())[:160]
+        detail = " ".join(str(error).split())[:160] or "the file ends too early"
         raise DamagedPickleError(
             f"{path}: not a readable pickle ({type(error).__name__}: {detail}); the file is truncated or "
             "damaged: copy it again, or move it out of the folder") from None
