@@ -53,7 +53,8 @@ def cli_study(small_dataset_dir, tmp_path_factory):
 
 
 def test_the_study_has_exactly_the_requested_trials(cli_study):
-    _, study = cli_study
+    out, study = cli_study
+    assert not (out / "workers").exists()  # the workers' error logs go once they ended well
     trials = study.get_trials()
     assert len(trials) == 4 and sorted(t.number for t in trials) == [0, 1, 2, 3]
     assert all(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in trials)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -14,7 +15,8 @@ from imureach.tune.export import Exported, export_best
 from imureach.tune.queue import FINISHED, count, create_or_resume, load
 from imureach.tune.spec import TuneSpec, spec_of
 from imureach.tune.storage import open_storage, redact
-from imureach.tune.worker import interrupt, load_setup, spawn_workers
+from imureach.tune.processes import clean_up, failure, spawn_workers
+from imureach.tune.worker import interrupt, load_setup
 
 
 def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress: bool = True) -> Exported:
@@ -33,14 +35,16 @@ def tune(spec: TuneSpec, name: str, url: str, workers: int, out: Path, progress:
 
 def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int, progress: bool = True,
                       data: Path | None = None, wrist: Path | None = None) -> None:
-    """Spawn the workers and show the study's progress until they have all exited."""
+    """Spawn the workers and show the study's progress, and their error output, until they have all exited."""
     storage = open_storage(url)
-    processes = spawn_workers(workers, url, name, out, data, wrist)
+    started = spawn_workers(workers, url, name, out, data, wrist)
+    processes = [process for process, _ in started]
     bar = tqdm(total=trials, desc=f"tune {name}", unit="trial", disable=not progress)
     previous = signal.signal(signal.SIGTERM, interrupt)  # SIGTERM stops the workers as Ctrl-C does
     try:
         while any(p.is_alive() for p in processes):
             _update(bar, count(storage, name))
+            _forward(started)
             time.sleep(1.0)
     except KeyboardInterrupt:
         _stop(processes)
@@ -48,11 +52,18 @@ def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int,
     finally:
         signal.signal(signal.SIGTERM, previous)
         _update(bar, count(storage, name))
+        _forward(started, final=True)
         bar.close()
-    broken = [f"{p.name} (exit code {p.exitcode})" for p in processes if p.exitcode != 0]
+        clean_up(started)  # a failed worker's log stays, for the message below
+    broken = [failure(process, log) for process, log in started if process.exitcode != 0]
     if broken:
-        raise InputError(f"worker(s) {', '.join(broken)} stopped with an error (printed above); fix it and rerun "
-                         "the same command to resume the study")
+        raise InputError(f"{'; '.join(broken)}; fix it and rerun the same command to resume the study")
+
+
+def _forward(started, final: bool = False) -> None:
+    """The workers' new lines of error output, on this process's (above the progress bar)."""
+    for _, log in started:
+        log.forward(lambda text: tqdm.write(text, file=sys.stderr, end=""), final)
 
 
 def _stop(processes) -> None:

@@ -7,8 +7,6 @@ workers on different machines never repeat each other's random start.
 
 from __future__ import annotations
 
-import logging
-import multiprocessing
 import signal
 import threading
 import time
@@ -16,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import optuna
-import torch
 from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import BaseStorage
 from optuna.trial import TrialState
@@ -26,8 +23,7 @@ from imureach.errors import InputError
 from imureach.models.checkpoint import check_compatible, load_checkpoint
 from imureach.tune.objective import TrialSetup, run_trial
 from imureach.tune.queue import HEARTBEAT, count, load, pop_waiting, recover_stale, retry
-from imureach.tune.spec import TuneSpec, spec_of
-from imureach.tune.storage import open_storage
+from imureach.tune.spec import TuneSpec
 
 POLL_S = 1.0  # how often an idle worker looks for retried trials while others still run
 
@@ -156,34 +152,6 @@ def _fail(study: optuna.Study, storage: BaseStorage, trial_id: int, requeue: boo
         retry(study, storage.get_trial(trial_id))
 
 
-# --- worker processes on this machine ------------------------------------------------------------
-
-
-def worker_process(url: str, name: str, out: str, data: str | None, wrist: str | None) -> None:
-    """Entry point of a spawned worker: one torch thread (N workers share the cores)."""
-    torch.set_num_threads(1)
-    optuna.logging.set_verbosity(logging.WARNING)
-    signal.signal(signal.SIGTERM, interrupt)
-    try:
-        storage = open_storage(url)
-        study = load(storage, name)
-        setup = load_setup(spec_of(study), Path(out), Path(data) if data else None, Path(wrist) if wrist else None)
-        run_worker(storage, name, setup)
-    except KeyboardInterrupt:
-        raise SystemExit(130) from None
-
-
 def interrupt(_signum, _frame) -> None:
     """A SIGTERM handler: stop as on Ctrl-C, handing the running trial back."""
     raise KeyboardInterrupt
-
-
-def spawn_workers(n: int, url: str, name: str, out: Path, data: Path | None = None,
-                  wrist: Path | None = None) -> list[multiprocessing.process.BaseProcess]:
-    """Start ``n`` worker processes on the study (spawned: no forked torch or storage state)."""
-    context = multiprocessing.get_context("spawn")
-    args = (url, name, str(out), str(data) if data else None, str(wrist) if wrist else None)
-    processes = [context.Process(target=worker_process, args=args, name=f"imureach-tune-{i}") for i in range(n)]
-    for process in processes:
-        process.start()
-    return processes
