@@ -171,3 +171,20 @@ def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path,
            "frame 5); repair the episode or move its file out of the folder" in capsys.readouterr().err
     assert main(["import", "legacy", str(broken), "--out", str(tmp_path / "new")]) == 2
     assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("record, message", [
+    ({"imu_data": "abc", "marker_data": {}}, "imu_data is not an array of numbers (could not convert string"),
+    ({"imu_data": [[1.0, 2.0], [3.0]], "marker_data": {}}, "imu_data is not an array of numbers (setting an array"),
+    ({"imu_data": np.zeros((18, 4)), "marker_data": 5}, "marker_data is a int, expected a dict of rigid bodies"),
+    ({"imu_data": np.zeros((18, 4)), "marker_data": dict.fromkeys(
+        ("shoulder_position", "elbow_position", "wrist_position", "matrix_position"), "xyz")},
+     "marker_data['matrix_position'] is not an array of numbers"),
+])
+def test_contents_of_the_wrong_type_name_the_file(tmp_path: Path, record: dict, message: str) -> None:
+    path = tmp_path / "TRAIN" / "0000_('A', 0).pkl"
+    path.parent.mkdir()
+    path.write_bytes(pickle.dumps(record))
+    with pytest.raises(DatasetError) as error:
+        import_legacy(tmp_path)
+    assert str(error.value).startswith(f"{path}: {message}")

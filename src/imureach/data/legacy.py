@@ -77,11 +77,13 @@ def read_episode(path: Path, split: str, config: LegacyImportConfig, board: Boar
     record = load_data_pickle(path)
     if not isinstance(record, dict) or "imu_data" not in record or "marker_data" not in record:
         raise DatasetError(f"{path}: expected a dict with 'imu_data' and 'marker_data'")
-    imu = np.asarray(record["imu_data"], dtype=np.float64)
+    imu = _numbers(record["imu_data"], path, "imu_data")
     if imu.ndim != 2 or imu.shape[0] != len(IMU_CHANNELS):
         raise DatasetError(f"{path}: imu_data has shape {imu.shape}, expected (18, T)")
     frames = imu.shape[1]
     markers_in = record["marker_data"]
+    if not isinstance(markers_in, dict):
+        raise DatasetError(f"{path}: marker_data is a {type(markers_in).__name__}, expected a dict of rigid bodies")
     missing = [k for k in (*MARKERS.values(), BOARD_MARKER) if k not in markers_in]
     if missing:
         raise DatasetError(f"{path}: marker_data lacks {missing}")
@@ -101,8 +103,15 @@ def _finite(values: np.ndarray, path: Path, key: str, where) -> None:
                            f"{where(frame, column)}); repair the episode or move its file out of the folder")
 
 
+def _numbers(values, path: Path, key: str) -> np.ndarray:
+    try:
+        return np.asarray(values, dtype=np.float64)
+    except (ValueError, TypeError) as error:  # text, a ragged list, a dict
+        raise DatasetError(f"{path}: {key} is not an array of numbers ({error})") from None
+
+
 def _positions(values, frames: int, path: Path, key: str) -> np.ndarray:
-    array = np.asarray(values, dtype=np.float64)
+    array = _numbers(values, path, f"marker_data[{key!r}]")
     if array.shape != (frames, 3):
         raise DatasetError(f"{path}: marker_data[{key!r}] has shape {array.shape}, expected ({frames}, 3) like imu_data")
     _finite(array, path, f"marker_data[{key!r}]", lambda frame, axis: f"frame {frame}, {AXES[axis]}")
