@@ -171,9 +171,9 @@ def _from_first_sample(source, where: str):
 
     from imureach.stream.sample import ImuSample
 
-    print(f"waiting for the band on {where} ...", flush=True)
-    items = iter(source)
-    try:
+    try:  # from the announcement on: a Ctrl-C right after it (a slow start) is "nothing recorded" too
+        print(f"waiting for the band on {where} ...", flush=True)
+        items = iter(source)
         for item in items:
             if isinstance(item, ImuSample):
                 return itertools.chain([item], items)
