@@ -165,6 +165,7 @@ def test_a_publish_address_in_use_is_refused_and_nothing_is_left_open(tmp_path: 
     assert len(logs) == 1 and logs[0].closed
 
 
+@pytest.mark.hostile("malformed robot messages")
 def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_path: Path) -> None:
     import threading
 

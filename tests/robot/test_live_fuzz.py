@@ -22,6 +22,8 @@ from imureach.stream.sinks import COUNTERS_TOPIC, PREDICTION_TOPIC, STATUS_TOPIC
 from tests.stream.hostile import GOOD, MEGABYTE_TARGET, corpus
 from tests.stream.test_listen_fuzz import free_port, multiparts
 
+pytestmark = pytest.mark.hostile("malformed robot messages")
+
 MAX_LINE = 1024  # bytes: a state line is about 400
 
 

@@ -47,6 +47,7 @@ def test_stream_errors_name_the_fix(target_copy: Path, capsys: pytest.CaptureFix
     assert "LegacyUnits.gyro: unknown unit 'rpm'" in capsys.readouterr().err
 
 
+@pytest.mark.hostile("unwritable output")
 def test_device_simulate_refuses_an_unwritable_mocap_path_at_once(tmp_path: Path,
                                                                   capsys: pytest.CaptureFixture) -> None:
     (tmp_path / "file").write_text("")

@@ -18,6 +18,8 @@ from imureach.stream.listen import Listener, json_line
 from imureach.stream.sinks import MSGPACK_SUFFIX, PREDICTION_TOPIC, STATUS_TOPIC
 from tests.stream.hostile import FIELDS, GOOD, WRONG_VALUES, corpus
 
+pytestmark = pytest.mark.hostile("malformed robot messages")
+
 _SCALARS = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=12)
 JSON_VALUES = st.recursive(_SCALARS, lambda inner: st.lists(inner, max_size=4)
                            | st.dictionaries(st.sampled_from(FIELDS) | st.text(max_size=6), inner, max_size=4),

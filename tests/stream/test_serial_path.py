@@ -167,6 +167,7 @@ def test_legacy_units_are_configurable(tmp_path: Path) -> None:
     np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0)[:120])
 
 
+@pytest.mark.hostile("start order", data=True)
 def test_the_band_waits_for_its_reader(tmp_path: Path) -> None:
     """A recorder started after the band gets the first reach too: nothing is played to nobody."""
     device = start_device(tmp_path, "framed", reaches=1)

@@ -26,6 +26,8 @@ from imureach.stream.sinks import JsonLinesSink, ZmqSink
 from imureach.stream.sources import SerialConfig, SerialSource, Waiting
 from tests.stream.test_listen_fuzz import free_port
 
+pytestmark = pytest.mark.hostile("absent or silent device")
+
 
 def test_an_absent_port_is_reported_each_second_and_given_up_on(tiny_target: Checkpoint, tmp_path: Path) -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
