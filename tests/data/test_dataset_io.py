@@ -360,6 +360,6 @@ def test_failed_final_rename_restores_the_old_dataset(
 
 
 def test_leftover_staging_folder_of_a_crashed_writer_is_cleared(small_dataset: Dataset, tmp_path: Path) -> None:
-    (tmp_path / ".ds.tmp-99999").mkdir()
+    (tmp_path / ".ds.tmp-99999999").mkdir()  # above any pid_max: no live writer
     write_dataset(small_dataset, tmp_path / "ds")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
