@@ -16,6 +16,7 @@ if the process was killed hard (a Ctrl-C writes them as a last part).
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -231,13 +232,30 @@ def _read_events(path: Path) -> list[dict]:
     events = []
     for number, line in enumerate(lines, 1):
         try:
-            events.append(json.loads(line))
+            event = json.loads(line)
         except json.JSONDecodeError:
             if number == len(lines):
                 break  # a line cut short by a crash: everything before it is intact
+            event = None
+        if not _well_formed(event):
             raise InputError(f"{path}:{number}: not a JSON event line; the file was edited or damaged "
                              f"(remove or repair line {number})") from None
+        events.append(event)
     return events
+
+
+# what the build reads of each kind of event, as whole numbers (the cell as text)
+_EVENT_FIELDS = {"episode": ("prompt", "block", "segment", "start_counter", "onset_counter"),
+                 "donning": ("block", "segment", "counter")}
+
+
+def _well_formed(event) -> bool:
+    if not isinstance(event, dict) or not isinstance(event.get("event"), str):
+        return False
+    if event["event"] == "episode" and not isinstance(event.get("cell"), str):
+        return False
+    values = [event.get(key) for key in _EVENT_FIELDS.get(event["event"], ())]
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in values)
 
 
 def _read_part(path: Path) -> StreamPart:
