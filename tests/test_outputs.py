@@ -93,7 +93,7 @@ def test_the_demo_writes_only_into_a_new_empty_or_demo_folder(tmp_path, monkeypa
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "dataset").mkdir()  # e.g. the user's own dataset/, which the demo would replace
-    with pytest.raises(InputError, match=f"{mine}: holds a folder of 1 entries, not a demo folder; demo would "
+    with pytest.raises(InputError, match=f"{mine}: holds other files (1 entry), not a demo folder; demo would "
                                          "write into it"):
         demo.run_demo(mine)
     assert sorted(p.name for p in mine.iterdir()) == ["dataset"]

@@ -66,7 +66,8 @@ def _described(path: Path) -> str:
         return f"{kind.name} ({'/'.join(m for m in kind.markers if os.path.lexists(path / m))})"
     if (path / "checkpoint.json").exists():
         return "a checkpoint of unknown kind (checkpoint.json)"
-    return f"a folder of {len(os.listdir(path))} entries"
+    n = len(os.listdir(path))
+    return f"other files ({n} {'entry' if n == 1 else 'entries'})"
 
 
 def check_replace(path: Path, kind: Kind, overwrite: bool, option: str = "--out", command: str = "") -> None:

@@ -49,7 +49,7 @@ def test_a_folder_of_other_files_survives(small_dataset_dir, tmp_path, capsys):
     folder.mkdir()
     (folder / "a.txt").write_text("a")
     assert _train_wrist(small_dataset_dir, folder, "--overwrite") == 2
-    assert "holds a folder of 1 entries, which train would replace" in capsys.readouterr().err
+    assert "holds other files (1 entry), which train would replace" in capsys.readouterr().err
     assert _tree(folder) == {"a.txt": b"a"}
 
 
