@@ -162,7 +162,8 @@ def fuzz_robot(cases: list[list[bytes]], seconds: float, log: Path) -> dict:
         robot.close()
     ran_s = time.perf_counter() - began
     lines = log.read_text().splitlines()
-    return {"published": publisher.sent, "sent": publisher.expected, "malformed": counters["malformed"], "predictions": counters["predictions"] - 1,
+    return {"published": publisher.sent, "sent": publisher.expected, "malformed": counters["malformed"],
+            "predictions": counters["predictions"] - 1,
             "stream_status": counters["stream_status"], "targets_ignored": counters["targets_ignored"],
             "unaccounted": publisher.expected + 1 - counted(), "crashes": crashes,
             "hangs": sum(d > HANG_S for d in durations) + (ran_s >= limit_s), "cycles": len(durations),

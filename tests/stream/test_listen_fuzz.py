@@ -159,7 +159,8 @@ def test_listen_prints_what_it_can_and_counts_the_rest(capsys: pytest.CaptureFix
     publisher.setsockopt(zmq.LINGER, 0)
     publisher.bind(address)
     stop = threading.Event()
-    bad = [[PREDICTION_TOPIC, b"[" * 100_000], [PREDICTION_TOPIC + MSGPACK_SUFFIX, msgpack.packb({**GOOD, "flags": b""})]]
+    bad = [[PREDICTION_TOPIC, b"[" * 100_000],
+           [PREDICTION_TOPIC + MSGPACK_SUFFIX, msgpack.packb({**GOOD, "flags": b""})]]
     with_bytes = [PREDICTION_TOPIC + MSGPACK_SUFFIX, msgpack.packb({**GOOD, "extra": b"\x01"})]
 
     def publish() -> None:
