@@ -3,6 +3,7 @@ outputs are told apart by their marker files."""
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -93,8 +94,8 @@ def test_the_demo_writes_only_into_a_new_empty_or_demo_folder(tmp_path, monkeypa
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "dataset").mkdir()  # e.g. the user's own dataset/, which the demo would replace
-    with pytest.raises(InputError, match=f"{mine}: holds other files (1 entry), not a demo folder; demo would "
-                                         "write into it"):
+    with pytest.raises(InputError, match=re.escape(f"{mine}: holds other files (1 entry), not a demo folder; "
+                                                   "demo would write into it")):
         demo.run_demo(mine)
     assert sorted(p.name for p in mine.iterdir()) == ["dataset"]
     assert demo.run_demo(tmp_path / "new") == 0 and what_is(tmp_path / "new") == DEMO
