@@ -36,6 +36,7 @@ def _killed_between_the_renames(target: Path, monkeypatch, write=None) -> None:
     monkeypatch.undo()
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_a_kill_between_the_renames_is_undone_by_the_next_write(tmp_path, monkeypatch):
     target = tmp_path / "out"
     write_folder(target, _fill("old"))
@@ -48,6 +49,7 @@ def test_a_kill_between_the_renames_is_undone_by_the_next_write(tmp_path, monkey
     assert sorted(p.name for p in tmp_path.iterdir()) == ["other", "out"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_recover_puts_the_old_copy_back(tmp_path, monkeypatch):
     target = tmp_path / "out"
     write_folder(target, _fill("old"))
@@ -57,6 +59,7 @@ def test_recover_puts_the_old_copy_back(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_a_stale_old_copy_beside_a_finished_write_is_removed(tmp_path):
     target = tmp_path / "out"
     write_folder(target, _fill("new"))
@@ -66,6 +69,7 @@ def test_a_stale_old_copy_beside_a_finished_write_is_removed(tmp_path):
     assert (target / "data.txt").read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_a_running_writers_copies_are_left_alone(tmp_path):
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
@@ -80,12 +84,14 @@ def test_a_running_writers_copies_are_left_alone(tmp_path):
         sleeper.wait()
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_a_leftover_file_staging_copy_is_removed_by_the_next_write(tmp_path):
     (tmp_path / ".x.json.tmp-99999999").write_text("half")
     write_file(tmp_path / "x.json", lambda staging: staging.write_text("{}"))
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_a_dataset_left_hidden_by_a_killed_overwrite_is_read_back_and_kept(small_dataset, small_dataset_dir,
                                                                             tmp_path, monkeypatch):
     from imureach.data.dataset import DatasetError, read_dataset, write_dataset

@@ -42,6 +42,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_no_command_writes_into_a_dataset_or_a_file(command, small_dataset_dir, saved_target_dir, tmp_path, capsys):
     args = [str(small_dataset_dir) if a == "DATA" else str(saved_target_dir) if a == "CKPT" else a
@@ -74,6 +75,7 @@ def test_kinds_are_told_by_their_marker(saved_wrist_dir, saved_target_dir, small
     assert what_is(tmp_path / "missing") is None and what_is(tmp_path / "rec" / "recording.json") is None
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_replacing_needs_the_same_kind_and_overwrite(saved_wrist_dir, tmp_path):
     check_replace(tmp_path / "new", WRIST, overwrite=False)
     (tmp_path / "empty").mkdir()
@@ -89,6 +91,7 @@ def test_replacing_needs_the_same_kind_and_overwrite(saved_wrist_dir, tmp_path):
         check_into(tmp_path / "odd", EVALUATION)
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_the_demo_writes_only_into_a_new_empty_or_demo_folder(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(demo, "STAGES", [])
     mine = tmp_path / "mine"

@@ -59,18 +59,21 @@ class _Reduce:
     (pickle.dumps({"imu_data": _Reduce(print, ("hi",))}), "refusing to load builtins.print"),
     (pickle.dumps({"imu_data": _Reduce(bytearray, (10**12,))}), "refusing bytearray, 1,000,000,000,000 bytes"),
 ])
+@pytest.mark.hostile("hostile pickle")
 def test_import_legacy_names_a_damaged_or_hostile_pickle(tmp_path, capsys, data: bytes, message: str) -> None:
     folder, path = _one_bad_episode(tmp_path, data)
     one_error_line(capsys, ["import", "legacy", str(folder), "--out", str(tmp_path / "ds")], f"{path}: ", message)
     assert not (tmp_path / "ds").exists()
 
 
+@pytest.mark.hostile("implausible rate")
 @pytest.mark.parametrize("rate", ["0", "inf", "-60", "nan"])
 def test_record_refuses_a_rate_no_band_has(tmp_path, capsys, rate: str) -> None:
     one_error_line(capsys, ["record", "--rate", rate, "--write-plan", "--out", str(tmp_path / "rec")],
                    f"--rate is {float(rate)} (expected a finite rate in Hz from 1 to 10000, e.g. 60)")
 
 
+@pytest.mark.hostile("implausible rate")
 @pytest.mark.parametrize("rate", [0.0, float("inf"), 1e9])
 def test_simulate_refuses_a_configured_rate_no_band_has(tmp_path, capsys, rate: float) -> None:
     assert main(["simulate", "--print-config"]) == 0
@@ -82,6 +85,7 @@ def test_simulate_refuses_a_configured_rate_no_band_has(tmp_path, capsys, rate: 
                    f"{path}.protocol: sample_rate_hz is {rate}")
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_import_mocap_names_a_header_without_frames(tmp_path, capsys) -> None:
     take = tmp_path / "take.csv"
     take.write_text(",".join(generic_columns()) + "\n")
@@ -89,6 +93,7 @@ def test_import_mocap_names_a_header_without_frames(tmp_path, capsys) -> None:
                             str(tmp_path / "ds")], f"{take}: a header and no frames")
 
 
+@pytest.mark.hostile("text that is not UTF-8")
 @pytest.mark.parametrize("name", ["dataset", "config", "plan", "take"])
 def test_text_that_is_not_utf8_names_the_file(small_dataset_dir, tmp_path, capsys, name: str) -> None:
     bad = b'{"plan": "\xff\xfe"}'
@@ -131,6 +136,7 @@ WRITERS = {
 }
 
 
+@pytest.mark.hostile("unwritable output")
 @pytest.mark.parametrize("command", WRITERS)
 def test_an_output_that_cannot_be_written_is_one_line(small_dataset_dir, saved_wrist_dir, saved_target_dir,
                                                       legacy_folder, tmp_path, capsys, command: str) -> None:

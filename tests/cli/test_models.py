@@ -23,6 +23,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_a_dataset_survives_train_out_dataset(small_dataset_dir, tmp_path, capsys):
     dataset = tmp_path / "ds"
     shutil.copytree(small_dataset_dir, dataset)
@@ -35,6 +36,7 @@ def test_a_dataset_survives_train_out_dataset(small_dataset_dir, tmp_path, capsy
     assert _tree(dataset) == before and sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_a_file_survives_train_out_file(small_dataset_dir, tmp_path, capsys):
     path = tmp_path / "notes.txt"
     path.write_text("mine")
@@ -44,6 +46,7 @@ def test_a_file_survives_train_out_file(small_dataset_dir, tmp_path, capsys):
     assert path.read_text() == "mine"
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_a_folder_of_other_files_survives(small_dataset_dir, tmp_path, capsys):
     folder = tmp_path / "mine"
     folder.mkdir()
@@ -53,6 +56,7 @@ def test_a_folder_of_other_files_survives(small_dataset_dir, tmp_path, capsys):
     assert _tree(folder) == {"a.txt": b"a"}
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 def test_a_wrist_checkpoint_is_refused_as_a_target_out(small_dataset_dir, saved_wrist_dir, tmp_path, capsys):
     out = tmp_path / "wrist"
     shutil.copytree(saved_wrist_dir, out)
@@ -86,6 +90,7 @@ def test_an_empty_folder_is_a_new_checkpoint_folder(small_dataset_dir, tmp_path)
     assert json.loads((tmp_path / "w" / "checkpoint.json").read_text())["kind"] == "wrist"
 
 
+@pytest.mark.hostile("output over existing files", data=True)
 @pytest.mark.parametrize("command", ["evaluate", "baselines"])
 def test_results_are_not_written_into_a_dataset_or_a_checkpoint(command, small_dataset_dir, saved_wrist_dir,
                                                                 tmp_path, capsys):

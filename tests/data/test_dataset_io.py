@@ -237,6 +237,7 @@ def _fail_midway(dataset: Dataset, folder: Path):
     raise OSError("disk full")
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_failed_write_leaves_nothing(small_dataset: Dataset, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(dataset_module, "_write_files", _fail_midway)
     with pytest.raises(OSError, match="disk full"):
@@ -245,6 +246,7 @@ def test_failed_write_leaves_nothing(small_dataset: Dataset, tmp_path: Path, mon
     assert _listing(tmp_path) == []  # no .ds.tmp-* either
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_failed_parquet_write_leaves_nothing(small_dataset: Dataset, tmp_path: Path, monkeypatch) -> None:
     real_write = pq.write_table
 
@@ -260,6 +262,7 @@ def test_failed_parquet_write_leaves_nothing(small_dataset: Dataset, tmp_path: P
     assert _listing(tmp_path / "nested") == []
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_failed_overwrite_keeps_old_dataset(
     small_dataset: Dataset, small_dataset_dir: Path, tmp_path: Path, monkeypatch
 ) -> None:
@@ -273,6 +276,7 @@ def test_failed_overwrite_keeps_old_dataset(
         assert (target / name).read_bytes() == (small_dataset_dir / name).read_bytes()
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_existing_folder_without_overwrite(small_dataset: Dataset, tmp_path: Path) -> None:
     target = tmp_path / "ds"
     target.mkdir()
@@ -302,6 +306,7 @@ def test_overwrite_replaces_folder(
 # --- content hash -----------------------------------------------------------------------------
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_modified_parquet_fails_hash_check(small_dataset_dir: Path, tmp_path: Path) -> None:
     target = tmp_path / "ds"
     shutil.copytree(small_dataset_dir, target)
@@ -330,6 +335,7 @@ def test_hash_check_can_be_skipped(small_dataset_dir: Path, tmp_path: Path) -> N
     assert read_dataset(target, verify_hash=False).table.equals(table)
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_writing_onto_a_file_is_refused(small_dataset: Dataset, tmp_path: Path) -> None:
     path = tmp_path / "ds"
     path.write_text("not a dataset")
@@ -339,6 +345,7 @@ def test_writing_onto_a_file_is_refused(small_dataset: Dataset, tmp_path: Path) 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_failed_final_rename_restores_the_old_dataset(
     small_dataset: Dataset, small_dataset_dir: Path, tmp_path: Path, monkeypatch
 ) -> None:
@@ -359,6 +366,7 @@ def test_failed_final_rename_restores_the_old_dataset(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
 
 
+@pytest.mark.hostile("failure or kill mid-write", data=True)
 def test_leftover_staging_folder_of_a_crashed_writer_is_cleared(small_dataset: Dataset, tmp_path: Path) -> None:
     (tmp_path / ".ds.tmp-99999999").mkdir()  # above any pid_max: no live writer
     write_dataset(small_dataset, tmp_path / "ds")

@@ -98,6 +98,7 @@ class _Payload:
         return (os.system, (f"touch {self.marker}",))
 
 
+@pytest.mark.hostile("legacy folder")
 def test_a_malicious_pickle_is_refused_without_running_it(tmp_path: Path) -> None:
     marker = tmp_path / "ran"
     path = tmp_path / "TRAIN" / "('A', 0).pkl"
@@ -120,6 +121,7 @@ def test_data_pickles_load(tmp_path: Path) -> None:
         assert loaded["a"] == data["a"] and loaded["c"] == 3.5 and loaded["d"] == {1, 2}
 
 
+@pytest.mark.hostile("legacy folder")
 def test_bad_files_name_the_problem(legacy_folder: Path, tmp_path: Path) -> None:
     bad = tmp_path / "bad"
     (bad / "TRAIN").mkdir(parents=True)
@@ -142,6 +144,7 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.hostile("legacy folder", data=True)
 def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path, tmp_path: Path,
                                                             capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "ds"
@@ -181,6 +184,7 @@ def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path,
         ("shoulder_position", "elbow_position", "wrist_position", "matrix_position"), "xyz")},
      "marker_data['matrix_position'] is not an array of numbers"),
 ])
+@pytest.mark.hostile("legacy folder")
 def test_contents_of_the_wrong_type_name_the_file(tmp_path: Path, record: dict, message: str) -> None:
     path = tmp_path / "TRAIN" / "0000_('A', 0).pkl"
     path.parent.mkdir()

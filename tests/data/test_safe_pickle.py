@@ -83,10 +83,12 @@ def test_data_of_every_protocol_loads_as_pickle_loads_it(tmp_path: Path, protoco
     (_Reduce(str, ([[0] * 10] * 10,)), "refusing str of a list"),
     (_Reduce(list, (_Reduce(pickle.loads, (b"",)),)), "pickle.loads: these files may hold only dicts"),
 ])
+@pytest.mark.hostile("hostile pickle")
 def test_bombs_are_refused_before_they_are_built(tmp_path: Path, bomb, message: str, protocol: int) -> None:
     _refused(_write(tmp_path, pickle.dumps({"imu_data": bomb}, protocol=protocol)), message)
 
 
+@pytest.mark.hostile("hostile pickle")
 def test_many_bounded_calls_share_one_budget(tmp_path: Path) -> None:
     items = list(range(100_000))  # memoised once; each copy of it costs a few bytes of the file
     path = _write(tmp_path, pickle.dumps([_Reduce(tuple, (items,)) for _ in range(2000)], protocol=4))
@@ -94,6 +96,7 @@ def test_many_bounded_calls_share_one_budget(tmp_path: Path) -> None:
     _refused(path, "refusing a tuple, 800,000 bytes: more than a file of")
 
 
+@pytest.mark.hostile("hostile pickle")
 def test_shared_parts_cannot_expand_into_gigabytes(tmp_path: Path) -> None:
     rows = [[0.0] * 1000] * 1000
     path = _write(tmp_path, pickle.dumps({"imu_data": [rows] * 1000}, protocol=4))  # 10**9 floats, ~20 kB
@@ -109,18 +112,21 @@ def test_shared_parts_cannot_expand_into_gigabytes(tmp_path: Path) -> None:
     b"I1\np99999999999\n.",  # memo index 10**11, protocol 0
     b"\x80\x04\x95" + struct.pack("<Q", HUGE) + b"K\x01.",  # a frame of 10**12 bytes
 ])
+@pytest.mark.hostile("hostile pickle")
 def test_memo_indices_and_frame_lengths_allocate_nothing(tmp_path: Path, data: bytes) -> None:
     start = time.perf_counter()
     assert load_data_pickle(_write(tmp_path, data)) == 1
     assert time.perf_counter() - start < 1.0
 
 
+@pytest.mark.hostile("hostile pickle")
 @pytest.mark.parametrize("opcode", [b"\x96", b"\x8e", b"\x8d"])  # BYTEARRAY8, BINBYTES8, BINUNICODE8
 def test_counted_lengths_are_not_allocated_before_the_bytes_are_there(tmp_path: Path, opcode: bytes) -> None:
     path = _write(tmp_path, b"\x80\x05" + opcode + struct.pack("<Q", HUGE) + b"xyz.")
     _refused(path, "not a readable pickle", DamagedPickleError)
 
 
+@pytest.mark.hostile("hostile pickle")
 def test_items_go_only_into_their_own_container(tmp_path: Path) -> None:
     # a list's slice assigned a shared list again and again would grow it without bound
     _refused(_write(tmp_path, b"\x80\x02]K\x00K\x01s."), "refusing to set items of a list")
@@ -128,12 +134,14 @@ def test_items_go_only_into_their_own_container(tmp_path: Path) -> None:
     _refused(_write(tmp_path, b"\x80\x04]K\x01b."), "refusing to set the state of a list")
 
 
+@pytest.mark.hostile("hostile pickle")
 def test_a_hash_flood_is_refused(tmp_path: Path) -> None:
     keys = {i * (2**61 - 1): 0 for i in range(200)}  # every key hashes to 0: insertion would be quadratic
     _refused(_write(tmp_path, pickle.dumps(keys, protocol=4)), "more than 64 keys of one dict or set with one hash")
     _refused(_write(tmp_path, pickle.dumps(set(keys), protocol=2)), "with one hash")
 
 
+@pytest.mark.hostile("hostile pickle")
 def test_a_structured_dtype_state_is_refused(tmp_path: Path) -> None:
     array = np.zeros(2, dtype=[("a", "f8")])
     _refused(_write(tmp_path, pickle.dumps(array, protocol=4)), "(structured dtypes are not read)")
@@ -145,6 +153,7 @@ def test_a_structured_dtype_state_is_refused(tmp_path: Path) -> None:
     (b"this is not a pickle at all", "not a readable pickle ("),
     (b"\x80\x04\x95\x00", "not a readable pickle"),
 ])
+@pytest.mark.hostile("hostile pickle")
 def test_truncated_or_garbage_files_name_the_file(tmp_path: Path, data: bytes, message: str) -> None:
     path = _write(tmp_path, data)
     _refused(path, message, DamagedPickleError)

@@ -95,6 +95,7 @@ def test_good_table_through_helper_reads(good_table, meta, tmp_path) -> None:
     assert read_dataset(folder).table.equals(good_table)
 
 
+@pytest.mark.hostile("damaged dataset")
 @pytest.mark.parametrize("change", ["clear", "delete"])
 def test_a_missing_content_hash_is_refused(good_table, meta, tmp_path, change) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta, "clear")
@@ -110,6 +111,7 @@ def test_a_missing_content_hash_is_refused(good_table, meta, tmp_path, change) -
 # --- the folder and dataset.json --------------------------------------------------------------
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_folder(tmp_path: Path) -> None:
     folder = tmp_path / "nowhere"
     assert_error(
@@ -119,6 +121,7 @@ def test_missing_folder(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_path_is_a_file(tmp_path: Path) -> None:
     path = tmp_path / "episodes.parquet"
     path.write_bytes(b"")
@@ -126,12 +129,14 @@ def test_path_is_a_file(tmp_path: Path) -> None:
         read_dataset(path)
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_dataset_json(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).unlink()
     assert_error(folder, f"{folder / META_FILE}: missing; a dataset folder holds both dataset.json and episodes.parquet")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_episodes_parquet(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / FRAMES_FILE).unlink()
@@ -140,6 +145,7 @@ def test_missing_episodes_parquet(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_invalid_json(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     text = '{"sample_rate_hz": 60,'
@@ -152,6 +158,7 @@ def test_invalid_json(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_json_that_is_not_utf8(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).write_bytes(b'{"format": "imureach.dataset\xff"}')
@@ -159,18 +166,21 @@ def test_json_that_is_not_utf8(good_table, meta, tmp_path) -> None:
                          "re-create the dataset")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_json_nested_too_deeply(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).write_text("[" * 100_000 + "]" * 100_000)
     assert_error(folder, f"{folder / META_FILE}: JSON nested too deeply to be a dataset's; re-create the dataset")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_json_not_an_object(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).write_text("[1, 2]")
     assert_error(folder, f"{folder / META_FILE}: expected a JSON object at the top level")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_wrong_schema_version(good_table, meta, tmp_path) -> None:
     meta["schema_version"] = 2
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -181,6 +191,7 @@ def test_wrong_schema_version(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_schema_version(good_table, meta, tmp_path) -> None:
     del meta["schema_version"]
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -191,12 +202,14 @@ def test_missing_schema_version(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_wrong_format(good_table, meta, tmp_path) -> None:
     meta["format"] = "lerobot"
     folder = write_folder(tmp_path / "ds", good_table, meta)
     assert_error(folder, f"{folder / META_FILE}: format is 'lerobot', expected 'imureach.dataset'")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_wrong_units_in_json(good_table, meta, tmp_path) -> None:
     meta["units"]["gyro"] = "deg/s"
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -207,12 +220,14 @@ def test_wrong_units_in_json(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_sample_rate(good_table, meta, tmp_path) -> None:
     del meta["sample_rate_hz"]
     folder = write_folder(tmp_path / "ds", good_table, meta)
     assert_error(folder, f"{folder / META_FILE}: sample_rate_hz missing (expected a number, e.g. 60)")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_sample_rate_not_a_number(good_table, meta, tmp_path) -> None:
     meta["sample_rate_hz"] = "60 Hz"
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -221,6 +236,7 @@ def test_sample_rate_not_a_number(good_table, meta, tmp_path) -> None:
 
 @pytest.mark.parametrize("rate, shown", [(0, "0.0"), (-60, "-60.0"), (math.inf, "inf"), (1e9, "1000000000.0"),
                                          (0.5, "0.5"), (math.nan, "nan")])
+@pytest.mark.hostile("damaged dataset")
 def test_implausible_sample_rate(good_table, meta, tmp_path, rate, shown) -> None:
     meta["sample_rate_hz"] = rate  # json writes Infinity and NaN, which json reads back
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -228,6 +244,7 @@ def test_implausible_sample_rate(good_table, meta, tmp_path, rate, shown) -> Non
                          "10000, e.g. 60)")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_unknown_key_in_json(good_table, meta, tmp_path) -> None:
     meta["sample_rate"] = 60
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -235,6 +252,7 @@ def test_unknown_key_in_json(good_table, meta, tmp_path) -> None:
         read_dataset(folder)
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_participant_arm_length_in_mm(good_table, meta, tmp_path) -> None:
     meta["participants"][0]["upper_arm_m"] = 290
     folder = write_folder(tmp_path / "ds", good_table, meta)
@@ -248,11 +266,13 @@ def test_participant_arm_length_in_mm(good_table, meta, tmp_path) -> None:
 # --- columns ----------------------------------------------------------------------------------
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_column(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table.drop_columns(["wrist_mag_y"]), meta)
     assert_error(folder, f"{folder / FRAMES_FILE}: column 'wrist_mag_y' missing; add column 'wrist_mag_y'")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_misnamed_column_suggests_rename(good_table, meta, tmp_path) -> None:
     names = ["wrist_gyr_x" if n == "wrist_gyro_x" else n for n in good_table.column_names]
     folder = write_folder(tmp_path / "ds", good_table.rename_columns(names), meta)
@@ -267,6 +287,7 @@ def test_optional_columns_may_be_missing(good_table, meta, tmp_path) -> None:
     assert not set(optional) & set(read_dataset(folder).table.column_names)
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_string_column_where_number_expected(good_table, meta, tmp_path) -> None:
     table = good_table.set_column(
         good_table.column_names.index("session"), "session", pa.array(column(good_table, "session").astype(str))
@@ -278,6 +299,7 @@ def test_string_column_where_number_expected(good_table, meta, tmp_path) -> None
 # --- values -----------------------------------------------------------------------------------
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_nan_in_signal_column(good_table, meta, tmp_path) -> None:
     values = column(good_table, "wrist_accel_y")
     values[5 * LENGTH + 17] = np.nan
@@ -290,6 +312,7 @@ def test_nan_in_signal_column(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_missing_values_in_signal_column(good_table, meta, tmp_path) -> None:
     values = column(good_table, "upper_arm_gyro_z").tolist()
     values[7 * LENGTH + 44] = None
@@ -301,6 +324,7 @@ def test_missing_values_in_signal_column(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_episode_of_wrong_length(good_table, meta, tmp_path) -> None:
     keep = np.ones(good_table.num_rows, dtype=bool)
     keep[4 * LENGTH + 110 : 5 * LENGTH] = False  # the last 10 frames of episode 4
@@ -312,6 +336,7 @@ def test_episode_of_wrong_length(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_frames_out_of_order(good_table, meta, tmp_path) -> None:
     order = np.arange(good_table.num_rows)
     order[[6 * LENGTH + 20, 6 * LENGTH + 21]] = order[[6 * LENGTH + 21, 6 * LENGTH + 20]]
@@ -323,6 +348,7 @@ def test_frames_out_of_order(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_non_monotonic_timestamps(good_table, meta, tmp_path) -> None:
     stamps = column(good_table, "timestamp")
     a, b = 9 * LENGTH + 30, 9 * LENGTH + 31
@@ -335,6 +361,7 @@ def test_non_monotonic_timestamps(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_repeated_timestamp(good_table, meta, tmp_path) -> None:
     stamps = column(good_table, "timestamp")
     stamps[100 * LENGTH + 1] = stamps[100 * LENGTH]
@@ -343,6 +370,7 @@ def test_repeated_timestamp(good_table, meta, tmp_path) -> None:
         read_dataset(folder)
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_duplicated_episode_in_two_blocks(good_table, meta, tmp_path) -> None:
     episode = column(good_table, "episode_index")
     episode[rows_of(12)] = 3  # episodes 3 and 12 are not adjacent
@@ -354,6 +382,7 @@ def test_duplicated_episode_in_two_blocks(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_episode_rows_appended_twice(good_table, meta, tmp_path) -> None:
     table = pa.concat_tables([good_table, good_table.slice(3 * LENGTH, LENGTH)])
     folder = write_folder(tmp_path / "ds", table, meta)
@@ -364,6 +393,7 @@ def test_episode_rows_appended_twice(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_episode_copied_under_new_index(good_table, meta, tmp_path) -> None:
     copy_rows = good_table.slice(3 * LENGTH, LENGTH)
     copy_rows = with_column(copy_rows, "episode_index", np.full(LENGTH, N_EPISODES))
@@ -378,6 +408,7 @@ def test_episode_copied_under_new_index(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_per_episode_column_changes_within_episode(good_table, meta, tmp_path) -> None:
     session = column(good_table, "session")
     session[7 * LENGTH + 60 : 8 * LENGTH] += 1
@@ -388,6 +419,7 @@ def test_per_episode_column_changes_within_episode(good_table, meta, tmp_path) -
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_target_changes_within_episode(good_table, meta, tmp_path) -> None:
     target = column(good_table, "target_x")
     target[20 * LENGTH + 119] += np.float32(0.01)
@@ -398,6 +430,7 @@ def test_target_changes_within_episode(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_unknown_split(good_table, meta, tmp_path) -> None:
     split = column(good_table, "split")
     split[rows_of(2)] = "val"
@@ -405,6 +438,7 @@ def test_unknown_split(good_table, meta, tmp_path) -> None:
     assert_error(folder, f"{folder / FRAMES_FILE}: column 'split' holds ['val']; allowed values are ['train', 'test']")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_split_counts_disagree_with_json(good_table, meta, tmp_path) -> None:
     split = column(good_table, "split")
     assert split[0] == "train"
@@ -417,6 +451,7 @@ def test_split_counts_disagree_with_json(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_participant_not_in_json(good_table, meta, tmp_path) -> None:
     participant = column(good_table, "participant")
     participant[rows_of(11)] = "p9"
@@ -436,6 +471,7 @@ def test_participant_not_in_json(good_table, meta, tmp_path) -> None:
         ("c3", "cell name 'c3' is not a column letter and a row number, e.g. 'C3'"),
     ],
 )
+@pytest.mark.hostile("damaged dataset")
 def test_invalid_target_cell(good_table, meta, tmp_path, cell, problem) -> None:
     cells = column(good_table, "target_cell")
     cells[rows_of(8)] = cell
@@ -443,6 +479,7 @@ def test_invalid_target_cell(good_table, meta, tmp_path, cell, problem) -> None:
     assert_error(folder, f"{folder / FRAMES_FILE}: column 'target_cell': {problem}")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_accel_in_g(good_table, meta, tmp_path) -> None:
     accel = [f"{band}_accel_{a}" for band in ("wrist", "upper_arm") for a in "xyz"]
     table = scaled(good_table, accel, 1 / 9.80665)
@@ -456,6 +493,7 @@ def test_accel_in_g(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_gyro_in_deg_per_s(good_table, meta, tmp_path) -> None:
     gyro = [f"{band}_gyro_{a}" for band in ("wrist", "upper_arm") for a in "xyz"]
     table = scaled(good_table, gyro, 180 / math.pi)
@@ -474,6 +512,7 @@ def test_gyro_in_deg_per_s(good_table, meta, tmp_path) -> None:
     ("wrist_accel_y", 1e5, "m/s^2", "156.9"), ("upper_arm_accel_z", -180.0, "m/s^2", "156.9"),
     ("wrist_mag_x", 1e6, "uT", "4912"), ("upper_arm_gyro_x", 40.0, "rad/s", "34.91"),
 ])
+@pytest.mark.hostile("damaged dataset")
 def test_a_single_frame_beyond_the_sensor_range_is_refused(good_table, meta, tmp_path, name, value, unit,
                                                           limit) -> None:
     values = column(good_table, name)
@@ -491,6 +530,7 @@ def test_a_sensor_near_its_full_range_is_accepted(good_table, meta, tmp_path) ->
     assert read_dataset(folder).n_episodes == N_EPISODES
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_a_single_marker_frame_far_away_is_refused(good_table, meta, tmp_path) -> None:
     values = column(good_table, "elbow_x")
     values[rows_of(3)][40] = 250.0
@@ -499,6 +539,7 @@ def test_a_single_marker_frame_far_away_is_refused(good_table, meta, tmp_path) -
                          "frame 40, beyond 10 m (a spike or a wrong unit); fix or drop that episode")
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_markers_in_mm(good_table, meta, tmp_path) -> None:
     markers = [f"{m}_{a}" for m in ("shoulder", "elbow", "wrist") for a in "xyz"]
     table = scaled(good_table, markers, 1000.0)
@@ -511,6 +552,7 @@ def test_markers_in_mm(good_table, meta, tmp_path) -> None:
     )
 
 
+@pytest.mark.hostile("damaged dataset")
 def test_mag_in_gauss(good_table, meta, tmp_path) -> None:
     mag = [f"{band}_mag_{a}" for band in ("wrist", "upper_arm") for a in "xyz"]
     table = scaled(good_table, mag, 0.01)

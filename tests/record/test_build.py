@@ -51,6 +51,7 @@ def rewrite_parts(folder: Path, change) -> None:
 # --- item: the wrong take -------------------------------------------------------------------
 
 
+@pytest.mark.hostile("wrong motion-capture take")
 def test_a_take_of_another_session_is_refused_by_its_start_time(recorded: Path, tmp_path: Path,
                                                                capsys: pytest.CaptureFixture) -> None:
     take = other_session_take(tmp_path, rest_s=1.0)
@@ -81,6 +82,7 @@ def test_a_take_whose_clock_is_far_off_lines_up_when_the_motion_is_unmistakable(
     assert clock["offset_s"] == pytest.approx(float(session.true_unix(0.0)), abs=0.002)
 
 
+@pytest.mark.hostile("wrong motion-capture take")
 def test_a_take_none_of_whose_episodes_line_up_is_refused(recorded: Path, tmp_path: Path,
                                                          capsys: pytest.CaptureFixture) -> None:
     # no start time to go by (the generic layout): the coarse search passes (0.63), no episode does
@@ -113,6 +115,7 @@ def test_the_clock_result_is_always_printed(recorded: Path, session, tmp_path: P
 # --- item: validate before writing ---------------------------------------------------------------
 
 
+@pytest.mark.hostile("damaged recording", data=True)
 def test_an_invalid_recording_leaves_the_old_dataset_as_it_was(recorded: Path, session, tmp_path: Path,
                                                               capsys: pytest.CaptureFixture) -> None:
     take, out = motive_file(session.take, tmp_path / "take.csv"), tmp_path / "ds"
@@ -138,6 +141,7 @@ def test_an_invalid_recording_leaves_the_old_dataset_as_it_was(recorded: Path, s
 # --- item: a recording killed right after an episode ------------------------------------------------
 
 
+@pytest.mark.hostile("kill mid-recording")
 def test_an_episode_at_the_recordings_edge_is_moved_inside_it(recorded: Path, session, tmp_path: Path,
                                                               capsys: pytest.CaptureFixture) -> None:
     full, _ = build_dataset(read_recording(recorded), [session.take])
@@ -174,6 +178,7 @@ def test_an_episode_at_the_recordings_edge_is_moved_inside_it(recorded: Path, se
            "samples earlier, the motion is still covered" in err
 
 
+@pytest.mark.hostile("kill mid-recording")
 def test_an_episode_far_outside_the_recording_is_still_left_out(recorded: Path, session, tmp_path: Path) -> None:
     edge = tmp_path / "rec"
     shutil.copytree(recorded, edge)
@@ -185,6 +190,7 @@ def test_an_episode_far_outside_the_recording_is_still_left_out(recorded: Path, 
     assert report.moved == []
 
 
+@pytest.mark.hostile("damaged recording")
 def test_an_infinite_sample_leaves_its_episode_out(recorded: Path, session, tmp_path: Path) -> None:
     broken = tmp_path / "rec"
     shutil.copytree(recorded, broken)

@@ -55,6 +55,7 @@ def test_motive_names_may_be_qualified_and_renamed(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.markers["elbow"], take.markers["elbow"], atol=2e-5)
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_bad_files_name_the_fix(tmp_path: Path) -> None:
     path = tmp_path / "take.csv"
     write_motive(a_take(), path, poses(50))
@@ -100,6 +101,7 @@ def test_a_hand_written_motive_export_lands_in_the_board_frame(tmp_path: Path) -
     np.testing.assert_allclose(take.markers["elbow"], [[0.0, 0.0, 0.0]] * 3, atol=1e-9)
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_a_partial_board_pose_is_refused(tmp_path: Path) -> None:
     (tmp_path / "take.csv").write_text(",".join(generic_columns()) + ",board_qw,board_x\n" + "0," * 11 + "0\n")
     with pytest.raises(ValueError, match=r"board pose columns board_qx, board_qy, board_qz, board_y, board_z missing"):

@@ -17,6 +17,7 @@ def _lines(path: Path) -> list[str]:
     return path.read_text().splitlines()
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_a_generic_header_without_frames(tmp_path: Path) -> None:
     path = tmp_path / "take.csv"
     path.write_text(",".join(generic_columns()) + "\n")
@@ -24,6 +25,7 @@ def test_a_generic_header_without_frames(tmp_path: Path) -> None:
         read_mocap(path)
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_motive_frames_cut_short_read_as_unseen(tmp_path: Path) -> None:
     path = tmp_path / "take.csv"
     write_motive(a_take(), path, poses(50))
@@ -33,6 +35,7 @@ def test_motive_frames_cut_short_read_as_unseen(tmp_path: Path) -> None:
         read_mocap(path)
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_motive_header_lines_of_different_lengths(tmp_path: Path) -> None:
     path = tmp_path / "take.csv"
     write_motive(a_take(), path, poses(50))
@@ -43,6 +46,7 @@ def test_motive_header_lines_of_different_lengths(tmp_path: Path) -> None:
         read_mocap(path)
 
 
+@pytest.mark.hostile("motion-capture file")
 def test_text_that_is_not_utf8_names_the_file(tmp_path: Path) -> None:
     path = tmp_path / "take.csv"
     write_generic(a_take(), path)

@@ -13,6 +13,7 @@ from imureach.record.recording import EVENTS_FILE, HEADER_FILE, RecordingHeader,
 from tests.record.sessions import CELLS, header_of, prompts_of
 
 
+@pytest.mark.hostile("damaged recording")
 @pytest.mark.parametrize("rate, shown", [(0.0, "0.0"), (math.inf, "inf"), (-60.0, "-60.0"), (1e9, "1000000000.0")])
 def test_an_implausible_rate_in_the_header_is_refused(rate: float, shown: str) -> None:
     data = json.loads(header_of(prompts_of(CELLS)).to_json())
@@ -24,6 +25,7 @@ def test_an_implausible_rate_in_the_header_is_refused(rate: float, shown: str) -
                                 "(the samples and events beside it are intact)")
 
 
+@pytest.mark.hostile("damaged recording")
 def test_a_rate_that_is_not_a_number_names_the_file() -> None:
     data = json.loads(header_of(prompts_of(CELLS)).to_json())
     data["sample_rate_hz"] = "sixty"
@@ -35,6 +37,7 @@ def test_a_rate_that_is_not_a_number_names_the_file() -> None:
                                   '{"event": "episode", "prompt": 0, "block": 0, "cell": 3, "segment": 0, '
                                   '"start_counter": 0, "onset_counter": 5}',
                                   '{"event": "donning", "block": "one", "segment": 0, "counter": 0}'])
+@pytest.mark.hostile("damaged recording")
 def test_an_event_line_without_what_the_build_reads_is_refused(tmp_path, line: str) -> None:
     folder = tmp_path / "rec"
     folder.mkdir()

@@ -65,6 +65,7 @@ def test_the_dataset_labels_are_the_simulators_truth(recorded: Path, session) ->
     assert error.max() < 0.006 and np.median(error) < 0.001
 
 
+@pytest.mark.hostile("kill mid-recording", data=True)
 def test_interrupting_keeps_every_finished_episode_and_resume_continues(session, tmp_path: Path) -> None:
     folder = tmp_path / "rec"
     stop_at = session.truth[3]["first"] + 30  # in the middle of the fourth reach
@@ -88,6 +89,7 @@ def test_interrupting_keeps_every_finished_episode_and_resume_continues(session,
     assert [e["segment"] for e in recording.episodes()] == [0, 0, 0, 1, 1, 1]
 
 
+@pytest.mark.hostile("serial fault", data=True)
 def test_a_link_lost_mid_reach_repeats_the_prompt(session, tmp_path: Path) -> None:
     cut = session.truth[1]["first"] + 40
 
@@ -103,6 +105,7 @@ def test_a_link_lost_mid_reach_repeats_the_prompt(session, tmp_path: Path) -> No
     assert [(e["prompt"], e["segment"]) for e in episodes] == [(0, 0), (1, 1), (2, 1), (3, 1), (4, 1)]
 
 
+@pytest.mark.hostile("kill mid-recording", data=True)
 def test_long_pauses_are_on_disk_every_ten_seconds(session, tmp_path: Path) -> None:
     from imureach.record.plan import Prompt
 
@@ -129,6 +132,7 @@ def test_a_reach_before_go_is_not_taken(session, tmp_path: Path) -> None:
     assert (summary.too_early, summary.recorded) == (3, 3)
 
 
+@pytest.mark.hostile("kill mid-recording", data=True)
 def test_a_crash_mid_write_leaves_a_readable_recording(recorded: Path, tmp_path: Path) -> None:
     import shutil
 
@@ -146,6 +150,7 @@ def test_a_crash_mid_write_leaves_a_readable_recording(recorded: Path, tmp_path:
         read_recording(folder)
 
 
+@pytest.mark.hostile("kill mid-recording", data=True)
 def test_resuming_after_a_crash_mid_line_keeps_the_recording_readable(recorded: Path, session,
                                                                          tmp_path: Path) -> None:
     import shutil
@@ -160,6 +165,7 @@ def test_resuming_after_a_crash_mid_line_keeps_the_recording_readable(recorded: 
     assert [e["event"] for e in recording.events[-2:]] == ["complete", "complete"]
 
 
+@pytest.mark.hostile("damaged recording")
 def test_plans_with_cells_off_the_board_are_refused(tmp_path: Path) -> None:
     from imureach.record.plan import Prompt, read_plan, write_plan
     from imureach.stream.device import simulated_reaches
@@ -171,6 +177,7 @@ def test_plans_with_cells_off_the_board_are_refused(tmp_path: Path) -> None:
         next(simulated_reaches(1000, 0, ("Z9",)))
 
 
+@pytest.mark.hostile("damaged recording")
 def test_reading_something_else_says_what_it_is(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match=r"is not a recording \(make one with `imureach record --out DIR`\)"):
         read_recording(tmp_path)

@@ -156,6 +156,7 @@ def test_round_trip_at_any_split(values, seq0, time0_us, step_us, blocks, splits
 # -- damaged frames -----------------------------------------------------------------------------
 
 
+@pytest.mark.hostile("serial fault")
 def test_flipped_bit_is_a_crc_error_and_the_next_frame_decodes():
     good = frames(5)
     packet = bytearray(cobs.decode(good[2][:-1]))
@@ -166,6 +167,7 @@ def test_flipped_bit_is_a_crc_error_and_the_next_frame_decodes():
     assert decoder.counters["lost"] == 1
 
 
+@pytest.mark.hostile("serial fault")
 def test_frame_cut_short_by_a_delimiter_is_truncated():
     good = frames(4)
     decoder, samples = decode(good[0] + good[1][:40] + b"\x00" + b"".join(good[2:]))
@@ -173,6 +175,7 @@ def test_frame_cut_short_by_a_delimiter_is_truncated():
     assert errors(decoder) == {"crc_errors": 0, "truncated": 1, "bad_frames": 0, "resyncs": 1}
 
 
+@pytest.mark.hostile("serial fault")
 def test_lost_delimiter_merges_frames_into_one_bad_frame():
     good = frames(4)
     decoder, samples = decode(good[0] + good[1][:40] + b"".join(good[2:]))
@@ -180,6 +183,7 @@ def test_lost_delimiter_merges_frames_into_one_bad_frame():
     assert errors(decoder) == {"crc_errors": 0, "truncated": 0, "bad_frames": 1, "resyncs": 1}
 
 
+@pytest.mark.hostile("serial fault")
 def test_cobs_garbage_is_a_bad_frame():
     garbage = b"\x54" + b"\x01" * 82 + b"\x00"  # the first code byte points past the frame's end
     decoder, samples = decode(frames(1)[0] + garbage + frames(2)[1])
@@ -187,12 +191,14 @@ def test_cobs_garbage_is_a_bad_frame():
     assert errors(decoder) == {"crc_errors": 0, "truncated": 0, "bad_frames": 1, "resyncs": 1}
 
 
+@pytest.mark.hostile("serial fault")
 @pytest.mark.parametrize("packet", [packet_with(version=2), packet_with(blocks=0x40)])
 def test_unknown_version_or_mask_bits_are_bad_frames(packet):
     decoder, samples = decode(frames(1)[0] + with_packet(packet))
     assert len(samples) == 1 and errors(decoder)["bad_frames"] == 1
 
 
+@pytest.mark.hostile("serial fault")
 def test_joining_mid_frame_is_silent():
     decoder, samples = decode(b"".join(frames(3))[30:])
     assert [s.seq for s in samples] == [1, 2] and samples[0].lost_before == 0
@@ -200,11 +206,13 @@ def test_joining_mid_frame_is_silent():
     assert errors(decoder) == {"crc_errors": 0, "truncated": 0, "bad_frames": 0, "resyncs": 0}
 
 
+@pytest.mark.hostile("serial fault")
 def test_first_frame_is_kept_when_the_stream_starts_on_a_boundary():
     _, samples = decode(b"".join(frames(3)), splits=[1, 2, 83])
     assert [s.seq for s in samples] == [0, 1, 2]
 
 
+@pytest.mark.hostile("serial fault")
 def test_empty_frames_are_skipped_silently():
     good = frames(2)
     decoder, samples = decode(b"\x00" + good[0] + b"\x00\x00" + good[1])
@@ -220,20 +228,24 @@ def lost_of(seqs: list[int]) -> tuple[FramedDecoder, list[int]]:
     return decoder, [s.lost_before for s in samples]
 
 
+@pytest.mark.hostile("serial fault")
 def test_sequence_gap():
     decoder, lost = lost_of([10, 11, 15, 16])
     assert lost == [0, 0, 3, 0] and decoder.counters["lost"] == 3
 
 
+@pytest.mark.hostile("serial fault")
 def test_sequence_wrap():
     decoder, lost = lost_of([65534, 65535, 0, 1, 3])
     assert lost == [0, 0, 0, 0, 1] and decoder.counters["restarts"] == 0
 
 
+@pytest.mark.hostile("serial fault")
 def test_gap_across_the_wrap():
     assert lost_of([65534, 2])[1] == [0, 3]
 
 
+@pytest.mark.hostile("serial fault")
 @pytest.mark.parametrize("jump, lost, restarts", [(32768, 32767, 0), (32769, 0, 1), (0, 0, 1), (-5, 0, 1)])
 def test_large_jumps_backwards_or_repeats_are_restarts(jump, lost, restarts):
     decoder, lost_before = lost_of([100, (100 + jump) % 65536])
@@ -291,6 +303,7 @@ def test_channels_of_blocks():
 # -- bounded buffer -----------------------------------------------------------------------------
 
 
+@pytest.mark.hostile("serial fault")
 def test_buffer_stays_bounded_under_endless_garbage():
     decoder = FramedDecoder()
     decoder.feed(frames(1)[0], 0.0)

@@ -181,6 +181,7 @@ def check_kept(samples, values, kept: list[int], lost_before: list[int]) -> None
     assert [s.lost_before for s in samples] == lost_before
 
 
+@pytest.mark.hostile("serial fault")
 @pytest.mark.parametrize("byte_by_byte", [False, True])
 def test_inserted_byte_inside_a_sample(byte_by_byte):
     decoder, samples, values = decode_damaged(
@@ -190,12 +191,14 @@ def test_inserted_byte_inside_a_sample(byte_by_byte):
     assert dict(decoder.counters) == {"samples": 4, "bytes_skipped": 97, "resyncs": 1, "lost": 2}
 
 
+@pytest.mark.hostile("serial fault")
 def test_deleted_byte_inside_a_sample():
     decoder, samples, values = decode_damaged(lambda s: b"".join(s[:2]) + s[2][:40] + s[2][41:] + b"".join(s[3:]))
     check_kept(samples, values, [0, 1, 3, 4], [0, 0, 1, 0])
     assert dict(decoder.counters) == {"samples": 4, "bytes_skipped": 95, "resyncs": 1, "lost": 1}
 
 
+@pytest.mark.hostile("serial fault")
 def test_corrupted_marker():
     def corrupt(s):
         bad = bytearray(s[1])
@@ -207,6 +210,7 @@ def test_corrupted_marker():
     assert dict(decoder.counters) == {"samples": 4, "bytes_skipped": 96, "resyncs": 1, "lost": 1}
 
 
+@pytest.mark.hostile("serial fault")
 def test_garbage_at_start_is_skipped_but_not_lost():
     garbage = bytes(range(7, 44)) + MARKER_BYTES[0] + b"\x01\x02"  # includes a false first marker
     decoder, samples, values = decode_damaged(lambda s: garbage + b"".join(s), n=3)
@@ -214,12 +218,14 @@ def test_garbage_at_start_is_skipped_but_not_lost():
     assert dict(decoder.counters) == {"samples": 3, "bytes_skipped": len(garbage), "resyncs": 0, "lost": 0}
 
 
+@pytest.mark.hostile("serial fault")
 def test_joining_mid_sample():
     decoder, samples, values = decode_damaged(lambda s: b"".join(s)[50:], n=4, byte_by_byte=True)
     check_kept(samples, values, [1, 2, 3], [0, 0, 0])
     assert decoder.counters["bytes_skipped"] == 46 and decoder.counters["lost"] == 0
 
 
+@pytest.mark.hostile("serial fault")
 def test_data_equal_to_markers_in_sync():
     values = np.array([[M1, M2, M3, M4, M5, M6, M1, M1, M1, M2, M3, M4, M5, M6, M1, M6, M5, M4]] * 3, np.float32)
     decoder = LegacyDecoder(SI)
@@ -228,6 +234,7 @@ def test_data_equal_to_markers_in_sync():
     assert decoder.counters["bytes_skipped"] == 0
 
 
+@pytest.mark.hostile("serial fault")
 @pytest.mark.parametrize("byte_by_byte", [False, True])
 def test_decoy_markers_in_data_do_not_fool_resync(byte_by_byte):
     """Sample 1 loses its first marker; its x values read as markers 1..5 from offset 4."""
@@ -244,6 +251,7 @@ def test_decoy_markers_in_data_do_not_fool_resync(byte_by_byte):
     assert dict(decoder.counters) == {"samples": 4, "bytes_skipped": 96, "resyncs": 1, "lost": 1}
 
 
+@pytest.mark.hostile("serial fault")
 def test_lost_counts_add_up_over_several_episodes():
     def damage(s):
         return s[0] + s[1][:10] + s[2] + b"\xff" * 200 + s[3] + s[4][5:] + s[5]  # 86, 200, 91 bytes lost
@@ -253,6 +261,7 @@ def test_lost_counts_add_up_over_several_episodes():
     assert dict(decoder.counters) == {"samples": 4, "bytes_skipped": 10 + 200 + 91, "resyncs": 3, "lost": 5}
 
 
+@pytest.mark.hostile("serial fault")
 def test_buffer_stays_bounded_under_endless_garbage():
     rng = np.random.default_rng(3)
     decoder = LegacyDecoder()

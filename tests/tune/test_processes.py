@@ -24,6 +24,7 @@ from tests.tune.studies import tiny_spec
 from tests.tune.test_study import _wait_for_a_training_trial
 
 
+@pytest.mark.hostile("killed or failing tuning worker")
 def test_a_failing_worker_is_reported_with_its_exit_code_and_error(small_dataset_dir, written_dataset, tmp_path,
                                                                    capsys):
     url = str(tmp_path / "study.journal")
@@ -79,6 +80,7 @@ def _running(pid: int) -> bool:
         return False
 
 
+@pytest.mark.hostile("killed or failing tuning worker")
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the worker through /proc")
 def test_a_worker_dies_with_its_killed_parent_and_hands_its_trial_back(small_dataset_dir, written_dataset, tmp_path):
     spec = tiny_spec(small_dataset_dir, written_dataset, trials=2, epochs=6)
