@@ -13,6 +13,7 @@ import os
 import shutil
 import threading
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TypeVar
 
@@ -27,7 +28,7 @@ def write_folder(target: Path, fill: Callable[[Path], T]) -> T:
     target.parent.mkdir(parents=True, exist_ok=True)
     recover(target)
     staging = target.parent / f".{target.name}.tmp-{os.getpid()}"
-    with _in_progress(staging, _retired(target)):
+    with _in_progress(staging, _retired(target)), _named_as(staging, target):
         staging.mkdir()
         try:
             result = fill(staging)
@@ -44,7 +45,7 @@ def write_file(target: Path, fill: Callable[[Path], T], sync: bool = False) -> T
     target.parent.mkdir(parents=True, exist_ok=True)
     recover(target)
     staging = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    with _in_progress(staging):
+    with _in_progress(staging), _named_as(staging, target):
         try:
             result = fill(staging)
             if sync:
@@ -57,6 +58,17 @@ def write_file(target: Path, fill: Callable[[Path], T], sync: bool = False) -> T
     if sync:
         sync_folder(target.parent)
     return result
+
+
+@contextmanager
+def _named_as(staging: Path, target: Path):
+    """An OS error on the hidden staging copy is reported with the path the caller asked for."""
+    try:
+        yield
+    except OSError as error:
+        if error.filename is None or Path(error.filename) != staging:
+            raise
+        raise OSError(error.errno, error.strerror, str(target)) from error
 
 
 def write_json(target: Path, data, indent: int = 1) -> Path:

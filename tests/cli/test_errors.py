@@ -146,4 +146,4 @@ def test_an_output_that_cannot_be_written_is_one_line(small_dataset_dir, saved_w
               "legacy": legacy_folder, "tmp": tmp_path}
     line = one_error_line(capsys, WRITERS[command](inputs, blocker / "out"), str(blocker))
     assert blocker.read_text() == "not a folder"
-    assert "a part of the path is a file, not a folder" in line or "it already exists" in line
+    assert line == f"imureach: error: {blocker}: is a file where a folder is needed; choose another path"

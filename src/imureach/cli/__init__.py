@@ -6,6 +6,7 @@ import argparse
 import sys
 
 import errno
+from pathlib import Path
 
 from imureach.cli import data, models, realtime, record, robot, study, tune
 from imureach.errors import ImureachError
@@ -48,7 +49,15 @@ def os_error_message(error: OSError) -> str:
         return str(error)
     path = error.filename if error.filename2 is None else f"{error.filename} -> {error.filename2}"
     fix = _OS_FIXES.get(error.errno)
+    in_the_way = _file_in_the_way(Path(error.filename)) if error.errno in (errno.EEXIST, errno.ENOTDIR) else None
+    if in_the_way is not None:
+        return f"{in_the_way}: is a file where a folder is needed; choose another path"
     return f"{path}: {error.strerror or error}" + (f"; {fix}" if fix else "")
+
+
+def _file_in_the_way(path: Path) -> Path | None:
+    """The file among ``path`` and its parents that stands where a folder must be, if any."""
+    return next((part for part in reversed((path, *path.parents)) if part.is_file()), None)
 
 
 def build_parser() -> argparse.ArgumentParser:
