@@ -1,12 +1,13 @@
 """The real-time path, measured: latency per sample through the pseudo-terminal with PyTorch and
-with ONNX Runtime, a sustained 60 Hz run counting lost samples, and the highest rate kept up with.
+with ONNX Runtime, a sustained 60 Hz run counting lost samples, the highest rate kept up with, and
+a machine loaded by other processes: the libraries' default thread pools against one thread.
 
 The device runs in its own process on the second core; the streaming loop (decoder, predictor,
 ZeroMQ publisher) on the first core alone; a subscriber in the device's process receives every
 message, so "lost" covers the whole chain. Latency is independent of the weights, so by default
 the models are the default architectures, untrained (pass --model to use a trained checkpoint).
 
-    python benchmarks/bench_stream.py [--seconds 60] [--sustained-minutes 10] [--model CKPT]
+    python benchmarks/bench_stream.py [--seconds 60] [--sustained-minutes 10] [--loaded-samples 600] [--model CKPT]
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -34,6 +36,7 @@ from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 from imureach.stream.sinks import ZmqSink
 from imureach.stream.sources import SerialConfig, SerialSource
+from imureach.stream.threads import pin_threads
 
 ADDRESS = "tcp://127.0.0.1:56800"
 
@@ -57,8 +60,15 @@ def device_process(link: str, protocol: str, rate_hz: float, seconds: float, rea
     listener, received = Listener(ADDRESS), [0]
 
     def count() -> None:
-        for _ in listener.messages(timeout_s=5.0):
-            received[0] += 1
+        """Predictions, until none for 10 s (the stream's status and counters messages go on)."""
+        last = time.monotonic()
+        while time.monotonic() - last < 10.0:
+            for message in listener.messages(timeout_s=1.0):
+                if "topic" not in message:
+                    received[0] += 1
+                    last = time.monotonic()
+                elif time.monotonic() - last >= 10.0:
+                    break
 
     counter = threading.Thread(target=count)
     counter.start()
@@ -130,12 +140,83 @@ def throughput(model: Path, runtime: str, samples: int = 3000) -> float:
     return samples / elapsed
 
 
+def burn(cpus: list[int], deadline: float) -> None:
+    """Child: one core's worth of load (a busy loop) until ``deadline`` (time.time()), on any of ``cpus``."""
+    os.sched_setaffinity(0, cpus)
+    while time.time() < deadline:
+        pass
+
+
+def paced_replay(model: Path, runtime: str, pinned: bool, samples: int, cpus: list[int], result) -> None:
+    """Child: ``samples`` random IMU samples through the predictor at 60 Hz, as `imureach stream` replays a
+    recording; latency of each from the moment it is due to its prediction. ``pinned``: one thread, as the
+    commands set it (imureach.stream.threads); else the libraries' defaults, a thread per core."""
+    os.sched_setaffinity(0, cpus)  # every core, as a process started on a loaded machine
+    if pinned:
+        pin_threads(1)
+    else:
+        torch.set_num_threads(len(cpus))  # PyTorch's default on a machine of len(cpus) cores
+    config = PredictorConfig(runtime=runtime, onset="none", onnx_threads=1 if pinned else None)
+    predictor = StreamingPredictor(load_checkpoint(model), config)
+    values = np.random.default_rng(0).standard_normal((samples + 60, 18)).astype(np.float32)
+    for v in values[:60]:  # the first window: first-call set-up, not measured
+        predictor.step(ImuSample(v, time.perf_counter()))
+    latencies, period, start = [], 1.0 / 60.0, time.perf_counter() + 0.1
+    for i, v in enumerate(values[60:]):
+        due = start + i * period
+        time.sleep(max(0.0, due - time.perf_counter()))
+        predictor.step(ImuSample(v, due))
+        latencies.append(time.perf_counter() - due)
+    ms = np.array(latencies) * 1000
+    result.put({"runtime": runtime, "threads": "one" if pinned else "default", "torch_threads": torch.get_num_threads(),
+                "samples": samples, "p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)),
+                "max_ms": float(ms.max()), "late_over_16ms": int((ms > 1000 / 60).sum())})
+
+
+def loaded(model: Path, samples: int, cpus: list[int]) -> list[dict]:
+    """Default threads and one thread, each runtime, while one busy process per core runs beside them."""
+    context = mp.get_context("spawn")
+    runs = [(runtime, pinned) for runtime in ("torch", "onnx") for pinned in (False, True)]
+    deadline = time.time() + len(runs) * (samples / 60 + 30)  # the load ends by itself, whatever happens here
+    burners = [context.Process(target=burn, args=(cpus, deadline), daemon=True) for _ in cpus]
+    for burner in burners:
+        burner.start()
+    results = []
+    try:
+        for runtime, pinned in runs:
+            queue = context.Queue()
+            child = context.Process(target=paced_replay, args=(model, runtime, pinned, samples, cpus, queue))
+            child.start()
+            results.append(_result_of(child, queue))
+            child.join()
+            print(results[-1], flush=True)
+    finally:
+        for burner in burners:
+            burner.terminate()
+            burner.join()
+    return results
+
+
+def _result_of(child, queue) -> dict:
+    """The child's result, or an error as soon as it died without one."""
+    import queue as queues
+
+    while True:
+        try:
+            return queue.get(timeout=1.0)
+        except queues.Empty:
+            if not child.is_alive():
+                raise RuntimeError(f"the replay process ended (exit code {child.exitcode}) without a result") from None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of each latency run")
     parser.add_argument("--sustained-minutes", type=float, default=10.0, help="length of the sustained run (0: skip)")
+    parser.add_argument("--loaded-samples", type=int, default=600, help="samples per run on the loaded machine (0: skip)")
     parser.add_argument("--model", type=Path, help="a trained target checkpoint (exported); default: untrained")
     args = parser.parse_args()
+    cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {0})
     torch.set_num_threads(1)
     model = args.model or default_models(Path(tempfile.mkdtemp()) / "target")
@@ -151,10 +232,43 @@ def main() -> None:
     sustained = (serial_run(model, "onnx", "legacy", 60.0, args.sustained_minutes * 60, "spin")
                  if args.sustained_minutes else None)
     print(sustained)
-    write_section("stream", "python benchmarks/bench_stream.py", report(runs, rates, fast, sustained))
+    load = loaded(model, args.loaded_samples, cpus) if args.loaded_samples else []
+    command = " ".join(["python benchmarks/bench_stream.py", *sys.argv[1:]])
+    results = {"runs": runs, "rates_per_s": rates, "fast": fast, "sustained": sustained, "loaded": load}
+    write_section("stream", command, report(runs, rates, fast, sustained, load, len(cpus)), _plain(results))
 
 
-def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) -> str:
+def _plain(value):
+    """JSON-ready: NumPy numbers as Python ones."""
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(item) for item in value]
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def loaded_report(load: list[dict], cores: int) -> list[str]:
+    if not load:
+        return []
+    by = {(r["runtime"], r["threads"]): r for r in load}
+    rows = "\n".join(f"| {r['runtime']} | {r['threads']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | "
+                     f"{r['late_over_16ms']} |" for r in load)
+    ratios = "; ".join(
+        f"{runtime}: p99 {by[runtime, 'default']['p99_ms'] / by[runtime, 'one']['p99_ms']:.1f}x, "
+        f"max {by[runtime, 'default']['max_ms'] / by[runtime, 'one']['max_ms']:.1f}x" for runtime in ("torch", "onnx"))
+    return ["", f"Loaded machine: {cores} busy processes (one per core) beside the predictor, {load[0]['samples']} "
+                "samples replayed at 60 Hz per run (latency from the moment a sample is due to its prediction), "
+                "the libraries' default thread pools (a thread per core: PyTorch "
+                f"{by['torch', 'default']['torch_threads']}, ONNX Runtime its own default) against one thread, as "
+                "`imureach stream` and `imureach robot` set them (`--threads`):",
+            "", "| runtime | threads | p50 ms | p99 ms | max ms | later than one period (16.7 ms) |",
+            "|---|---|---:|---:|---:|---:|", rows, "",
+            f"Default threads / one thread, same run: {ratios}. With a pool of a thread per core, each PyTorch "
+            "operator waits until every one of its threads has had a turn on a core that other processes hold; "
+            "how much that costs grows with the load beside it."]
+
+
+def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None, load: list[dict], cores: int) -> str:
     torch_run, onnx_run, torch_spin, onnx_spin, onnx_warm = runs
     rows = "\n".join(
         f"| {r['runtime']} | {r['poll']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | "
@@ -181,12 +295,14 @@ def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None) ->
         f"{fast['rate_hz']:.0f} Hz (framed, ONNX Runtime, {fast['seconds']:.0f} s): {fast['sent']} sent, "
         f"{fast['decoded']} decoded, {fast['lost']} lost, p99 {fast['p99_ms']:.3f} ms.",
     ]
+    if not sustained:
+        lines += ["", "Sustained run: not part of this run (`--sustained-minutes 10` adds it)."]
     if sustained:
         lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime, spinning reads, warmed): "
                       f"{sustained['sent']} samples sent, {sustained['decoded']} decoded, {sustained['received']} "
                       f"predictions received by the subscriber, {sustained['lost']} lost; latency p50 "
                       f"{sustained['p50_ms']:.3f} ms, p99 {sustained['p99_ms']:.3f} ms, max {sustained['max_ms']:.3f} ms."]
-    return "\n".join(lines)
+    return "\n".join(lines + loaded_report(load, cores))
 
 
 if __name__ == "__main__":
