@@ -213,6 +213,8 @@ DAMAGES = {
                                                                    "enclosed in double quotes: line 1 column 34 "
                                                                    "(char 33)); " + RESTORE),
     "not UTF-8": (_meta_bytes(b'{"format": "\xff"}'), "{file}: not UTF-8 text; " + RESTORE),
+    "too large": (_meta_bytes(b" " * (64 << 20) + b"{}"), "{file}: 67108866 bytes, more than any checkpoint's "
+                                                         "description (64 MiB at most); " + RESTORE),
     "a list": (_meta_bytes(b"[1, 2]"), "{file}: expected a JSON object at the top level; " + RESTORE),
     "missing key": (_meta_change(lambda m: m.pop("channels")),
                     "{file}: channels missing (expected a list of distinct IMU channel names); " + RESTORE),

@@ -43,6 +43,7 @@ QUANTITIES = ("gyro", "accel", "mag", "position")
 # output normalisation are buffers among the weights)
 HASHED = ("kind", "model_config", "channels", "units", "sample_rate_hz", "n_inputs", "weights_hash", "wrist_model")
 RESTORE = "restore the checkpoint or retrain"
+MAX_META_BYTES = 64 << 20  # a long training history is well under 1 MiB
 
 
 class CheckpointError(ImureachError, ValueError):
@@ -70,7 +71,8 @@ class Checkpoint:
 
 
 def _weights_hash(path: Path) -> str:
-    return "sha256:" + hashlib.sha256(path.read_bytes()).hexdigest()
+    with path.open("rb") as file:  # in chunks: the weights need not fit in memory twice
+        return "sha256:" + hashlib.file_digest(file, "sha256").hexdigest()
 
 
 def _model_hash(meta: dict[str, Any]) -> str:
@@ -204,6 +206,10 @@ _V2_FIELDS = {"model_hash": (lambda v: isinstance(v, str), "a string")}
 
 
 def _read_meta(meta_path: Path) -> dict[str, Any]:
+    size = meta_path.stat().st_size
+    if size > MAX_META_BYTES:
+        raise CheckpointError(f"{meta_path}: {size} bytes, more than any checkpoint's description "
+                              f"({MAX_META_BYTES >> 20} MiB at most); {RESTORE}")
     try:
         meta = json.loads(meta_path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
