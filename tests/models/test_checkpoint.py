@@ -134,6 +134,7 @@ def test_saving_replaces_an_existing_folder(tiny_wrist: Checkpoint, wrist_copy: 
     assert other.path == wrist_copy
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 @pytest.mark.parametrize("name", ["checkpoint.json", "model.safetensors"])
 def test_missing_files_are_refused(wrist_copy: Path, name: str) -> None:
     (wrist_copy / name).unlink()
@@ -148,6 +149,7 @@ def test_a_missing_folder_is_refused(tmp_path: Path) -> None:
     assert message(error) == MISSING.format(file=tmp_path / "nowhere" / "checkpoint.json")
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 def test_tampered_weights_are_refused(wrist_copy: Path) -> None:
     weights = wrist_copy / "model.safetensors"
     tensors = load_file(weights)
@@ -158,6 +160,7 @@ def test_tampered_weights_are_refused(wrist_copy: Path) -> None:
     assert message(error) == TAMPERED.format(file=weights)
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 def test_a_damaged_byte_is_refused(wrist_copy: Path) -> None:
     weights = wrist_copy / "model.safetensors"
     data = bytearray(weights.read_bytes())
@@ -168,6 +171,7 @@ def test_a_damaged_byte_is_refused(wrist_copy: Path) -> None:
     assert message(error) == TAMPERED.format(file=weights)
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 def test_tampered_wrist_weights_inside_a_target_are_refused(target_copy: Path) -> None:
     weights = target_copy / "wrist" / "model.safetensors"
     tensors = load_file(weights)
@@ -178,6 +182,7 @@ def test_tampered_wrist_weights_inside_a_target_are_refused(target_copy: Path) -
     assert message(error) == TAMPERED.format(file=weights)
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 def test_a_replaced_wrist_model_is_refused(tiny_wrist: Checkpoint, target_copy: Path) -> None:
     model = copy.deepcopy(tiny_wrist.model)
     with torch.no_grad():
@@ -191,6 +196,7 @@ def test_a_replaced_wrist_model_is_refused(tiny_wrist: Checkpoint, target_copy: 
     assert message(error) == f"{target_copy / 'wrist'}: wrist model is not the one this target model was trained on"
 
 
+@pytest.mark.hostile("tampered or damaged checkpoint")
 def test_a_foreign_json_is_refused(wrist_copy: Path) -> None:
     meta_path = wrist_copy / "checkpoint.json"
     meta = json.loads(meta_path.read_text())

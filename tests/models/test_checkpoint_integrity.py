@@ -24,6 +24,7 @@ from imureach.models.checkpoint import (
 )
 
 RESTORE = "restore the checkpoint or retrain"
+pytestmark = pytest.mark.hostile("tampered or damaged checkpoint")
 
 
 @pytest.fixture

@@ -104,6 +104,7 @@ def test_config_validation_messages(build, message: str) -> None:
     assert str(error.value).startswith(message)
 
 
+@pytest.mark.hostile("unbounded model config")
 @pytest.mark.parametrize(
     ("build", "message"),
     [  # sizes that would take gigabytes or hours to build are refused, naming the bound

@@ -163,6 +163,7 @@ def test_a_stream_joined_mid_reach_finds_every_later_reach(tiny_target: Checkpoi
         assert true <= found <= true + 12
 
 
+@pytest.mark.hostile("non-finite model output")
 def test_nonfinite_predictions_are_counted_and_never_published(tiny_target: Checkpoint, test_imu: np.ndarray) -> None:
     import copy
     import io

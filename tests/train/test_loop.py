@@ -117,6 +117,7 @@ def test_resuming_a_disqualified_run_trains_nothing(tmp_path) -> None:
     assert again.history == first.history
 
 
+@pytest.mark.hostile("bad training option")
 @pytest.mark.parametrize(("changes", "message"), [
     ({"epochs": 0}, "training: epochs (--epochs) is 0; expected a whole number from 1 to 100000"),
     ({"epochs": 10**9}, "training: epochs (--epochs) is 1000000000; expected a whole number from 1 to 100000"),

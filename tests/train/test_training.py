@@ -164,6 +164,7 @@ def test_target_resume_equals_an_uninterrupted_run(written_dataset: Dataset, tin
     assert_same_weights(weights(resumed), weights(straight))
 
 
+@pytest.mark.hostile("bad training option")
 @pytest.mark.parametrize(("options", "message"), [
     (["--lr", "inf"], "training: learning_rate (--lr) is inf; expected a finite rate > 0, e.g. 0.001"),
     (["--lr", "nan"], "training: learning_rate (--lr) is nan; expected a finite rate > 0, e.g. 0.001"),
@@ -185,6 +186,7 @@ def test_train_refuses_unusable_options(small_dataset_dir: Path, tmp_path: Path,
     assert not out.exists()
 
 
+@pytest.mark.hostile("bad training option")
 def test_a_diverged_run_writes_no_model(small_dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from imureach.cli import main
 
