@@ -8,6 +8,7 @@ import optuna
 from optuna.exceptions import StorageInternalError
 from optuna.trial import TrialState
 
+from imureach.models.checkpoint import DivergedError
 from imureach.tune import worker as worker_module
 from imureach.tune.objective import TrialSetup
 from imureach.tune.queue import create_or_resume
@@ -36,6 +37,25 @@ def test_a_trial_taken_over_as_stale_does_not_stop_its_worker(small_dataset_dir,
                                        "going on with the next\n")
     states = [t.state for t in optuna.load_study(study_name="w", storage=storage).get_trials()]
     assert states == [TrialState.FAIL, TrialState.COMPLETE]
+
+
+def test_a_trial_that_diverges_fails_alone_and_its_worker_goes_on(small_dataset_dir, written_dataset, tmp_path,
+                                                                  monkeypatch, capsys):
+    spec = tiny_spec(small_dataset_dir, written_dataset, trials=2)
+    storage = open_storage(str(tmp_path / "study.journal"))
+    create_or_resume(storage, "w", spec)
+
+    def run_trial(trial: optuna.Trial, _setup) -> float:
+        if trial.number == 0:  # as save_checkpoint refuses a model whose training diverged
+            raise DivergedError("trials/w/0: not written, the wrist model's weights hold NaN or infinite values")
+        return 2.0
+
+    monkeypatch.setattr(worker_module, "run_trial", run_trial)
+    assert run_worker(storage, "w", TrialSetup(spec, written_dataset, None, tmp_path)) == 2
+    assert capsys.readouterr().out == ("trial 0 failed: trials/w/0: not written, the wrist model's weights hold NaN "
+                                       "or infinite values; going on with the next\n")
+    states = [t.state for t in optuna.load_study(study_name="w", storage=storage).get_trials()]
+    assert states == [TrialState.FAIL, TrialState.COMPLETE]  # failed once, not enqueued again
 
 
 class _FlakyStorage:

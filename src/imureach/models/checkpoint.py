@@ -50,6 +50,10 @@ class CheckpointError(ImureachError, ValueError):
     """A checkpoint that cannot be used, or used with this data; the message names the mismatch."""
 
 
+class DivergedError(CheckpointError):
+    """A model whose weights hold NaN or infinite values (its training diverged): never written."""
+
+
 @dataclass
 class Checkpoint:
     model: WristMLP | TargetLSTM
@@ -97,7 +101,7 @@ def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
 def _refuse_nonfinite_weights(checkpoint: Checkpoint, target: Path) -> None:
     bad = _nonfinite_tensors(checkpoint.model.state_dict())
     if bad:
-        raise CheckpointError(f"{target}: not written, the {checkpoint.kind} model's weights hold NaN or infinite "
+        raise DivergedError(f"{target}: not written, the {checkpoint.kind} model's weights hold NaN or infinite "
                               f"values ({_names(bad)}); the training diverged: lower --lr, or check the data")
     if checkpoint.wrist is not None:
         _refuse_nonfinite_weights(checkpoint.wrist, target / WRIST_DIR)

@@ -20,7 +20,7 @@ from optuna.trial import TrialState
 
 from imureach.data.dataset import read_dataset
 from imureach.errors import InputError
-from imureach.models.checkpoint import check_compatible, load_checkpoint
+from imureach.models.checkpoint import DivergedError, check_compatible, load_checkpoint
 from imureach.tune.objective import TrialSetup, run_trial
 from imureach.tune.queue import HEARTBEAT, count, load, pop_waiting, recover_stale, retry
 from imureach.tune.spec import TuneSpec
@@ -126,6 +126,9 @@ def _run_one(storage: BaseStorage, name: str, setup: TrialSetup, trial_id: int) 
             study.tell(trial, state=TrialState.PRUNED, skip_if_finished=True)
         except UpdateFinishedTrialError:  # another worker failed it as stale and enqueued it again
             print(f"trial {number} was taken over as stale by another worker; going on with the next")
+        except DivergedError as error:  # these parameters diverge: a failed trial, not a failed worker
+            _fail(study, storage, trial_id, requeue=False)
+            print(f"trial {number} failed: {error}; going on with the next")
         except KeyboardInterrupt:  # Ctrl-C or SIGTERM: give the trial back, to be run again
             _ignore_signals()  # a second Ctrl-C or SIGTERM must not cut the hand-back short
             _fail(study, storage, trial_id, requeue=True)
