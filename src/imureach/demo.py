@@ -17,7 +17,6 @@ from imureach.eval.evaluate import (
     results_table,
     write_results,
 )
-from imureach.eval.figures import plot_error_over_time, plot_heatmaps
 from imureach.models.checkpoint import load_checkpoint, save_checkpoint
 from imureach.models.target import TargetModelConfig
 from imureach.models.wrist import WristModelConfig
@@ -27,7 +26,8 @@ from imureach.sim.simulator import simulate_dataset
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.target import TargetTrainConfig, train_target
 from imureach.train.wrist import WristTrainConfig, train_wrist
-from imureach.viz.dataset_plots import plot_coverage, plot_episode
+from imureach.viz.dataset import plot_coverage, plot_episode
+from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 
 
 @dataclasses.dataclass

@@ -127,7 +127,7 @@ def _run_info(args: argparse.Namespace) -> int:
 
 def _run_plot(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
-    from imureach.viz.dataset_plots import plot_coverage, plot_episode
+    from imureach.viz.dataset import plot_coverage, plot_episode
 
     dataset = read_dataset(args.path)
     if args.coverage:

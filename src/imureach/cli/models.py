@@ -138,7 +138,7 @@ def _check_results_folder(out: Path, command: str) -> None:
 
 def _report(results, dataset, out: Path) -> None:
     from imureach.eval.evaluate import results_table, write_results
-    from imureach.eval.figures import (
+    from imureach.viz.evaluation import (
         plot_error_over_time,
         plot_error_vs_window,
         plot_heatmaps,

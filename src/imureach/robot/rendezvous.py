@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from imureach.robot.figures import plot_distributions, plot_trial_frames
 from imureach.robot.report import success_table, summarize, write_results
 from imureach.robot.study import StudyConfig, Trial, make_predictor, make_robot, run_participant
 from imureach.robot.trials import Reaches, simulate_reaches
+from imureach.viz.robot import plot_distributions, plot_trial_frames
 
 
 @dataclass(frozen=True)

@@ -13,13 +13,13 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.eval import paper
 from imureach.eval.evaluate import Evaluation
-from imureach.eval.figures import (
+from imureach.features.sets import FEATURE_SET_LABELS
+from imureach.study.profiles import StudyProfile
+from imureach.viz.evaluation import (
     plot_error_over_time,
     plot_error_vs_window,
     plot_heatmaps,
 )
-from imureach.features.sets import FEATURE_SET_LABELS
-from imureach.study.profiles import StudyProfile
 
 
 def _signature(job: dict[str, Any]) -> tuple:

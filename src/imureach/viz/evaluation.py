@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from imureach.data.board import Board
+from imureach.viz.figure import plt, save_figure
 
-from imureach.data.board import Board  # noqa: E402
-from imureach.eval.evaluate import Evaluation  # noqa: E402
-from imureach.viz.dataset_plots import save_figure  # noqa: E402
+if TYPE_CHECKING:  # results are read, not computed here: no import of the evaluator's models
+    from imureach.eval.evaluate import Evaluation
 
 
 def plot_error_over_time(results: list[Evaluation], sample_rate_hz: float, path: Path) -> Path:

@@ -10,22 +10,13 @@ import numpy as np
 from imureach.robot.panda import Panda, link_points
 from imureach.robot.study import ROBOTS, StudyConfig, Trial
 from imureach.robot.trials import Reaches
+from imureach.viz.figure import plt, save_figure
 
 COLOURS = {"predictive": "tab:blue", "reactive": "tab:orange"}
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_distributions(trials: list[Trial], config: StudyConfig, path: Path) -> Path:
     """Histograms per robot: distance at the end of the window (mm) and waiting time (s)."""
-    plt = _pyplot()
     figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.8))
     finals = np.array([t.final_mm for t in trials])
     bins = np.linspace(0, max(200.0, float(np.percentile(finals, 98))), 30)
@@ -41,10 +32,7 @@ def plot_distributions(trials: list[Trial], config: StudyConfig, path: Path) -> 
     left.legend()
     right.legend()
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)
 
 
 def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: Path, frames: int = 5) -> Path:
@@ -52,7 +40,6 @@ def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: P
     side (board y to the right, towards the robot; z up; the person on the left): robot links
     (grey), arm (shoulder-elbow-wrist, green), the newest prediction (blue x), the true final
     wrist (black circle), the robot's hand (red square), the board plane y = 0 (dotted)."""
-    plt = _pyplot()
     figure, axes = plt.subplots(len(trials), frames, figsize=(2.6 * frames, 2.6 * len(trials)), squeeze=False)
     for row, (reaches, trial) in enumerate(trials):
         cycles = len(trial.tcp_m)
@@ -60,10 +47,7 @@ def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: P
             _draw_frame(axes[row, column], panda, reaches, trial, k)
         axes[row, 0].set_ylabel(f"{trial.participant} {trial.robot}\nreach {trial.reach} ({trial.cell})", fontsize=8)
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-    return path
+    return save_figure(figure, path)
 
 
 def _draw_frame(ax, panda: Panda, reaches: Reaches, trial: Trial, k: int) -> None:

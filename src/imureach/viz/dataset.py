@@ -4,16 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from imureach.data.board import Board  # noqa: E402
-from imureach.data.dataset import Dataset  # noqa: E402
-from imureach.data.schema import AXES, BANDS, MARKER_COLUMNS, SENSORS, TARGET_COLUMNS  # noqa: E402
+from imureach.data.board import Board
+from imureach.data.dataset import Dataset
+from imureach.data.schema import AXES, BANDS, MARKER_COLUMNS, SENSORS, TARGET_COLUMNS
 from imureach.errors import InputError
+from imureach.viz.figure import plt, save_figure
 
 SENSOR_LABELS = {"gyro": "gyroscope (rad/s)", "accel": "accelerometer (m/s²)", "mag": "magnetometer (µT)"}
 AXIS_COLOURS = {"x": "tab:red", "y": "tab:green", "z": "tab:blue"}
@@ -132,12 +129,3 @@ def plot_coverage(dataset: Dataset, path: str | Path) -> Path:
         ax.set_ylabel("board z (m)")
         plt.colorbar(image, ax=ax, shrink=0.8, label="reaches per cell")
     return save_figure(fig, path)
-
-
-def save_figure(fig, path: str | Path) -> Path:
-    """Write ``fig`` as a PNG (creating the folder) and close it."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
