@@ -26,6 +26,7 @@ from safetensors.torch import load_file, save_file
 import imureach
 from imureach.atomic import write_folder
 from imureach.config import ConfigError, from_dict, to_dict
+from imureach.data.board import Board
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.errors import ImureachError
@@ -67,6 +68,7 @@ class Checkpoint:
     wrist: "Checkpoint | None" = None  # a target model's wrist model
     weights_hash: str = ""
     model_hash: str = ""  # weights and behaviour-defining metadata; "" for a version 1 checkpoint
+    board: Board | None = None  # a target model's: its training data's board (cells); None if not recorded
     path: Path | None = None
 
     @property
@@ -140,6 +142,8 @@ def _write(checkpoint: Checkpoint, folder: Path) -> None:
                                "model_hash": checkpoint.wrist.model_hash, "path": WRIST_DIR}
     checkpoint.model_hash = meta["model_hash"] = _model_hash(meta)
     meta.update(train_config=checkpoint.train_config, history=checkpoint.history, metrics=checkpoint.metrics)
+    if checkpoint.board is not None:  # names cells, computes nothing: outside model_hash
+        meta["board"] = to_dict(checkpoint.board)
     (folder / META_FILE).write_text(json.dumps(meta, indent=2) + "\n")
 
 
@@ -176,7 +180,7 @@ def _load(folder: Path, kind: str | None = None) -> Checkpoint:
         model=model, kind=meta["kind"], channels=tuple(meta["channels"]), sample_rate_hz=meta["sample_rate_hz"],
         data_hash=meta["data_hash"], train_config=meta["train_config"], history=meta["history"],
         metrics=meta["metrics"], wrist=wrist, weights_hash=meta["weights_hash"],
-        model_hash=meta.get("model_hash", ""), path=folder,
+        model_hash=meta.get("model_hash", ""), path=folder, board=_board(meta, meta_path),
     )
 
 
@@ -238,6 +242,16 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
     if "wrist_model" in meta:
         _check_wrist_link(meta, meta_path)
     return meta
+
+
+def _board(meta: dict[str, Any], meta_path: Path) -> Board | None:
+    """The recorded board (optional: older checkpoints have none)."""
+    if "board" not in meta:
+        return None
+    try:
+        return from_dict(Board, meta["board"], f"{meta_path} board")
+    except ConfigError as error:
+        raise CheckpointError(f"{error}; {RESTORE}") from None
 
 
 def _check_wrist_link(meta: dict[str, Any], meta_path: Path) -> None:

@@ -111,4 +111,5 @@ def train_target(
         history=result.history,
         metrics={"status": result.status, "fraction_reached": result.fraction_reached, "val_mm": result.best_val_mm},
         wrist=wrist if model_config.uses_positions else None,
+        board=dataset.meta.board,  # the stream names cells on this board
     )
