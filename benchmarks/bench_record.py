@@ -30,8 +30,8 @@ from imureach.record.build import BuildConfig, build_dataset
 from imureach.record.plan import PlanConfig, make_plan
 from imureach.record.recording import RecordingHeader, RecordingWriter, read_recording
 from imureach.record.session import GuidedSession, SessionConfig
-from imureach.record.simulated_mocap import MocapExportConfig
-from imureach.record.simulated_session import UNIX_MINUS_PERF_S, simulate_session
+from imureach.sim.mocap import MocapExportConfig
+from imureach.sim.session import UNIX_MINUS_PERF_S, simulate_session
 
 
 def record(folder: Path, prompts, session) -> float:

@@ -30,7 +30,7 @@ from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpo
 from imureach.models.export import export_onnx
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.models.wrist import WristMLP, WristModelConfig
-from imureach.stream.device import DeviceConfig, SimulatedDevice
+from imureach.sim.band import DeviceConfig, SimulatedDevice
 from imureach.stream.pipeline import Pipeline, PipelineConfig
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample

@@ -94,7 +94,7 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
     import numpy as np
 
     from imureach.models.export import export_onnx
-    from imureach.stream.device import DeviceConfig, SimulatedDevice
+    from imureach.sim.band import DeviceConfig, SimulatedDevice
     from imureach.stream.pipeline import Pipeline
     from imureach.stream.predictor import PredictorConfig, StreamingPredictor
     from imureach.stream.sources import SerialConfig, SerialSource

@@ -1,4 +1,4 @@
-"""Helpers for the recording tests: a simulated session (see imureach.record.simulated_session)."""
+"""Helpers for the recording tests: a simulated session (see imureach.sim.session)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from imureach.data.meta import Participant
 from imureach.record.plan import Prompt
 from imureach.record.recording import RecordingHeader, RecordingWriter, read_recording
 from imureach.record.session import GuidedSession, SessionConfig
-from imureach.record.simulated_mocap import MocapExportConfig
-from imureach.record.simulated_session import UNIX_MINUS_PERF_S, SimulatedSession
-from imureach.record.simulated_session import simulate_session as _simulate
-from imureach.stream.device import DeviceConfig
+from imureach.sim.band import DeviceConfig
+from imureach.sim.mocap import MocapExportConfig
+from imureach.sim.session import UNIX_MINUS_PERF_S, SimulatedSession
+from imureach.sim.session import simulate_session as _simulate
 
 RATE = 60.0
 UNIX_MINUS_PERF = UNIX_MINUS_PERF_S

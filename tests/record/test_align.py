@@ -16,8 +16,8 @@ from imureach.record.align import (
     mocap_activity,
     wrist_gyro,
 )
-from imureach.record.simulated_mocap import MocapExportConfig
-from imureach.stream.device import DeviceConfig
+from imureach.sim.band import DeviceConfig
+from imureach.sim.mocap import MocapExportConfig
 from tests.record.sessions import UNIX_MINUS_PERF, simulate_session
 
 CELLS = ["A0", "B1", "C2", "D3", "E4", "F5", "G0", "A5", "B4", "C3", "D2", "E1", "F0", "G5",

@@ -18,8 +18,8 @@ from imureach.data.schema import MARKER_COLUMNS
 from imureach.record.build import build_dataset
 from imureach.record.mocap import MocapTake, write_generic, write_motive
 from imureach.record.recording import read_recording
-from imureach.record.simulated_mocap import BOARD_IN_LAB_WXYZ, BOARD_ORIGIN_IN_LAB_M, MocapExportConfig
-from imureach.stream.device import DeviceConfig
+from imureach.sim.band import DeviceConfig
+from imureach.sim.mocap import BOARD_IN_LAB_WXYZ, BOARD_ORIGIN_IN_LAB_M, MocapExportConfig
 from tests.record.sessions import simulate_session
 
 OTHER_CELLS = ["B1", "E3", "A5", "G0", "C2", "F4"]

@@ -168,13 +168,13 @@ def test_resuming_after_a_crash_mid_line_keeps_the_recording_readable(recorded: 
 @pytest.mark.hostile("damaged recording")
 def test_plans_with_cells_off_the_board_are_refused(tmp_path: Path) -> None:
     from imureach.record.plan import Prompt, read_plan, write_plan
-    from imureach.stream.device import simulated_reaches
+    from imureach.sim.reaches import band_reaches
 
     write_plan([Prompt(0, 0, "A0"), Prompt(1, 0, "Z9")], tmp_path / "plan.json")
     with pytest.raises(ValueError, match=r"plan.json: prompt 1: cell 'Z9' is outside the 7x6 board"):
         read_plan(tmp_path / "plan.json")
     with pytest.raises(ValueError, match=r"cell 'Z9' is outside the 7x6 board"):
-        next(simulated_reaches(1000, 0, ("Z9",)))
+        next(band_reaches(1000, 0, ("Z9",)))
 
 
 @pytest.mark.hostile("damaged recording")

@@ -13,14 +13,16 @@ from imureach.robot.panda import Panda
 from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.report import wilson
 from imureach.robot.study import StudyConfig, goals_for, run_trial
-from imureach.robot.trials import PAPER_PARTICIPANTS, Reaches, simulate_reaches, stance_of
+from imureach.robot.trials import PAPER_SUCCESS
+from imureach.sim.config import PAPER_PARTICIPANTS
+from imureach.sim.reaches import Reaches, study_reaches
 
 RATE_HZ = 60.0
 
 
 @pytest.fixture(scope="module")
 def reaches():
-    return simulate_reaches("p2", 4, seed=2000)
+    return study_reaches("p2", 4, seed=2000)
 
 
 def test_wilson_interval_at_the_edges() -> None:
@@ -31,12 +33,9 @@ def test_wilson_interval_at_the_edges() -> None:
     assert low < 14 / 15 < high and high < 1
 
 
-def test_unseen_participants_have_their_arms_and_stances(reaches) -> None:
-    arm = np.linalg.norm(reaches.wrist - reaches.elbow, axis=-1)
-    assert np.median(arm) == pytest.approx(PAPER_PARTICIPANTS["p2"].forearm_m, abs=0.01)
-    assert stance_of("p3").shoulder_distance_m[1] < stance_of("p1").shoulder_distance_m[1] < stance_of("p2").shoulder_distance_m[1]
-    other = simulate_reaches("p3", 4, seed=2000)
-    assert not np.allclose(other.wrist[:, -1], reaches.wrist[:, -1])  # each person their own reaches
+def test_the_papers_participants_are_the_ones_simulated() -> None:
+    # the study refuses names by the paper's table, the simulator by its participants: one list
+    assert list(PAPER_SUCCESS) == list(PAPER_PARTICIPANTS)
 
 
 def test_the_reactive_robot_gets_nothing_before_the_hand_stops(reaches) -> None:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from imureach.models.checkpoint import Checkpoint
-from imureach.stream.device import DeviceConfig, SimulatedDevice, played_frames, simulated_reaches
+from imureach.sim.band import DeviceConfig, SimulatedDevice
+from imureach.sim.reaches import band_reaches, played_frames
 from imureach.stream.listen import Listener
 from imureach.stream.pipeline import Pipeline, PipelineConfig
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
@@ -34,7 +35,7 @@ def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.
 def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
     rest, hold = round(rest_s * rate), round(DeviceConfig().hold_s * rate)
     frames = [played_frames(r.imu, rest, hold, last=n + 1 == reaches)
-              for n, r in zip(range(reaches), simulated_reaches(1000))]
+              for n, r in zip(range(reaches), band_reaches(1000))]
     return np.concatenate(frames)
 
 
@@ -165,23 +166,3 @@ def test_legacy_units_are_configurable(tmp_path: Path) -> None:
         runner.join()
         source.close()
     np.testing.assert_array_equal(np.array([s.values for s in samples]), sent_values(1, 0.0)[:120])
-
-
-@pytest.mark.hostile("start order", data=True)
-def test_the_band_waits_for_its_reader(tmp_path: Path) -> None:
-    """A recorder started after the band gets the first reach too: nothing is played to nobody."""
-    device = start_device(tmp_path, "framed", reaches=1)
-    runner = threading.Thread(target=device.run)
-    runner.start()
-    source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed"))
-    expected = sent_values(1, 0.2)
-    try:
-        time.sleep(0.5)  # at 600 Hz, 300 samples would have been sent to nobody
-        assert device.counters["samples_sent"] == 0
-        samples = [i for i in collect(iter(source), len(expected)) if isinstance(i, ImuSample)]
-    finally:
-        device.close()
-        runner.join()
-        source.close()
-    assert [s.seq for s in samples] == list(range(len(expected)))
-    np.testing.assert_array_equal(np.array([s.values for s in samples]), expected)

@@ -54,8 +54,8 @@ def _add_device(commands) -> None:
 
 def _run_device_simulate(args: argparse.Namespace) -> int:
     from imureach.record.plan import read_plan
-    from imureach.record.simulated_mocap import MocapExportConfig
-    from imureach.stream.device import DeviceConfig, SimulatedDevice
+    from imureach.sim.band import DeviceConfig, SimulatedDevice
+    from imureach.sim.mocap import MocapExportConfig
 
     plan = tuple(p.cell for p in read_plan(args.plan)) if args.plan else None
     mocap = MocapExportConfig(path=args.mocap, format=args.mocap_format) if args.mocap else None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from imureach.robot.report import success_table, summarize, write_results
 from imureach.robot.study import StudyConfig, Trial, make_predictor, make_robot, run_participant
-from imureach.robot.trials import Reaches, simulate_reaches
+from imureach.sim.reaches import Reaches, study_reaches
 from imureach.viz.robot import plot_distributions, plot_trial_frames
 
 
@@ -40,7 +40,7 @@ def _run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show
     played: dict[str, Reaches] = {}
     bar = tqdm(total=config.reaches * len(config.participants), unit="reach", desc="rendezvous", disable=not progress)
     for name in config.participants:
-        played[name] = simulate_reaches(name, config.reaches, config.seed)
+        played[name] = study_reaches(name, config.reaches, config.seed)
         trials += run_participant(predictor, planner, played[name], config, bar)
     bar.close()
     summary = summarize(trials)

@@ -9,7 +9,8 @@ import numpy as np
 
 from imureach.atomic import write_json
 from imureach.robot.study import ROBOTS, StudyConfig, Trial
-from imureach.robot.trials import PAPER_SUCCESS, TRAINED
+from imureach.robot.trials import PAPER_SUCCESS
+from imureach.sim.reaches import TRAINED
 
 
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:

@@ -18,7 +18,8 @@ import numpy as np
 from imureach.errors import InputError
 from imureach.robot.panda import Panda
 from imureach.robot.planner import PlannerConfig, RendezvousPlanner
-from imureach.robot.trials import PAPER_SUCCESS, Reaches
+from imureach.robot.trials import PAPER_SUCCESS
+from imureach.sim.reaches import Reaches
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 

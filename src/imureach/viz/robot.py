@@ -9,7 +9,7 @@ import numpy as np
 
 from imureach.robot.panda import Panda, link_points
 from imureach.robot.study import ROBOTS, StudyConfig, Trial
-from imureach.robot.trials import Reaches
+from imureach.sim.reaches import Reaches
 from imureach.viz.figure import plt, save_figure
 
 COLOURS = {"predictive": "tab:blue", "reactive": "tab:orange"}

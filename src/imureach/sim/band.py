@@ -1,6 +1,6 @@
 """A simulated wearable on a pseudo-terminal: the whole serial path runs without hardware.
 
-Simulated reaches (each preceded by a rest) stream through a pty at the device's rate in either
+Simulated reaches (``band_reaches``, each preceded by a rest) stream through a pty at the device's rate in either
 protocol, from the moment a reader first opens the port (none is played to nobody). The port is
 also reachable through a stable link, so a reader can find it again after the device is
 unplugged and plugged back (a new pty behind the same link). The truth of every reach (its
@@ -15,19 +15,14 @@ import select
 import time
 import tty
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event, Lock
 
-import numpy as np
-
-from imureach.data.board import Board
 from imureach.errors import InputError
-from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
-from imureach.sim.config import ProtocolConfig, SimulatorConfig
-from imureach.sim.simulator import simulate_dataset
-from imureach.record.simulated_mocap import MocapExportConfig, MocapRecorder
+from imureach.sim.mocap import MocapExportConfig, MocapRecorder
+from imureach.sim.reaches import band_reaches, played_frames
 from imureach.stream.protocol import make_encoder
 
 
@@ -51,59 +46,6 @@ class DeviceConfig:
 
 
 READER_SETTLE_S = 0.1  # after opening, a reader configures and flushes the port: send after that
-
-
-@dataclass(frozen=True)
-class Reach:
-    """One simulated reach as the device plays it: (T, 18) values, SI units, and its truth."""
-
-    imu: np.ndarray
-    target_cell: str
-    target_m: np.ndarray
-    final_wrist_m: np.ndarray
-    onset_frame: int
-    markers_m: np.ndarray  # (T, 9) shoulder, elbow, wrist (x, y, z), m, board frame, as mocap saw them
-
-
-def _campaign_reaches(campaign: int, device_seed: int) -> list[Reach]:
-    """One simulated campaign of the default participant: a reach to every cell, one donning."""
-    config = SimulatorConfig(seed=campaign, device_seed=device_seed,
-                             protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
-    dataset = simulate_dataset(config)
-    imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
-    markers = dataset.frames(MARKER_COLUMNS)
-    target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
-    onset = dataset.frames(("onset_s",))[:, 0, 0]
-    cells = dataset.episodes().target_cell
-    rate = config.protocol.sample_rate_hz
-    return [Reach(imu[e], str(cells[e]), target[e], markers[e, -1, 6:9], int(np.ceil(onset[e] * rate)), markers[e])
-            for e in range(len(imu))]
-
-
-def simulated_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | None = None) -> Iterator[Reach]:
-    """Reaches of the default participant, all with the band of the campaign seeded ``device_seed``:
-    endless, 42 per simulated campaign (one per cell); or, with a ``plan``, to its cells in order."""
-    campaign = seed
-    if plan is None:
-        while True:
-            yield from _campaign_reaches(campaign, device_seed)
-            campaign += 1
-    for cell in plan:
-        Board().cell_index(cell)  # a cell off the board would be waited for forever
-    waiting: dict[str, list[Reach]] = {}
-    for cell in plan:
-        while not waiting.get(cell):
-            for reach in _campaign_reaches(campaign, device_seed):
-                waiting.setdefault(reach.target_cell, []).append(reach)
-            campaign += 1
-        yield waiting[cell].pop(0)
-
-
-def played_frames(frames: np.ndarray, rest: int, hold: int, last: bool = False) -> np.ndarray:
-    """The reach's first frame ``rest`` times, the reach, then its last frame ``hold`` times; after
-    the last reach the arm rests ``rest`` longer, as a person would, before the link closes."""
-    after = hold + (rest if last else 0)
-    return np.concatenate([np.repeat(frames[:1], rest, axis=0), frames, np.repeat(frames[-1:], after, axis=0)])
 
 
 class SimulatedDevice:
@@ -210,7 +152,7 @@ class SimulatedDevice:
         start, seq = time.perf_counter(), 0
         unix_start = time.time()  # sample k is due at unix_start + k * period
         mocap = MocapRecorder(self.config.mocap, unix_start, period) if self.config.mocap else None
-        reaches = simulated_reaches(self.config.seed, self.config.device_seed, self.config.plan)
+        reaches = band_reaches(self.config.seed, self.config.device_seed, self.config.plan)
         try:
             for number, reach in enumerate(reaches):
                 if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):

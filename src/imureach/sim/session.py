@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from imureach.record.mocap import MocapTake
-from imureach.record.simulated_mocap import MocapExportConfig, MocapRecorder
-from imureach.stream.device import DeviceConfig, played_frames, simulated_reaches
+from imureach.sim.band import DeviceConfig
+from imureach.sim.mocap import MocapExportConfig, MocapRecorder
+from imureach.sim.reaches import band_reaches, played_frames
 from imureach.stream.sample import ImuSample
 
 PERF_START_S = 5000.0  # the host's perf_counter at the first sample
@@ -41,7 +42,7 @@ def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceC
     rate = device.sample_rate_hz
     rest, hold = round(device.rest_s * rate), round(device.hold_s * rate)
     samples, markers, truth = [], [], []
-    for n, reach in enumerate(simulated_reaches(device.seed, device.device_seed, tuple(cells))):
+    for n, reach in enumerate(band_reaches(device.seed, device.device_seed, tuple(cells))):
         last = n + 1 == len(cells)
         truth.append({"cell": reach.target_cell, "final_wrist_m": reach.final_wrist_m, "first": len(samples) + rest})
         markers.append(played_frames(reach.markers_m, rest, hold, last))

@@ -1,0 +1,145 @@
+"""Simulated reaches drawn one by one or in a batch, for the parts that play or replay reaches
+rather than read a dataset: the simulated band's and the rendezvous study's.
+
+Both come from the simulator's test split, with the band of the campaign seeded ``device_seed``
+(the training campaign's, 0, by default); they differ in who reaches and how reaches are picked:
+
+- ``band_reaches``: the default participant, a reach to every cell per simulated campaign, in
+  the campaign's order (endless) or to a plan's cells in order; one ``BandReach`` at a time, as
+  the band plays it (``played_frames`` adds the rest before and the hold after).
+- ``study_reaches``: a number of reaches of one of the paper's participants (p2 and p3 never in
+  training, each person with their own stance), picked at random; one ``Reaches`` batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from imureach.data.board import Board
+from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
+from imureach.errors import InputError
+from imureach.sim.config import PAPER_PARTICIPANTS, ProtocolConfig, SimulatorConfig, StanceConfig
+from imureach.sim.simulator import simulate_dataset
+
+TRAINED = "p1"  # the study's models learnt from p1 only; p2 and p3 are never in training
+
+
+@dataclass(frozen=True)
+class BandReach:
+    """One simulated reach as the band plays it: (T, 18) values, SI units, and its truth."""
+
+    imu: np.ndarray
+    target_cell: str
+    target_m: np.ndarray
+    final_wrist_m: np.ndarray
+    onset_frame: int
+    markers_m: np.ndarray  # (T, 9) shoulder, elbow, wrist (x, y, z), m, board frame, as mocap saw them
+
+
+def _campaign_reaches(campaign: int, device_seed: int) -> list[BandReach]:
+    """One simulated campaign of the default participant: a reach to every cell, one donning."""
+    config = SimulatorConfig(seed=campaign, device_seed=device_seed,
+                             protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
+    dataset = simulate_dataset(config)
+    imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
+    markers = dataset.frames(MARKER_COLUMNS)
+    target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
+    onset = dataset.frames(("onset_s",))[:, 0, 0]
+    cells = dataset.episodes().target_cell
+    rate = config.protocol.sample_rate_hz
+    return [BandReach(imu[e], str(cells[e]), target[e], markers[e, -1, 6:9], int(np.ceil(onset[e] * rate)),
+                      markers[e])
+            for e in range(len(imu))]
+
+
+def band_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | None = None) -> Iterator[BandReach]:
+    """Reaches of the default participant, all with the band of the campaign seeded ``device_seed``:
+    endless, 42 per simulated campaign (one per cell); or, with a ``plan``, to its cells in order."""
+    campaign = seed
+    if plan is None:
+        while True:
+            yield from _campaign_reaches(campaign, device_seed)
+            campaign += 1
+    for cell in plan:
+        Board().cell_index(cell)  # a cell off the board would be waited for forever
+    waiting: dict[str, list[BandReach]] = {}
+    for cell in plan:
+        while not waiting.get(cell):
+            for reach in _campaign_reaches(campaign, device_seed):
+                waiting.setdefault(reach.target_cell, []).append(reach)
+            campaign += 1
+        yield waiting[cell].pop(0)
+
+
+def played_frames(frames: np.ndarray, rest: int, hold: int, last: bool = False) -> np.ndarray:
+    """The reach's first frame ``rest`` times, the reach, then its last frame ``hold`` times; after
+    the last reach the arm rests ``rest`` longer, as a person would, before the link closes."""
+    after = hold + (rest if last else 0)
+    return np.concatenate([np.repeat(frames[:1], rest, axis=0), frames, np.repeat(frames[-1:], after, axis=0)])
+
+
+def stance_of(name: str) -> StanceConfig:
+    """Each person stands at a distance from the workspace that suits their arm: the training
+    stance's shoulder distance scaled by arm length relative to p1's."""
+    base = StanceConfig()
+    person, reference = PAPER_PARTICIPANTS[name], PAPER_PARTICIPANTS[TRAINED]
+    scale = (person.upper_arm_m + person.forearm_m) / (reference.upper_arm_m + reference.forearm_m)
+    low, high = base.shoulder_distance_m
+    return dataclasses.replace(base, shoulder_distance_m=(round(low * scale, 4), round(high * scale, 4)))
+
+
+def study_campaign(name: str, reaches: int, seed: int) -> SimulatorConfig:
+    """Enough test reaches of participant ``name`` (one per cell per round, in random order),
+    with the training campaign's band (device seed 0)."""
+    rounds = -(-reaches // 42)
+    person = PAPER_PARTICIPANTS[name]
+    protocol = ProtocolConfig(train_per_cell=0, test_per_cell=rounds, test_sessions=max(1, min(rounds, 3)))
+    people = {"participants": (person,)} if name == TRAINED else {"participants": (), "heldout_participants": (person,)}
+    return SimulatorConfig(seed=seed, device_seed=0, protocol=protocol, stance=stance_of(name), **people)
+
+
+@dataclass(frozen=True)
+class Reaches:
+    """``reaches`` simulated reaches of one participant. Per reach: IMU (E, T, 18) in the dataset's
+    units; wrist, elbow, shoulder (E, T, 3) m, board frame (motion capture); motion end (E,) s;
+    target cell (E,)."""
+
+    participant: str
+    sample_rate_hz: float
+    imu: np.ndarray
+    wrist: np.ndarray
+    elbow: np.ndarray
+    shoulder: np.ndarray
+    motion_end_s: np.ndarray
+    cells: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.imu)
+
+
+def study_reaches(name: str, reaches: int, seed: int) -> Reaches:
+    """``reaches`` test reaches of the paper's participant ``name`` (p1, p2 or p3), picked at random
+    from a campaign seeded ``seed`` plus the participant's place in the paper's order."""
+    if name not in PAPER_PARTICIPANTS:
+        raise InputError(f"unknown participant {name!r}: use one of {sorted(PAPER_PARTICIPANTS)}")
+    if reaches < 1:
+        raise InputError(f"reaches must be at least 1, got {reaches}")
+    seed += list(PAPER_PARTICIPANTS).index(name)  # each person their own reaches
+    config = study_campaign(name, reaches, seed)
+    dataset = simulate_dataset(config)
+    pick = np.sort(np.random.default_rng(seed).permutation(dataset.n_episodes)[:reaches])
+
+    def xyz(marker: str) -> np.ndarray:
+        return dataset.frames(tuple(f"{marker}_{a}" for a in "xyz"))[pick]
+
+    return Reaches(
+        participant=name, sample_rate_hz=config.protocol.sample_rate_hz,
+        imu=dataset.frames(IMU_CHANNELS)[pick].astype(np.float32),
+        wrist=xyz("wrist"), elbow=xyz("elbow"), shoulder=xyz("shoulder"),
+        motion_end_s=dataset.frames(("motion_end_s",))[pick, 0, 0],
+        cells=np.asarray(dataset.episodes().target_cell)[pick],
+    )

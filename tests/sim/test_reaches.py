@@ -1,0 +1,35 @@
+"""The simulated reaches outside a dataset: the study's participants, the band's plan."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imureach.errors import InputError
+from imureach.sim.config import PAPER_PARTICIPANTS
+from imureach.sim.reaches import band_reaches, stance_of, study_reaches
+
+
+@pytest.fixture(scope="module")
+def reaches():
+    return study_reaches("p2", 4, seed=2000)
+
+
+def test_unseen_participants_have_their_arms_and_stances(reaches) -> None:
+    arm = np.linalg.norm(reaches.wrist - reaches.elbow, axis=-1)
+    assert np.median(arm) == pytest.approx(PAPER_PARTICIPANTS["p2"].forearm_m, abs=0.01)
+    assert stance_of("p3").shoulder_distance_m[1] < stance_of("p1").shoulder_distance_m[1] < stance_of("p2").shoulder_distance_m[1]
+    other = study_reaches("p3", 4, seed=2000)
+    assert not np.allclose(other.wrist[:, -1], reaches.wrist[:, -1])  # each person their own reaches
+
+
+def test_study_reaches_refuse_what_they_cannot_simulate() -> None:
+    with pytest.raises(InputError, match=r"unknown participant 'p9': use one of \['p1', 'p2', 'p3'\]"):
+        study_reaches("p9", 4, seed=0)
+    with pytest.raises(InputError, match=r"reaches must be at least 1, got 0"):
+        study_reaches("p1", 0, seed=0)
+
+
+def test_the_band_reaches_a_plans_cells_in_order() -> None:
+    plan = ("G5", "A0", "G5")
+    assert [r.target_cell for r in band_reaches(1000, 0, plan)] == list(plan)
