@@ -5,21 +5,14 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import optuna
+from optuna.trial import FrozenTrial, TrialState
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import optuna  # noqa: E402
-import optuna.visualization.matplotlib as plots  # noqa: E402
-from optuna.exceptions import ExperimentalWarning  # noqa: E402
-from optuna.importance import PedAnovaImportanceEvaluator  # noqa: E402
-from optuna.trial import FrozenTrial, TrialState  # noqa: E402
-
-from imureach.tune.objective import decode  # noqa: E402
+from imureach.tune.objective import decode
+from imureach.viz.tuning import Curve, optuna_style, plot_curriculum, plot_history, plot_importances, plot_note
 
 TOP = 5  # trials in the table
 
@@ -60,49 +53,32 @@ def _short(value: Any) -> str:
 def write_report(study: optuna.Study, out: Path) -> list[Path]:
     """PNG figures and ``best_trials.json`` in ``out``; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
-    files = []
-    # Optuna's plots switch matplotlib to its ggplot style: keep that inside the report
-    with warnings.catch_warnings(), plt.style.context("ggplot"):
-        warnings.simplefilter("ignore", ExperimentalWarning)
-        files.append(_save(_history(study), out / "optimization_history.png"))
+    with optuna_style():
+        files = [_history(study, out / "optimization_history.png")]
         if _complete_count(study) >= 2:  # importances need results that differ
-            files.append(_save(plots.plot_param_importances(study, evaluator=PedAnovaImportanceEvaluator()),
-                               out / "param_importances.png"))
-        files.append(plot_curriculum(study, out / "curriculum.png"))
+            files.append(plot_importances(study, out / "param_importances.png"))
+        files.append(plot_curriculum(curves(study), study.study_name, out / "curriculum.png"))
     data = {"study": study.study_name, "trials": summary(study), "best": best_trials(study)}
     path = out / "best_trials.json"
     path.write_text(json.dumps(data, indent=2) + "\n")
     return files + [path]
 
 
-def plot_curriculum(study: optuna.Study, path: Path) -> Path:
-    """Per trial and epoch, what the pruner saw: the share of the curriculum admitted, then the
-    validation error once the curriculum is complete."""
-    figure, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+def curves(study: optuna.Study) -> list[Curve]:
+    """Per complete or pruned trial, what the pruner saw at each epoch, decoded from its scores."""
+    found = []
     for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)):
-        epochs = sorted(trial.intermediate_values)
-        fraction, error = zip(*(decode(trial.intermediate_values[e]) for e in epochs)) if epochs else ((), ())
-        style = {"linestyle": "--" if trial.state is TrialState.PRUNED else "-", "marker": ".", "alpha": 0.8}
-        top.plot(epochs, fraction, **style)
-        done = [(e, v) for e, f, v in zip(epochs, fraction, error) if f >= 1.0]
-        if done:
-            bottom.plot(*zip(*done), label=f"{trial.number}", **style)
-    top.set_ylabel("share of the curriculum")
-    bottom.set_ylabel("best validation (mm)")
-    bottom.set_xlabel("epoch (dashed: pruned)")
-    top.set_title(f"study {study.study_name}: per-epoch progress of each trial")
-    figure.align_ylabels()
-    figure.tight_layout()
-    return _save(top, path)
+        epochs = tuple(sorted(trial.intermediate_values))
+        scores = [decode(trial.intermediate_values[e]) for e in epochs]
+        found.append(Curve(trial.number, trial.state is TrialState.PRUNED, epochs,
+                           tuple(f for f, _ in scores), tuple(v for _, v in scores)))
+    return found
 
 
-def _history(study: optuna.Study):
+def _history(study: optuna.Study, path: Path) -> Path:
     if any(t.user_attrs.get("status") == "complete" for t in study.get_trials(deepcopy=False)):
-        return plots.plot_optimization_history(study, target=_validation_error, target_name="validation error (mm)")
-    _, axes = plt.subplots()
-    axes.text(0.5, 0.5, "no trial has completed the curriculum yet", ha="center", va="center")
-    axes.set_title("Optimization History Plot")
-    return axes
+        return plot_history(study, _validation_error, "validation error (mm)", path)
+    return plot_note("no trial has completed the curriculum yet", "Optimization History Plot", path)
 
 
 def _validation_error(trial: FrozenTrial) -> float:
@@ -113,9 +89,3 @@ def _validation_error(trial: FrozenTrial) -> float:
 def _complete_count(study: optuna.Study) -> int:
     return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
-
-def _save(axes, path: Path) -> Path:
-    figure = axes.figure
-    figure.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(figure)
-    return path
