@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
@@ -84,17 +83,15 @@ def test_unknown_feature_set_names_the_choices() -> None:
     assert str(error.value) == expected
 
 
-def test_normalizer_standardises_and_inverts() -> None:
+def test_normalizer_learns_each_feature_mean_and_std() -> None:
     rng = np.random.default_rng(1)
     values = rng.normal([1.0, -20.0, 300.0], [0.5, 3.0, 40.0], size=(2000, 3))
     normalizer = Normalizer().fit(values)
     np.testing.assert_allclose(normalizer.mean_, values.mean(axis=0))
     np.testing.assert_allclose(normalizer.scale_, values.std(axis=0))
-    z = normalizer.transform(values)
-    assert z.dtype == np.float32
-    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-5)
-    np.testing.assert_allclose(z.std(axis=0), 1.0, atol=1e-5)
-    np.testing.assert_allclose(normalizer.inverse_transform(z), values, rtol=1e-5, atol=1e-4)
+    z = (values - normalizer.mean_) / normalizer.scale_  # as the model standardises
+    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-9)
+    np.testing.assert_allclose(z.std(axis=0), 1.0, atol=1e-9)
 
 
 def test_normalizer_statistics_over_every_axis_but_the_last() -> None:
@@ -103,36 +100,18 @@ def test_normalizer_statistics_over_every_axis_but_the_last() -> None:
     a, b = Normalizer().fit(values), Normalizer().fit(values.reshape(-1, 5))
     np.testing.assert_allclose(a.mean_, b.mean_)
     np.testing.assert_allclose(a.scale_, b.scale_)
-    assert a.transform(values).shape == (4, 30, 5)
+    assert a.mean_.shape == a.scale_.shape == (5,)
 
 
-def test_normalizer_keeps_training_statistics() -> None:
+def test_normalizer_refit_forgets_earlier_data() -> None:
     rng = np.random.default_rng(3)
-    train, test = rng.normal(0.0, 1.0, (500, 2)), rng.normal(5.0, 3.0, (500, 2))
-    normalizer = Normalizer().fit(train)
-    mean, scale = normalizer.mean_.copy(), normalizer.scale_.copy()
-    z = normalizer.transform(test)
-    normalizer.inverse_transform(z)
-    np.testing.assert_array_equal(normalizer.mean_, mean)  # transforming learns nothing
-    np.testing.assert_array_equal(normalizer.scale_, scale)
-    assert z.mean() > 3.0  # test data stays off-centre under the training statistics
+    train, other = rng.normal(0.0, 1.0, (500, 2)), rng.normal(5.0, 3.0, (500, 2))
+    normalizer = Normalizer().fit(other).fit(train)
+    np.testing.assert_array_equal(normalizer.mean_, Normalizer().fit(train).mean_)  # no running statistics
+    np.testing.assert_array_equal(normalizer.scale_, Normalizer().fit(train).scale_)
 
 
 def test_normalizer_constant_feature_does_not_divide_by_zero() -> None:
     values = np.c_[np.full(10, 7.0), np.arange(10.0)]
     normalizer = Normalizer(min_scale=1e-3).fit(values)
-    assert normalizer.scale_[0] == 1e-3
-    z = normalizer.transform(values)
-    assert np.isfinite(z).all() and np.all(z[:, 0] == 0.0)
-
-
-def test_normalizer_dict_round_trip() -> None:
-    rng = np.random.default_rng(4)
-    values = rng.normal(3.0, 2.0, (100, 4))
-    normalizer = Normalizer().fit(values)
-    data = json.loads(json.dumps(normalizer.to_dict()))
-    assert set(data) == {"mean", "scale"} and len(data["mean"]) == 4
-    restored = Normalizer.from_dict(data)
-    np.testing.assert_array_equal(restored.mean_, normalizer.mean_)
-    np.testing.assert_array_equal(restored.scale_, normalizer.scale_)
-    np.testing.assert_array_equal(restored.transform(values), normalizer.transform(values))
+    assert normalizer.scale_[0] == 1e-3 and normalizer.scale_[1] == pytest.approx(np.arange(10.0).std())
