@@ -107,7 +107,7 @@ class StreamingPredictor:
         missing = [c for c in self.channels if c not in channels]
         if missing:
             raise StreamError(f"the model reads channels {missing} that {source} does not send; use a model trained "
-                              "on a feature set the device provides (`imureach train ... --features`)")
+                              "on a feature set the device provides (`imureach train ... --feature-set`)")
         if abs(sample_rate_hz - self.sample_rate_hz) > 0.01 * self.sample_rate_hz:
             raise StreamError(f"the model was trained at {self.sample_rate_hz:g} Hz, {source} runs at "
                               f"{sample_rate_hz:g} Hz; set the device to {self.sample_rate_hz:g} Hz or retrain")
