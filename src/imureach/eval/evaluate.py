@@ -13,14 +13,14 @@ from imureach.data.dataset import Dataset
 from imureach.eval.metrics import ErrorSummary, errors_mm, summarize
 from imureach.models.baselines import TARGET_BASELINES, FilterForwardKinematics
 from imureach.models.checkpoint import Checkpoint, check_compatible
-from imureach.models.inference import predict_targets, predict_wrist
+from imureach.models.registry import TARGET, WRIST, model_kind, predict
 from imureach.train.data import EpisodeArrays, episode_arrays
 
 
 @dataclass
 class Evaluation:
     name: str
-    kind: str  # "wrist" | "target"
+    kind: str  # the family: "wrist" (an estimator) | "target" (a predictor)
     summary: ErrorSummary
     info: dict = field(default_factory=dict)
 
@@ -40,26 +40,25 @@ def _summarize(errors: np.ndarray, arrays: EpisodeArrays, dataset: Dataset) -> E
 
 
 def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "test", name: str | None = None) -> Evaluation:
+    """Any checkpoint, through its kind's batch predictions: a wrist estimator against the wrist at
+    every frame, a target predictor against the final wrist position."""
     check_compatible(checkpoint, dataset.meta, where=f"dataset split {split!r}")
     arrays = episode_arrays(dataset, split)
+    kind, config = model_kind(checkpoint.kind), checkpoint.model.config
     start = time.perf_counter()
-    if checkpoint.kind == "wrist":
-        errors = errors_mm(predict_wrist(checkpoint, arrays.imu), arrays.wrist)
-        label = name or f"mlp[{checkpoint.model.config.feature_set}]"
-    else:
-        errors = errors_mm(predict_targets(checkpoint, arrays.imu), arrays.final_wrist)
-        config = checkpoint.model.config
-        label = name or f"{config.name}[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]"
+    truth = arrays.wrist if kind.family == WRIST else arrays.final_wrist
+    errors = errors_mm(kind.predict(checkpoint, arrays.imu), truth)
     info = {"parameter_count": checkpoint.parameter_count, "seconds": time.perf_counter() - start,
-            "status": checkpoint.metrics.get("status"), "window": getattr(checkpoint.model.config, "window", None)}
-    return Evaluation(label, checkpoint.kind, _summarize(errors, arrays, dataset), info)
+            "status": checkpoint.metrics.get("status"),
+            "window": kind.history(config) if kind.family == TARGET else None}
+    return Evaluation(name or kind.label(config), kind.family, _summarize(errors, arrays, dataset), info)
 
 
 def evaluate_baselines(dataset: Dataset, wrist: Checkpoint, split: str = "test", window: int = 60,
                        include_filter_fk: bool = True) -> list[Evaluation]:
     """Every target baseline on the wrist model's estimates, and the filter_fk wrist baseline."""
     train, test = episode_arrays(dataset, "train"), episode_arrays(dataset, split)
-    train_estimates, test_estimates = predict_wrist(wrist, train.imu), predict_wrist(wrist, test.imu)
+    train_estimates, test_estimates = predict(wrist, train.imu), predict(wrist, test.imu)
     results = []
     for name, baseline_type in TARGET_BASELINES.items():
         start = time.perf_counter()

@@ -6,7 +6,8 @@ config and history, final metrics, a hash of the weights, and (version 2) ``mode
 over the weights' hash and everything in the JSON that defines the model's behaviour. A target
 model's checkpoint holds the wrist model it depends on in ``wrist/`` (and names it by hash), so
 one folder is all a deployment needs. Loading checks every field, the sizes (the configs'
-bounds), the tensors and their values before building anything. Loading imports no training code.
+bounds), the tensors and their values before building anything; what differs between model kinds
+comes from their entries in ``imureach.models.registry``. Loading imports no training code.
 """
 
 from __future__ import annotations
@@ -30,8 +31,7 @@ from imureach.data.board import Board
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import IMU_CHANNELS, UNITS
 from imureach.errors import ImureachError
-from imureach.models.target import TargetLSTM, TargetModelConfig
-from imureach.models.wrist import WristMLP, WristModelConfig
+from imureach.models.registry import MODEL_KINDS, TARGET, WRIST, ModelKind, kind_names, model_kind
 
 FORMAT = "imureach.checkpoint"
 VERSION = 2  # 2 adds model_hash; version 1 (the weights' hash only) is still read
@@ -57,8 +57,8 @@ class DivergedError(CheckpointError):
 
 @dataclass
 class Checkpoint:
-    model: WristMLP | TargetLSTM
-    kind: str  # "wrist" | "target"
+    model: torch.nn.Module
+    kind: str  # a registered model kind (imureach.models.registry): "wrist" (the MLP), "target" (LSTM-Pos)
     channels: tuple[str, ...]  # raw IMU channels the model reads, in order
     sample_rate_hz: float
     data_hash: str
@@ -74,6 +74,11 @@ class Checkpoint:
     @property
     def parameter_count(self) -> int:
         return sum(p.numel() for p in self.model.parameters())
+
+    @property
+    def family(self) -> str:
+        """What the model is for everything downstream: "wrist" (an estimator) or "target" (a predictor)."""
+        return model_kind(self.kind).family
 
 
 def _weights_hash(path: Path) -> str:
@@ -153,27 +158,28 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     return _load(Path(path))
 
 
-def _load(folder: Path, kind: str | None = None) -> Checkpoint:
-    """``kind``: the kind the folder must hold (a target model's wrist/ holds a wrist model)."""
+def _load(folder: Path, family: str | None = None) -> Checkpoint:
+    """``family``: the family the folder's model must serve (a target model's wrist/ holds a wrist estimator)."""
     meta_path, weights_path = folder / META_FILE, folder / WEIGHTS_FILE
     for file in (meta_path, weights_path):
         if not file.is_file():
             raise CheckpointError(f"{file}: missing; a checkpoint folder holds {META_FILE} and {WEIGHTS_FILE} "
                                   "(train one with `imureach train wrist` or `imureach train target`)")
     meta = _read_meta(meta_path)
-    if kind is not None and meta["kind"] != kind:
-        raise CheckpointError(f"{folder}: holds a {meta['kind']} model, expected the {kind} model; {RESTORE}")
+    if family is not None and model_kind(meta["kind"]).family != family:
+        raise CheckpointError(f"{folder}: holds a {meta['kind']} model, expected the {family} model; {RESTORE}")
     if _weights_hash(weights_path) != meta["weights_hash"]:
         raise CheckpointError(f"{weights_path}: weights differ from the hash in {META_FILE}; the file was "
                               "changed or damaged, restore it or retrain")
     if meta["version"] >= 2 and _model_hash(meta) != meta["model_hash"]:
         raise CheckpointError(f"{meta_path}: the model's description differs from its model_hash; the file was "
                               f"changed or damaged, {RESTORE}")
-    model = _build_model(meta, meta_path)
+    entry = model_kind(meta["kind"])
+    model = _build_model(entry, meta, meta_path)
     _load_weights(model, weights_path)
     model.eval()
     wrist = _load_wrist(meta, folder) if "wrist_model" in meta else None
-    if wrist is None and getattr(model.config, "uses_positions", False):
+    if wrist is None and entry.needs_wrist(model.config):
         raise CheckpointError(f"{meta_path}: wrist_model missing; a target model on input "
                               f"{model.config.input!r} needs its wrist model in {WRIST_DIR}/, {RESTORE}")
     return Checkpoint(
@@ -197,7 +203,7 @@ def _is_rate(value: Any) -> bool:
 
 # field -> (valid?, what is expected); wrist_model is checked on its own
 _FIELDS: dict[str, tuple[Any, str]] = {
-    "kind": (lambda v: v in ("wrist", "target"), "'wrist' or 'target'"),
+    "kind": (lambda v: isinstance(v, str) and v in MODEL_KINDS, kind_names()),
     "model_config": (lambda v: isinstance(v, dict), "an object"),
     "channels": (lambda v: isinstance(v, list) and all(isinstance(c, str) and c in IMU_CHANNELS for c in v)
                  and len(set(v)) == len(v), "a list of distinct IMU channel names"),
@@ -258,7 +264,7 @@ def _check_wrist_link(meta: dict[str, Any], meta_path: Path) -> None:
     link = meta["wrist_model"]
     keys = ("weights_hash", "model_hash") if meta["version"] >= 2 else ("weights_hash",)
     expected = f"{{'path': '{WRIST_DIR}', " + ", ".join(f"'{k}': a string" for k in keys) + "}"
-    if (meta["kind"] != "target" or not isinstance(link, dict) or link.get("path") != WRIST_DIR
+    if (model_kind(meta["kind"]).family != TARGET or not isinstance(link, dict) or link.get("path") != WRIST_DIR
             or not all(isinstance(link.get(k), str) for k in keys)):
         raise CheckpointError(f"{meta_path}: wrist_model is {_short(link)} (expected {expected}, in a target "
                               f"model only); {RESTORE}")
@@ -269,28 +275,20 @@ def _short(value: Any, limit: int = 100) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
-def _build_model(meta: dict[str, Any], where: Path) -> WristMLP | TargetLSTM:
+def _build_model(entry: ModelKind, meta: dict[str, Any], where: Path) -> torch.nn.Module:
     """The model of ``meta``, after its config (sizes within the bounds) and input count are checked."""
-    kind = meta["kind"]
-    cls, config_cls = (WristMLP, WristModelConfig) if kind == "wrist" else (TargetLSTM, TargetModelConfig)
     try:
-        config = from_dict(config_cls, meta["model_config"], f"{where} model_config")
+        config = from_dict(entry.config_type, meta["model_config"], f"{where} model_config")
     except ConfigError as error:
         raise CheckpointError(f"{error}; {RESTORE}") from None
-    expected = _n_inputs(kind, config, meta["channels"])
+    expected = entry.n_inputs(config, meta["channels"])
     if meta["n_inputs"] != expected:
-        raise CheckpointError(f"{where}: n_inputs is {meta['n_inputs']}, but a {kind} model on these channels and "
-                              f"config reads {expected}; {RESTORE}")
-    return cls(config, expected)
+        raise CheckpointError(f"{where}: n_inputs is {meta['n_inputs']}, but a {entry.name} model on these channels "
+                              f"and config reads {expected}; {RESTORE}")
+    return entry.build(config, expected)
 
 
-def _n_inputs(kind: str, config: WristModelConfig | TargetModelConfig, channels: list[str]) -> int:
-    if kind == "wrist":
-        return len(channels)
-    return (len(channels) if config.uses_raw else 0) + (3 if config.uses_positions else 0)
-
-
-def _load_weights(model: WristMLP | TargetLSTM, weights_path: Path) -> None:
+def _load_weights(model: torch.nn.Module, weights_path: Path) -> None:
     try:
         tensors = load_file(weights_path)
     except SafetensorError as error:
@@ -319,7 +317,7 @@ def _load_weights(model: WristMLP | TargetLSTM, weights_path: Path) -> None:
 
 def _load_wrist(meta: dict[str, Any], folder: Path) -> Checkpoint:
     link = meta["wrist_model"]
-    wrist = _load(folder / WRIST_DIR, kind="wrist")
+    wrist = _load(folder / WRIST_DIR, family=WRIST)
     if wrist.weights_hash != link["weights_hash"] or ("model_hash" in link and wrist.model_hash != link["model_hash"]):
         raise CheckpointError(f"{folder / WRIST_DIR}: wrist model is not the one this target model was trained on")
     return wrist
@@ -339,7 +337,7 @@ def check_compatible(checkpoint: Checkpoint, meta: DatasetMeta, where: str = "da
             f"{name} was trained at {checkpoint.sample_rate_hz:g} Hz, {where} is sampled at {meta.sample_rate_hz:g} Hz; "
             "resample the data or train on data at this rate"
         )
-    window = getattr(checkpoint.model.config, "window", 1)
+    window = model_kind(checkpoint.kind).history(checkpoint.model.config)
     if meta.episode_length < window:
         raise CheckpointError(f"{name} needs windows of {window} samples, {where} episodes have {meta.episode_length}")
     if checkpoint.wrist is not None:

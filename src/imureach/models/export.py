@@ -1,8 +1,10 @@
 """ONNX export of a checkpoint: ``model.onnx`` beside ``model.safetensors`` in each model folder.
 
-The exported graph is the model's ``predict`` (normalisation included), with a free batch
-dimension. Each file names the weights (and model hash) it was exported from, so a runtime
-refuses a stale export, and the export is checked against PyTorch on probe inputs before it is kept.
+The exported graph is the model kind's ``graph`` (``imureach.models.registry``; for the built-in
+kinds the model's ``predict``, normalisation included), its inputs and outputs named by the kind,
+each with a free batch dimension first. Each file names the weights (and model hash) it was
+exported from, so a runtime refuses a stale export, and the export is checked against PyTorch on
+probe inputs before it is kept.
 """
 
 from __future__ import annotations
@@ -13,25 +15,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
 
 from imureach.models.checkpoint import Checkpoint, CheckpointError
+from imureach.models.registry import model_kind
 
 ONNX_FILE = "model.onnx"
 WEIGHTS_KEY = "imureach.weights_hash"
 MODEL_KEY = "imureach.model_hash"  # weights and config (checkpoint version 2)
-INPUT_NAME, OUTPUT_NAME = "inputs", "outputs"
 OPSET = 17
 TOLERANCE_M = 1e-4  # 0.1 mm: float32 kernels differ between runtimes, models err by tens of mm
-
-
-class _Predict(nn.Module):
-    def __init__(self, model: nn.Module) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
-        return self.model.predict(inputs)
 
 
 def onnx_session(path: Path, threads: int | None = 1):
@@ -43,13 +35,17 @@ def onnx_session(path: Path, threads: int | None = 1):
     return ort.InferenceSession(str(path), onnx_session_options(threads), providers=["CPUExecutionProvider"])
 
 
-def example_inputs(checkpoint: Checkpoint, batch: int, seed: int = 0) -> np.ndarray:
-    """Plausible float32 inputs for the model: its training inputs' mean and spread."""
-    model = checkpoint.model
-    rng = np.random.default_rng(seed)
-    shape = (batch, model.config.window) if checkpoint.kind == "target" else (batch,)
-    mean, scale = model.input_mean.numpy(), model.input_scale.numpy()
-    return (mean + scale * rng.standard_normal(shape + mean.shape)).astype(np.float32)
+def example_inputs(checkpoint: Checkpoint, batch: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Plausible float32 inputs for the graph, by name: around the model's training inputs."""
+    return model_kind(checkpoint.kind).example_inputs(checkpoint.model, batch, np.random.default_rng(seed))
+
+
+def torch_outputs(checkpoint: Checkpoint, inputs: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """The graph's outputs in PyTorch, in the kind's order."""
+    graph = model_kind(checkpoint.kind).graph(checkpoint.model).eval()
+    with torch.no_grad():
+        outputs = graph(*(torch.from_numpy(value) for value in inputs.values()))
+    return [t.numpy() for t in (outputs if isinstance(outputs, tuple) else (outputs,))]
 
 
 def export_onnx(checkpoint: Checkpoint) -> list[Path]:
@@ -65,13 +61,15 @@ def export_onnx(checkpoint: Checkpoint) -> list[Path]:
 def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
     import onnx
 
+    kind = model_kind(checkpoint.kind)
     target = folder / ONNX_FILE
     staging = folder / (ONNX_FILE + ".tmp")
-    probe = torch.from_numpy(example_inputs(checkpoint, 2))
+    probe = example_inputs(checkpoint, 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on LSTM batch sizes and deprecations
-        torch.onnx.export(_Predict(checkpoint.model).eval(), (probe,), str(staging), input_names=[INPUT_NAME],
-                          output_names=[OUTPUT_NAME], dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+        torch.onnx.export(kind.graph(checkpoint.model).eval(), tuple(torch.from_numpy(v) for v in probe.values()),
+                          str(staging), input_names=list(probe), output_names=list(kind.outputs),
+                          dynamic_axes={name: {0: "batch"} for name in (*probe, *kind.outputs)},
                           opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(staging))
     onnx.helper.set_model_props(graph, {WEIGHTS_KEY: checkpoint.weights_hash, MODEL_KEY: checkpoint.model_hash,
@@ -84,10 +82,9 @@ def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
 
 def _check_against_torch(checkpoint: Checkpoint, onnx_path: Path) -> None:
     inputs = example_inputs(checkpoint, 64, seed=1)
-    with torch.no_grad():
-        expected = checkpoint.model.predict(torch.from_numpy(inputs)).numpy()
-    got = onnx_session(onnx_path).run(None, {INPUT_NAME: inputs})[0]
-    worst = float(np.abs(got - expected).max())
+    expected = torch_outputs(checkpoint, inputs)
+    got = onnx_session(onnx_path).run(None, inputs)
+    worst = max(float(np.abs(g - e).max()) for g, e in zip(got, expected))  # every output: positions, states
     if not worst <= TOLERANCE_M:
         onnx_path.unlink()
         raise CheckpointError(f"{onnx_path.parent}: ONNX export differs from PyTorch by {worst * 1000:.3f} mm "

@@ -1,16 +1,20 @@
 """Batch inference over whole episodes: wrist estimates at every frame, target predictions at
-every frame once a window is full. Shared by evaluation, training (the target model's inputs)
-and the streaming predictor's reference; imports no training code."""
+every frame once a window is full. The built-in kinds' batch predictions (``imureach.models.registry``),
+also used by training (the target model's inputs); imports no training code."""
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from imureach.data.schema import IMU_CHANNELS
 from imureach.features.sets import select_channels
-from imureach.models.checkpoint import Checkpoint
 from imureach.models.target import TargetModelConfig, assemble_inputs
+
+if TYPE_CHECKING:
+    from imureach.models.checkpoint import Checkpoint
 
 
 def step_inputs(config: TargetModelConfig, imu: np.ndarray, wrist_estimates: np.ndarray | None) -> np.ndarray:
@@ -25,8 +29,9 @@ def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
 
 
 @torch.no_grad()
-def predict_wrist(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 65536) -> np.ndarray:
-    """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order)."""
+def predict_wrist(checkpoint: "Checkpoint", imu: np.ndarray, batch: int = 65536) -> np.ndarray:
+    """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order), from a model
+    whose ``predict`` maps (N, C) samples to (N, 3) positions."""
     index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
     flat = torch.from_numpy(np.ascontiguousarray(imu[..., index], dtype=np.float32).reshape(-1, len(index)))
     out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
@@ -34,10 +39,13 @@ def predict_wrist(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 65536) -
 
 
 @torch.no_grad()
-def predict_targets(checkpoint: Checkpoint, imu: np.ndarray, batch: int = 4096) -> np.ndarray:
-    """(E, T, 3) m target predictions at every frame t >= H - 1 (NaN before) for (E, T, 18) IMU values."""
+def predict_targets(checkpoint: "Checkpoint", imu: np.ndarray, estimates: np.ndarray | None = None,
+                    batch: int = 4096) -> np.ndarray:
+    """(E, T, 3) m target predictions at every frame t >= H - 1 (NaN before) for (E, T, 18) IMU values;
+    ``estimates``: (E, T, 3) m wrist estimates, where the model reads them (default: its wrist model's)."""
     config: TargetModelConfig = checkpoint.model.config
-    estimates = predict_wrist(checkpoint.wrist, imu) if config.uses_positions else None
+    if config.uses_positions and estimates is None:
+        estimates = predict_wrist(checkpoint.wrist, imu)
     raw_index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
     raw = imu[..., raw_index] if config.uses_raw else None
     inputs = torch.from_numpy(assemble_inputs(config, raw, estimates))

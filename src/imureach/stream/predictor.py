@@ -1,8 +1,9 @@
 """The streaming predictor: one IMU sample in, the current wrist estimate and (once a window of
 H samples of the current reach exists) the reach's target out.
 
-It runs the same models on the same inputs as batch evaluation (``imureach.models.inference``),
-one sample at a time: a reach's prediction at its frame t equals the batch prediction at t.
+It runs the same models on the same inputs as batch evaluation (the kind's batch ``predict`` in
+``imureach.models.registry``), one sample at a time, the target model through its kind's stepper
+(``imureach.models.stepper``): a reach's prediction at its frame t equals the batch prediction at t.
 Loads a checkpoint; imports no training code.
 """
 
@@ -16,8 +17,10 @@ import numpy as np
 
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
-from imureach.models.checkpoint import Checkpoint, CheckpointError
-from imureach.models.target import TargetModelConfig
+from imureach.models.checkpoint import Checkpoint
+from imureach.models.registry import WRIST, model_kind
+from imureach.models.stepper import Stepper
+from imureach.models.target import assemble_inputs
 from imureach.stream.onset import OnsetConfig, OnsetDetector
 from imureach.stream.runtime import make_runtime
 from imureach.stream.sample import ImuSample
@@ -78,20 +81,19 @@ class StreamingPredictor:
         self.sample_rate_hz = checkpoint.sample_rate_hz
         self.target_model, self.wrist_model = _split(checkpoint)
         top, threads = checkpoint.path, config.onnx_threads
-        self._target = make_runtime(config.runtime, self.target_model, top, threads) if self.target_model else None
         self._wrist = make_runtime(config.runtime, self.wrist_model, top, threads) if self.wrist_model else None
         # nonfinite_predictions: samples whose wrist estimate or target held NaN or infinity (never published)
         self.counters: Counter[str] = Counter()
-        self.window = self.target_model.model.config.window if self.target_model else 1
-        target_config: TargetModelConfig | None = self.target_model.model.config if self.target_model else None
-        self._uses_positions = bool(target_config and target_config.uses_positions)
+        self._target_config = self.target_model.model.config if self.target_model else None
         self._wrist_index = _indices(self.wrist_model.channels) if self.wrist_model else None
-        self._raw_index = _indices(self.target_model.channels) if target_config and target_config.uses_raw else None
+        self._raw_index = (_indices(self.target_model.channels)
+                           if self._target_config and self._target_config.uses_raw else None)
         self._pre_samples = round(config.pre_onset_s * self.sample_rate_hz)
         self._hold_after = None if config.hold_after_s is None else round(config.hold_after_s * self.sample_rate_hz)
-        n_inputs = int(self.target_model.model.input_mean.numel()) if self.target_model else 0
-        self._capacity = self.window + self._pre_samples + config.onset_detector.confirm_samples
-        self._ring = np.zeros((2 * self._capacity, n_inputs), dtype=np.float32)
+        # how far back a reach may start: onset detection confirms it after the motion began
+        lookback = self._pre_samples + config.onset_detector.confirm_samples
+        self._stepper = _stepper(self.target_model, config, lookback) if self.target_model else None
+        self.window = self._stepper.first if self._stepper else 1  # samples of a reach before its first target
         self._detector = OnsetDetector(config.onset_detector, self.sample_rate_hz)
         self.reset()
 
@@ -122,6 +124,7 @@ class StreamingPredictor:
         self._held: np.ndarray | None = None
         self._last_target: np.ndarray | None = None
         self._detector.reset()
+        self._restart_target()
 
     def step(self, sample: ImuSample) -> Prediction:
         started = time.perf_counter()
@@ -156,8 +159,8 @@ class StreamingPredictor:
             return
         if self._wrist is not None:
             self._wrist(self._last_values[self._wrist_index][None])
-        if self._target is not None:
-            self._target(self._window())
+        if self._stepper is not None:
+            self._stepper.warm()
 
     def _bridge(self, values: np.ndarray, lost: int) -> bool:
         """Interpolate short gaps (True); after a longer one the history is no longer contiguous."""
@@ -170,20 +173,24 @@ class StreamingPredictor:
         if self._reach_start is not None:
             self._reach_start = self._count if self.config.onset == "none" else None
         self._detector.reset()
+        self._restart_target()
         return False
+
+    def _restart_target(self) -> None:
+        """The history is broken: the target model forgets it, and starts a reach with the next sample
+        if one starts there (onset "none")."""
+        if self._stepper is not None:
+            self._stepper.reset()
+            if self._reach_start is not None:
+                self._stepper.start(0)
 
     def _take(self, values: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
         values = np.asarray(values, dtype=np.float32)
-        wrist = self._wrist(values[self._wrist_index][None])[0] if self._wrist is not None else None
-        if self._target is not None:
-            parts = []
-            if self._raw_index is not None:
-                parts.append(values[self._raw_index])
-            if self._uses_positions:
-                parts.append(wrist)
-            slot = self._count % self._capacity
-            self._ring[slot] = self._ring[slot + self._capacity] = np.concatenate(parts)
+        wrist = self._wrist(values[self._wrist_index][None])[0][0] if self._wrist is not None else None
+        if self._stepper is not None:
+            raw = values[self._raw_index] if self._raw_index is not None else None
+            self._stepper.push(assemble_inputs(self._target_config, raw, wrist))
         onset = False
         if self.config.onset == "detect":
             ago = self._detector.update(values)
@@ -191,6 +198,8 @@ class StreamingPredictor:
                 onset = True
                 self._reach += 1
                 self._reach_start = max(self._history_start, self._count - ago - self._pre_samples)
+                if self._stepper is not None:
+                    self._stepper.start(self._count + 1 - self._reach_start)  # this sample included
         self._count += 1
         self._last_values = values
         return wrist, onset
@@ -199,7 +208,7 @@ class StreamingPredictor:
         return 0 if self._reach_start is None else self._count - self._reach_start
 
     def _target_due(self) -> bool:
-        return self._target is not None and self._reach_samples() >= self.window
+        return self._stepper is not None and self._reach_samples() >= self.window
 
     def _predict_target(self) -> np.ndarray | None:
         if not self._target_due():
@@ -209,23 +218,22 @@ class StreamingPredictor:
         if self._hold_after is not None and self._reach_samples() > self._hold_after and self._last_target is not None:
             self._held = self._last_target
             return self._held
-        target = self._target(self._window())[0]
+        target = self._stepper.predict()
         if np.isfinite(target).all():
             self._last_target = target  # only a finite target is ever held
         return target
 
-    def _window(self) -> np.ndarray:
-        """(1, H, n_in) view of the last H step inputs, oldest first: the ring holds each row twice."""
-        end = (self._count - 1) % self._capacity + self._capacity + 1
-        return self._ring[None, end - self.window:end]
-
 
 def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:
-    if checkpoint.kind == "wrist":
-        return None, checkpoint
-    if checkpoint.kind == "target":
-        return checkpoint, checkpoint.wrist
-    raise CheckpointError(f"{checkpoint.path}: unknown model kind {checkpoint.kind!r}")
+    """(target model, wrist model) of a checkpoint, by its kind's family."""
+    return (None, checkpoint) if checkpoint.family == WRIST else (checkpoint, checkpoint.wrist)
+
+
+def _stepper(target: Checkpoint, config: PredictorConfig, lookback: int) -> Stepper:
+    """The target model online: its kind's stepper on the chosen runtime."""
+    run = make_runtime(config.runtime, target, target.path, config.onnx_threads)
+    n_inputs = int(target.model.input_mean.numel())
+    return model_kind(target.kind).stepper(run, target.model.config, n_inputs, lookback)
 
 
 def _finite_or_none(position: np.ndarray | None) -> np.ndarray | None:

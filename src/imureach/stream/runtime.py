@@ -1,7 +1,8 @@
 """Inference runtimes for the streaming predictor: PyTorch, or ONNX Runtime on exported files.
 
-Both take float32 arrays in physical units and return metres; a runtime is built once per
-model and called on every sample, so each call avoids allocation beyond its output.
+Both run the model kind's graph (``imureach.models.registry``): float32 arrays in physical units
+in, in the graph's input order, and its outputs out as a tuple, positions (m) first. A runtime is
+built once per model and called on every sample, so each call avoids allocation beyond its output.
 """
 
 from __future__ import annotations
@@ -14,23 +15,25 @@ import torch
 
 from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError
-from imureach.models.export import INPUT_NAME, MODEL_KEY, ONNX_FILE, WEIGHTS_KEY, onnx_session
+from imureach.models.export import MODEL_KEY, ONNX_FILE, WEIGHTS_KEY, onnx_session
+from imureach.models.registry import model_kind
 
 RUNTIMES = ("torch", "onnx")
 
 
 class ModelRuntime(Protocol):
-    def __call__(self, inputs: np.ndarray) -> np.ndarray:
-        """(B, ...) float32 model inputs -> (B, 3) float32 positions, m."""
+    def __call__(self, *inputs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(B, ...) float32 graph inputs -> its (B, ...) float32 outputs: (B, 3) positions, m, first."""
 
 
 class TorchRuntime:
     def __init__(self, checkpoint: Checkpoint) -> None:
-        self.model = checkpoint.model.eval()
+        self.graph = model_kind(checkpoint.kind).graph(checkpoint.model.eval()).eval()
 
-    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+    def __call__(self, *inputs: np.ndarray) -> tuple[np.ndarray, ...]:
         with torch.inference_mode():
-            return self.model.predict(torch.from_numpy(inputs)).numpy()
+            outputs = self.graph(*(torch.from_numpy(x) for x in inputs))
+        return tuple(t.numpy() for t in outputs) if isinstance(outputs, tuple) else (outputs.numpy(),)
 
 
 class OnnxRuntime:
@@ -47,9 +50,10 @@ class OnnxRuntime:
                 checkpoint.model_hash and exported.get(MODEL_KEY) != checkpoint.model_hash):
             raise CheckpointError(f"{path}: exported from other weights than {checkpoint.path}; "
                                   f"re-export with `imureach export {exported_with}`")
+        self._names = [i.name for i in self.session.get_inputs()]
 
-    def __call__(self, inputs: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {INPUT_NAME: inputs})[0]
+    def __call__(self, *inputs: np.ndarray) -> tuple[np.ndarray, ...]:
+        return tuple(self.session.run(None, dict(zip(self._names, inputs))))
 
 
 def make_runtime(name: str, checkpoint: Checkpoint, exported_with: Path | None = None,

@@ -1,0 +1,155 @@
+"""Model kinds by name: the one place where a kind of model plugs in.
+
+A checkpoint's ``kind`` names an entry here, and the checkpoint loader, the ONNX exporter,
+evaluation and the streaming predictor take everything that differs between kinds from it: the
+config class, how to build the module, how many inputs it reads, how to export it and run it
+online, how evaluation gets its batch predictions. A new kind is one :func:`register` call; the
+tests (tests/models/test_registry.py) build, save, load, export and stream every registered kind.
+
+Every kind serves one family, the part it plays for everything downstream:
+
+- ``"wrist"``, a wrist-position estimator: one IMU sample of its ``channels`` -> the wrist
+  position (m, board frame). Its graph's first output is (B, 3) positions for (B, C) samples
+  (outputs after it, such as an arm vector and a shoulder estimate, are free); its batch predict
+  gives (E, T, 3). A target checkpoint's ``wrist/`` holds one.
+- ``"target"``, a target predictor: the reach's final wrist position from per-step inputs, the
+  config's raw channels (``uses_raw``, of ``feature_set``) and then, if ``uses_positions``, the
+  wrist estimate (``input`` names the choice, e.g. "raw+positions"); its batch predict gives (E, T, 3) with NaN before its first prediction, and
+  its stepper runs it online (:mod:`imureach.models.stepper`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable, Sequence
+
+import numpy as np
+from torch import nn
+
+from imureach.errors import InputError
+from imureach.features.sets import feature_channels
+from imureach.models.inference import predict_targets, predict_wrist
+from imureach.models.stepper import Run, Stepper, WindowStepper
+from imureach.models.target import TargetLSTM, TargetModelConfig
+from imureach.models.wrist import WristMLP, WristModelConfig
+
+if TYPE_CHECKING:
+    from imureach.models.checkpoint import Checkpoint
+
+WRIST, TARGET = "wrist", "target"
+FAMILIES = (WRIST, TARGET)
+INPUT_NAME, OUTPUT_NAME = "inputs", "outputs"  # the graph's names for a model of one input and one output
+
+
+class Predict(nn.Module):
+    """The graph of a kind with one input and one output: the module's ``predict``."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, inputs):
+        return self.model.predict(inputs)
+
+
+def normal_inputs(shape: Callable[[Any], tuple[int, ...]]) -> Callable[[nn.Module, int, np.random.Generator],
+                                                                          dict[str, np.ndarray]]:
+    """Example inputs for a one-input graph: (batch, *shape(config), n_in) float32 drawn around the
+    module's training inputs (its input_mean and input_scale buffers)."""
+    def example(model: nn.Module, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        mean, scale = model.input_mean.numpy(), model.input_scale.numpy()
+        values = mean + scale * rng.standard_normal((batch, *shape(model.config)) + mean.shape)
+        return {INPUT_NAME: values.astype(np.float32)}
+    return example
+
+
+@dataclass(frozen=True)
+class ModelKind:
+    """Everything kind-specific about one model kind. ``Any`` is the kind's config (``config_type``)."""
+
+    name: str  # the checkpoint's "kind"
+    family: str  # one of FAMILIES
+    config_type: type  # a frozen dataclass, every field with a default
+    build: Callable[[Any, int], nn.Module]  # (config, input count) -> untrained module (a NormalizedModule)
+    channels: Callable[[Any], tuple[str, ...]]  # the raw IMU channels the model reads, IMU_CHANNELS order
+    n_inputs: Callable[[Any, Sequence[str]], int]  # input count, from the config and the checkpoint's channels
+    predict: Callable[["Checkpoint", np.ndarray], np.ndarray]  # batch: (E, T, 18) IMU -> (E, T, 3) m
+    label: Callable[[Any], str]  # the name evaluation gives the model, e.g. "mlp[all]"
+    example_inputs: Callable[[nn.Module, int, np.random.Generator], dict[str, np.ndarray]]  # name -> (B, ...)
+    graph: Callable[[nn.Module], nn.Module] = Predict  # exported to ONNX, and what the torch runtime runs
+    outputs: tuple[str, ...] = (OUTPUT_NAME,)  # the graph's outputs: the positions first, a state last
+    history: Callable[[Any], int] = lambda config: 1  # samples of an episode before the first prediction
+    needs_wrist: Callable[[Any], bool] = lambda config: False  # reads a wrist model's estimates
+    stepper: Callable[[Run, Any, int, int], Stepper] | None = None  # target: (run, config, n_inputs, lookback)
+
+    def __post_init__(self) -> None:
+        if self.family not in FAMILIES:
+            raise InputError(f"model kind {self.name!r}: family must be one of {FAMILIES}, got {self.family!r}")
+        if (self.stepper is None) != (self.family == WRIST):
+            raise InputError(f"model kind {self.name!r}: a target kind has a stepper, a wrist kind none")
+
+
+MODEL_KINDS: dict[str, ModelKind] = {}
+
+
+def register(kind: ModelKind) -> ModelKind:
+    if kind.name in MODEL_KINDS:
+        raise InputError(f"model kind {kind.name!r} is registered already")
+    MODEL_KINDS[kind.name] = kind
+    return kind
+
+
+def model_kind(name: str) -> ModelKind:
+    try:
+        return MODEL_KINDS[name]
+    except (KeyError, TypeError):
+        raise InputError(f"unknown model kind {name!r} (expected {kind_names()})") from None
+
+
+def kind_names() -> str:
+    """The registered kinds as text: "'wrist' or 'target'", or "one of 'a', 'b', 'c'"."""
+    names = [repr(name) for name in MODEL_KINDS]
+    return " or ".join(names) if len(names) <= 2 else "one of " + ", ".join(names)
+
+
+def predict(checkpoint: "Checkpoint", imu: np.ndarray) -> np.ndarray:
+    """(E, T, 3) m batch predictions of any checkpoint for (E, T, 18) IMU values (IMU_CHANNELS order)."""
+    return model_kind(checkpoint.kind).predict(checkpoint, imu)
+
+
+# --- the built-in kinds ---------------------------------------------------------------------------
+
+
+def _wrist_label(config: WristModelConfig) -> str:
+    return f"mlp[{config.feature_set}]"
+
+
+def _target_channels(config: TargetModelConfig) -> tuple[str, ...]:
+    return feature_channels(config.feature_set) if config.uses_raw else ()
+
+
+def _target_inputs(config: TargetModelConfig, channels: Sequence[str]) -> int:
+    return (len(channels) if config.uses_raw else 0) + (3 if config.uses_positions else 0)
+
+
+def _window_targets(checkpoint: "Checkpoint", imu: np.ndarray) -> np.ndarray:
+    config = checkpoint.model.config
+    return predict_targets(checkpoint, imu, predict(checkpoint.wrist, imu) if config.uses_positions else None)
+
+
+def _target_label(config: TargetModelConfig) -> str:
+    return f"{config.name}[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]"
+
+
+register(ModelKind(
+    name="wrist", family=WRIST, config_type=WristModelConfig, build=WristMLP,  # the paper's wrist MLP
+    channels=lambda config: feature_channels(config.feature_set), n_inputs=lambda config, channels: len(channels),
+    predict=predict_wrist, label=_wrist_label, example_inputs=normal_inputs(lambda config: ()),
+))
+register(ModelKind(
+    name="target", family=TARGET, config_type=TargetModelConfig, build=TargetLSTM,  # LSTM-Pos, the plain LSTM
+    channels=_target_channels, n_inputs=_target_inputs, predict=_window_targets, label=_target_label,
+    example_inputs=normal_inputs(lambda config: (config.window,)), history=lambda config: config.window,
+    needs_wrist=lambda config: config.uses_positions,
+    stepper=lambda run, config, n_inputs, lookback: WindowStepper(run, config.window, n_inputs),
+))
