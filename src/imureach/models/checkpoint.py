@@ -201,9 +201,9 @@ def _is_rate(value: Any) -> bool:
     return _is_number(value) and math.isfinite(value) and value > 0
 
 
-# field -> (valid?, what is expected); wrist_model is checked on its own
+# field -> (valid?, what is expected: text, or a function giving it); wrist_model is checked on its own
 _FIELDS: dict[str, tuple[Any, str]] = {
-    "kind": (lambda v: isinstance(v, str) and v in MODEL_KINDS, kind_names()),
+    "kind": (lambda v: isinstance(v, str) and v in MODEL_KINDS, kind_names),  # the kinds registered now
     "model_config": (lambda v: isinstance(v, dict), "an object"),
     "channels": (lambda v: isinstance(v, list) and all(isinstance(c, str) and c in IMU_CHANNELS for c in v)
                  and len(set(v)) == len(v), "a list of distinct IMU channel names"),
@@ -241,6 +241,7 @@ def _read_meta(meta_path: Path) -> dict[str, Any]:
                               "upgrade imureach to read a newer version, or retrain")
     fields = {**_FIELDS, **(_V2_FIELDS if version >= 2 else {})}
     for key, (valid, expected) in fields.items():
+        expected = expected() if callable(expected) else expected
         if key not in meta:
             raise CheckpointError(f"{meta_path}: {key} missing (expected {expected}); {RESTORE}")
         if not valid(meta[key]):
