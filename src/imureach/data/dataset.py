@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +27,8 @@ from imureach.textfile import read_text
 from imureach.outputs import DATASET, check_replace
 
 __all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
+
+HASH_FORM = re.compile(r"sha256:[0-9a-f]{64}")  # content_hash: the SHA-256 of episodes.parquet's bytes
 
 
 @dataclass(frozen=True)
@@ -169,11 +172,23 @@ def _check_hash(meta: DatasetMeta, meta_path: Path, frames_path: Path) -> None:
             f"{meta_path}: content_hash missing, so {FRAMES_FILE} cannot be checked; re-create the dataset, or "
             f'set "content_hash" to "sha256:" followed by the output of `sha256sum {frames_path}`'
         )
+    _check_hash_form(meta.content_hash, meta_path, frames_path)
     if file_hash(frames_path) != meta.content_hash:
         raise DatasetError(
             f"{frames_path}: content hash differs from {META_FILE} (the file changed after it was "
             "written); restore it, or re-create the dataset so dataset.json describes it"
         )
+
+
+def _check_hash_form(content_hash: str, meta_path: Path, frames_path: Path) -> None:
+    """A hash imureach cannot compare is named as such, not as a changed file."""
+    if HASH_FORM.fullmatch(content_hash):
+        return
+    if re.fullmatch(r"[0-9a-fA-F]{64}", content_hash):
+        raise DatasetError(f'{meta_path}: content_hash {content_hash!r} lacks the "sha256:" prefix; set it to '
+                           f'"sha256:{content_hash.lower()}"')
+    raise DatasetError(f'{meta_path}: content_hash {content_hash!r} is not "sha256:" and 64 lowercase hex digits; '
+                       f'set it to "sha256:" followed by the output of `sha256sum {frames_path}`')
 
 
 def _read_table(path: Path) -> pa.Table:

@@ -73,9 +73,14 @@ class DatasetMeta:
     schema_version: int = SCHEMA_VERSION
     format: str = FORMAT_NAME
     board_frame: str = BOARD_FRAME
+    extra: dict[str, Any] = field(default_factory=dict)  # a writer's own keys: kept as read, never interpreted
 
     def __post_init__(self) -> None:
         check_sample_rate(self.sample_rate_hz)
+        _check_splits(self.splits)
+        for name in ("source", "extra"):
+            if not isinstance(getattr(self, name), dict):
+                raise InputError(f"{name} is {getattr(self, name)!r} (expected a JSON object, e.g. {{}})")
 
     @property
     def duration_s(self) -> float:
@@ -91,7 +96,10 @@ class DatasetMeta:
         return dataclasses.replace(self, **changes)
 
     def to_json(self) -> str:
-        return json.dumps(to_dict(self), indent=2, sort_keys=False) + "\n"
+        data = to_dict(self)
+        if not self.extra:  # written only when there is something in it
+            del data["extra"]
+        return json.dumps(data, indent=2, sort_keys=False) + "\n"
 
     @classmethod
     def from_json(cls, text: str, where: str = "dataset.json") -> "DatasetMeta":
@@ -104,6 +112,7 @@ class DatasetMeta:
         if not isinstance(data, dict):
             raise ConfigError(f"{where}: expected a JSON object at the top level")
         _check_header(data, where)
+        _check_keys(data, where)
         for key in ("sample_rate_hz", "episode_length", "participants"):
             if key not in data:
                 raise ConfigError(f"{where}: {key} missing ({_EXAMPLES[key]})")
@@ -120,6 +129,22 @@ _EXAMPLES = {
     "episode_length": "expected the number of frames per episode, e.g. 120",
     "participants": 'expected a list such as [{"name": "p1", "upper_arm_m": 0.29, "forearm_m": 0.285}]',
 }
+
+
+def _check_splits(splits: Any) -> None:
+    counts = isinstance(splits, dict) and all(
+        isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in splits.values())
+    if not counts:
+        raise InputError(f"splits is {splits!r} (expected an object of episodes per split, e.g. "
+                         '{"train": 840, "test": 336})')
+
+
+def _check_keys(data: dict[str, Any], where: str) -> None:
+    known = sorted(f.name for f in dataclasses.fields(DatasetMeta))
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; known keys are {known}; a writer's own keys go "
+                          'inside "extra" (an object imureach keeps and does not read)')
 
 
 def _check_header(data: dict[str, Any], where: str) -> None:
