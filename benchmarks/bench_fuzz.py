@@ -35,7 +35,7 @@ from imureach.robot.live import LiveConfig, LiveRobot  # noqa: E402
 from imureach.robot.panda import Panda  # noqa: E402
 from imureach.robot.planner import RendezvousPlanner  # noqa: E402
 from imureach.stream.listen import Listener, json_line  # noqa: E402
-from imureach.stream.sinks import PREDICTION_TOPIC, STATUS_TOPIC  # noqa: E402
+from imureach.stream.wire import PREDICTION_TOPIC, STATUS_TOPIC  # noqa: E402
 from tests.stream.hostile import GOOD, corpus, random_message  # noqa: E402
 
 HANG_S = 1.0

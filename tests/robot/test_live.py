@@ -222,3 +222,27 @@ def test_the_live_planner_skips_malformed_messages_and_keeps_the_good_goal(tmp_p
     assert counters["malformed"] == 3 and counters["predictions"] == 5 and counters["targets_ignored"] == 3
     assert planner.counters["goals"] == 2
     np.testing.assert_allclose(planner.goal_m, planner.rendezvous_point(np.array(newer)))
+
+
+def test_the_robot_publishes_its_state_as_it_logs_it(tmp_path: Path) -> None:
+    from imureach.robot.live import LiveConfig, LiveRobot
+    from imureach.robot.panda import Panda
+    from imureach.robot.planner import RendezvousPlanner
+    from imureach.stream.wire import STATE_TOPIC, decode, subscriber
+
+    address, log = f"tcp://127.0.0.1:{_free_port()}", tmp_path / "robot.jsonl"
+    robot = LiveRobot(RendezvousPlanner(Panda()), LiveConfig(sub=f"tcp://127.0.0.1:{_free_port()}", log=log,
+                                                            pub=address))
+    watcher = subscriber(address, (STATE_TOPIC,))
+    try:
+        time.sleep(0.2)  # the subscription is in place
+        for _ in range(3):
+            robot.cycle()
+        parts = [watcher.recv_multipart() for _ in range(3) if watcher.poll(5000)]
+    finally:
+        watcher.close()
+        robot.close()
+    assert [p[0] for p in parts] == [STATE_TOPIC] * 3
+    assert [decode(p, frozenset({"robot"})) for p in parts] == [("robot", json.loads(line))
+                                                                for line in log.read_text().splitlines()]
+    assert robot.counters["pub_dropped"] == 0

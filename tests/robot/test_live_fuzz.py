@@ -15,10 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from imureach.robot.live import LiveConfig, LiveRobot
-from imureach.stream.listen import _decoded
 from imureach.robot.panda import Panda
 from imureach.robot.planner import RendezvousPlanner
-from imureach.stream.sinks import COUNTERS_TOPIC, PREDICTION_TOPIC, STATUS_TOPIC
+from imureach.stream.wire import COUNTERS_TOPIC, PREDICTION_TOPIC, STATUS_TOPIC, decode
 from tests.stream.hostile import GOOD, MEGABYTE_TARGET, corpus
 from tests.stream.test_listen_fuzz import free_port, multiparts
 
@@ -74,7 +73,7 @@ def test_no_hostile_message_stops_the_robot_and_each_is_counted(robot: LiveRobot
         fed(robot, [parts])
     fed(robot, cases)  # and all in one cycle
     assert counted(robot) == 2 * len(cases)
-    statuses = [p for p in cases if (_decoded(p) or ("",))[0] == "status"]
+    statuses = [p for p in cases if (decode(p) or ("",))[0] == "status"]
     assert len(statuses) >= 5 and robot.counters["stream_status"] == 2 * len(statuses)
     lines = log_lines(robot.config.log)
     assert len(lines) == len(cases) + 1

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from imureach.cli import main
 from imureach.stream.listen import Listener, json_line
-from imureach.stream.sinks import MSGPACK_SUFFIX, PREDICTION_TOPIC, STATUS_TOPIC
+from imureach.stream.wire import MSGPACK_SUFFIX, PREDICTION_TOPIC, STATUS_TOPIC
 from tests.stream.hostile import FIELDS, GOOD, WRONG_VALUES, corpus
 
 pytestmark = pytest.mark.hostile("malformed robot messages")

@@ -153,7 +153,7 @@ def test_the_listener_skips_what_it_cannot_decode_and_reads_on() -> None:
     import zmq
 
     from imureach.stream.listen import Listener
-    from imureach.stream.sinks import PREDICTION_TOPIC
+    from imureach.stream.wire import PREDICTION_TOPIC
 
     address = "tcp://127.0.0.1:56796"
     publisher = zmq.Context.instance().socket(zmq.PUB)

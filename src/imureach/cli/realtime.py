@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from imureach.errors import InputError
+from imureach.stream.wire import DEFAULT_ADDRESS
 
 DEFAULT_LINK = Path(tempfile.gettempdir()) / "imureach-device"
 
@@ -90,7 +91,7 @@ def _add_stream(commands) -> None:
                    help="units of the legacy stream's gyro, accel, mag values (default deg/s,g,mG)")
     p.add_argument("--model", type=Path, required=True, help="target (or wrist) checkpoint folder")
     p.add_argument("--runtime", default="torch", choices=("torch", "onnx"), help="onnx needs `imureach export` first")
-    p.add_argument("--sink", action="append", help="zmq[:ADDRESS] (default tcp://127.0.0.1:5556), zmq+msgpack[:ADDRESS], "
+    p.add_argument("--sink", action="append", help=f"zmq[:ADDRESS] (default {DEFAULT_ADDRESS}), zmq+msgpack[:ADDRESS], "
                                                    "jsonl[:FILE], lsl; repeat for several (default zmq)")
     p.add_argument("--onset", default="detect", choices=("detect", "none"),
                    help="start each reach at motion onset (default) or at the stream's start")
@@ -106,26 +107,11 @@ def _add_stream(commands) -> None:
 
 
 def _source(args: argparse.Namespace, stop):
-    from imureach.stream.protocol.legacy import LegacyUnits
-    from imureach.stream.sources import (
-        ReplayConfig,
-        ReplaySource,
-        SerialConfig,
-        SerialSource,
-    )
+    from imureach.stream.sources import ReplayConfig, SerialConfig, decoder_options, make_source
 
-    kind, _, where = args.source.partition(":")
-    if kind == "serial" and where:
-        options = {}
-        if args.protocol == "legacy":
-            gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]
-            options["units"] = LegacyUnits(gyro=gyro, accel=accel, mag=mag)
-        return SerialSource(SerialConfig(port=where, protocol=args.protocol, baud=args.baud, poll=args.poll,
-                                         decoder_options=options),
-                            stop)
-    if kind == "replay" and where:
-        return ReplaySource(ReplayConfig(dataset=Path(where), realtime=args.realtime), stop)
-    raise InputError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET_FOLDER")
+    serial = SerialConfig(port="", protocol=args.protocol, baud=args.baud, poll=args.poll,
+                          decoder_options=decoder_options(args.protocol, args.legacy_units))
+    return make_source(args.source, stop, serial=serial, replay=ReplayConfig(dataset=Path(), realtime=args.realtime))
 
 
 def _threads_option(p) -> None:
@@ -185,7 +171,7 @@ def _give_up_after(args: argparse.Namespace) -> float | None:
 
 def _add_listen(commands) -> None:
     p = commands.add_parser("listen", help="print the predictions published by `imureach stream`")
-    p.add_argument("--sub", default="tcp://127.0.0.1:5556", help="address to subscribe to (default tcp://127.0.0.1:5556)")
+    p.add_argument("--sub", default=DEFAULT_ADDRESS, help=f"address to subscribe to (default {DEFAULT_ADDRESS})")
     p.add_argument("--every", type=int, default=6, help="print every n-th prediction of a reach (default 6: 10 Hz)")
     p.add_argument("--count", type=int, help="stop after this many predictions")
     p.add_argument("--truth", type=Path, help="truth file of `imureach device simulate --truth`: print the error too")

@@ -135,19 +135,12 @@ def _record(args: argparse.Namespace, header, prompts):
 
     from imureach.record.recording import RecordingWriter
     from imureach.record.session import GuidedSession, SessionConfig
-    from imureach.stream.protocol.legacy import LegacyUnits
-    from imureach.stream.sources import SerialConfig, SerialSource
+    from imureach.stream.sources import SerialConfig, decoder_options, make_source
 
-    kind, _, port = args.source.partition(":")
-    if kind != "serial" or not port:
-        raise InputError(f"--source {args.source!r}: use serial:PORT (e.g. serial:/dev/ttyACM0)")
-    options = {}
-    if header.protocol == "legacy":
-        gyro, accel, mag = (args.legacy_units.split(",") + ["", "", ""])[:3]
-        options["units"] = LegacyUnits(gyro=gyro, accel=accel, mag=mag)
     stop = Event()
-    source = SerialSource(SerialConfig(port=port, protocol=header.protocol, baud=args.baud,
-                                       sample_rate_hz=header.sample_rate_hz, decoder_options=options), stop)
+    serial = SerialConfig(port="", protocol=header.protocol, baud=args.baud, sample_rate_hz=header.sample_rate_hz,
+                          decoder_options=decoder_options(header.protocol, args.legacy_units))
+    source = make_source(args.source, stop, serial=serial, kinds=("serial",))
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
         samples = _from_first_sample(source, args.source)

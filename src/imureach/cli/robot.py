@@ -7,6 +7,8 @@ import signal
 import sys
 from pathlib import Path
 
+from imureach.stream.wire import DEFAULT_ADDRESS
+
 
 def add_commands(commands) -> None:
     _add_rendezvous(commands)
@@ -42,7 +44,7 @@ def _add_rendezvous(commands) -> None:
 def _run_rendezvous(args: argparse.Namespace) -> int:
     from imureach.models.checkpoint import load_checkpoint
     from imureach.outputs import RENDEZVOUS, check_into
-    from imureach.robot.models import default_model
+    from imureach.train.default_models import default_model
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
 
@@ -62,7 +64,7 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
 
 def _add_robot(commands) -> None:
     p = commands.add_parser("robot", help="the rendezvous planner as its own process on the prediction stream")
-    p.add_argument("--sub", default="tcp://127.0.0.1:5556", help="prediction stream (default tcp://127.0.0.1:5556)")
+    p.add_argument("--sub", default=DEFAULT_ADDRESS, help=f"prediction stream (default {DEFAULT_ADDRESS})")
     p.add_argument("--log", type=Path, help="append the robot's state here each cycle (JSON lines)")
     p.add_argument("--pub", help="also publish the state on this ZeroMQ address (topic imureach.robot)")
     p.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")

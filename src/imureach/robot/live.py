@@ -16,19 +16,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from threading import Event
 
-from imureach.errors import InputError
 from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.workspace import sane_position
 from imureach.stream.listen import Listener, point
-
-STATE_TOPIC = b"imureach.robot"
+from imureach.stream.wire import DEFAULT_ADDRESS, STATE_TOPIC, Publisher
 
 
 @dataclass(frozen=True)
 class LiveConfig:
-    sub: str = "tcp://127.0.0.1:5556"
+    sub: str = DEFAULT_ADDRESS
     log: Path | None = None  # JSON lines, one per control cycle
-    pub: str | None = None  # ZeroMQ PUB address for the state, topic imureach.robot
+    pub: str | None = None  # ZeroMQ PUB address for the state, topic imureach.robot (JSON)
     duration_s: float | None = None  # stop after this long (None: until stopped)
 
 
@@ -55,23 +53,11 @@ class LiveRobot:
         self._log = self._pub = None
         try:
             self._log = open(config.log, "a", buffering=1) if config.log else None
-            self._pub = self._publisher(config.pub) if config.pub else None
+            if config.pub:
+                self._pub = Publisher(config.pub, what="the robot's state", option="--pub")
         except BaseException:  # a log that cannot be opened, an address in use: leave nothing open
             self.close()
             raise
-
-    @staticmethod
-    def _publisher(address: str):
-        import zmq
-
-        socket = zmq.Context.instance().socket(zmq.PUB)
-        socket.setsockopt(zmq.LINGER, 0)
-        try:
-            socket.bind(address)
-        except zmq.ZMQError as error:
-            socket.close()
-            raise InputError(f"cannot publish the robot's state on {address}: {error}; choose another with --pub") from None
-        return socket
 
     def run(self) -> Counter:
         period = 1.0 / self.planner.config.rate_hz
@@ -132,13 +118,8 @@ class LiveRobot:
     def _emit(self, record: dict) -> None:
         if self._log is not None:
             self._log.write(json.dumps(record, separators=(",", ":")) + "\n")
-        if self._pub is not None:
-            import zmq
-
-            try:
-                self._pub.send_multipart([STATE_TOPIC, json.dumps(record).encode()], flags=zmq.NOBLOCK)
-            except zmq.Again:
-                self.counters["pub_dropped"] += 1
+        if self._pub is not None and not self._pub.send(STATE_TOPIC, record):
+            self.counters["pub_dropped"] += 1
 
     def close(self) -> None:
         self.listener.close()

@@ -12,38 +12,12 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
-from imureach.stream.sinks import (
-    COUNTERS_TOPIC,
-    MSGPACK_SUFFIX,
-    PREDICTION_TOPIC,
-    STATUS_TOPIC,
-    _msgpack,
-)
+from imureach.stream.wire import COUNTERS_TOPIC, PREDICTION_TOPIC, STATUS_TOPIC, decode, subscriber
 
-_KINDS = {PREDICTION_TOPIC: "prediction", COUNTERS_TOPIC: "counters", STATUS_TOPIC: "status"}
 MAX_REACH = 2**31  # a reach number beyond this is corruption, not a long session
 MAX_FLAGS = 16
 MAX_TEXT = 64  # characters of a flag or a cell
 MAX_SHOWN = 200  # characters of a status text shown
-
-
-def _decoded(parts: list[bytes]) -> tuple[str, dict] | None:
-    """(kind, message) of a (topic, payload) pair, kind "prediction", "counters" or "status";
-    None for anything else (another publisher's frames, a damaged or hostile payload)."""
-    if len(parts) != 2:
-        return None
-    topic, payload = parts
-    packed = topic.endswith(MSGPACK_SUFFIX)
-    kind = _KINDS.get(topic[: -len(MSGPACK_SUFFIX)] if packed else topic)
-    if kind is None:
-        return None
-    try:
-        message = _msgpack().unpackb(payload) if packed else json.loads(payload)
-    except Exception:  # noqa: BLE001 - untrusted bytes raise anything: ValueError, RecursionError, StackError...
-        return None
-    if not isinstance(message, dict):
-        return None
-    return kind, message
 
 
 def real(value) -> float | None:
@@ -92,13 +66,8 @@ class Listener:
         import zmq
 
         self._zmq = zmq
-        self.socket = zmq.Context.instance().socket(zmq.SUB)
-        self.socket.setsockopt(zmq.LINGER, 0)
-        self.socket.connect(address)
-        self.socket.setsockopt(zmq.SUBSCRIBE, PREDICTION_TOPIC)
-        self.socket.setsockopt(zmq.SUBSCRIBE, STATUS_TOPIC)
-        if counters:
-            self.socket.setsockopt(zmq.SUBSCRIBE, COUNTERS_TOPIC)
+        topics = (PREDICTION_TOPIC, STATUS_TOPIC) + ((COUNTERS_TOPIC,) if counters else ())
+        self.socket = subscriber(address, topics)
         self.truth_path = truth
         # messages skipped: not a topic of ours and an object, or a prediction with unreadable fields
         self.undecodable = 0
@@ -121,7 +90,7 @@ class Listener:
 
     def accept(self, parts: list[bytes]) -> dict | None:
         """The message of one received multipart, or None (counted in ``undecodable``)."""
-        decoded = _decoded(parts)
+        decoded = decode(parts)
         if decoded is None or (decoded[0] == "prediction" and prediction_problem(decoded[1]) is not None):
             self.undecodable += 1
             return None

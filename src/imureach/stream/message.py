@@ -1,8 +1,8 @@
-"""The prediction message: one per sample, the same JSON object on every sink (docs/streaming.md)."""
+"""The prediction message: one per sample, the same JSON object on every sink (docs/streaming.md).
+How it travels (topics, encodings) is ``imureach.stream.wire``'s."""
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
@@ -11,15 +11,15 @@ from imureach.data.board import Board
 from imureach.stream.predictor import Prediction
 
 SCHEMA = "imureach.prediction/1"
-_BOARD = Board()
 
 
 def _xyz(position: np.ndarray | None) -> list[float] | None:
     return None if position is None else [round(float(v), 6) for v in position]
 
 
-def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: float) -> dict:
-    """The JSON-ready message; ``published_s`` is stamped now, on the same clock as ``received_s``."""
+def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: float, board: Board) -> dict:
+    """The JSON-ready message; ``published_s`` is stamped now, on the same clock as ``received_s``.
+    ``target_cell`` is the cell of ``board`` (the model's, from its checkpoint) under the target."""
     published = time.perf_counter()
     flags = set(prediction.flags)
     if published - prediction.received_s > stale_after_s:
@@ -34,7 +34,7 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
         "unix_time_s": time.time(),
         "wrist_m": _xyz(prediction.wrist_m),
         "target_m": _xyz(target),
-        "target_cell": None if target is None else (_BOARD.cell_at(target[0], target[2]) or None),
+        "target_cell": None if target is None else (board.cell_at(target[0], target[2]) or None),
         "reach": prediction.reach,
         "reach_s": max(prediction.reach_samples - 1, 0) / sample_rate_hz,
         "compute_ms": round(prediction.compute_s * 1000.0, 4),
@@ -50,7 +50,3 @@ def status_message(source: str, waiting_for: str, quiet_s: float) -> dict:
     a second): the source, what it waits for, and how long since the last prediction (s)."""
     return {"schema": STATUS_SCHEMA, "state": "waiting", "source": source, "waiting_for": waiting_for,
             "quiet_s": round(quiet_s, 3), "published_s": time.perf_counter(), "unix_time_s": time.time()}
-
-
-def encode(message: dict) -> bytes:
-    return json.dumps(message, separators=(",", ":")).encode()

@@ -154,7 +154,8 @@ class Pipeline:
             return
         self._last_received_s, self._warmed = sample.received_s, False
         self._last_prediction_s = time.perf_counter()
-        message = to_message(prediction, self.predictor.sample_rate_hz, self._stale_after_s)
+        message = to_message(prediction, self.predictor.sample_rate_hz, self._stale_after_s,
+                             self.predictor.board)
         self.counters["predictions"] += 1
         if "stale" in message["flags"]:
             self.counters["stale"] += 1

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
 from imureach.models.checkpoint import Checkpoint
@@ -79,6 +80,7 @@ class StreamingPredictor:
     def __init__(self, checkpoint: Checkpoint, config: PredictorConfig = PredictorConfig()) -> None:
         self.config = config
         self.sample_rate_hz = checkpoint.sample_rate_hz
+        self.board = checkpoint.board or Board()  # names the target's cell (older checkpoints: default)
         self.target_model, self.wrist_model = _split(checkpoint)
         top, threads = checkpoint.path, config.onnx_threads
         self._wrist = make_runtime(config.runtime, self.wrist_model, top, threads) if self.wrist_model else None

@@ -12,12 +12,15 @@ from pathlib import Path
 from typing import Protocol, TextIO
 
 from imureach.errors import InputError
-from imureach.stream.message import encode
-
-DEFAULT_PUB = "tcp://127.0.0.1:5556"
-PREDICTION_TOPIC = b"imureach.prediction"
-COUNTERS_TOPIC = b"imureach.counters"
-STATUS_TOPIC = b"imureach.status"  # while no samples arrive: what the stream waits for (docs/streaming.md)
+from imureach.stream.wire import (
+    COUNTERS_TOPIC,
+    DEFAULT_ADDRESS,
+    HIGH_WATER_MARK,
+    PREDICTION_TOPIC,
+    STATUS_TOPIC,
+    Publisher,
+    encode_json,
+)
 
 
 class Sink(Protocol):
@@ -32,59 +35,31 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
-MSGPACK_SUFFIX = b".msgpack"  # topic suffix of msgpack payloads; JSON topics have none
-
-
-def _msgpack():
-    try:
-        import msgpack
-    except ImportError:
-        raise InputError("msgpack encoding needs the msgpack package: pip install msgpack") from None
-    return msgpack
-
-
 class ZmqSink:
-    """PUB socket; two frames per message: the topic, then the payload (JSON, or msgpack with the
-    topic suffix ``.msgpack``)."""
+    """A non-blocking PUB socket (``imureach.stream.wire.Publisher``): the prediction, counters
+    and status topics, payloads in JSON or msgpack (topics ending ``.msgpack``)."""
 
-    def __init__(self, address: str = DEFAULT_PUB, high_water_mark: int = 1000, encoding: str = "json") -> None:
-        import zmq
-
-        if encoding not in ("json", "msgpack"):
-            raise InputError(f"zmq sink encoding must be 'json' or 'msgpack', got {encoding!r}")
-        self._pack = _msgpack().packb if encoding == "msgpack" else encode
-        self._suffix = MSGPACK_SUFFIX if encoding == "msgpack" else b""
-
-        self._zmq = zmq
+    def __init__(self, address: str = DEFAULT_ADDRESS, high_water_mark: int = HIGH_WATER_MARK,
+                 encoding: str = "json") -> None:
         self.counters: Counter[str] = Counter()
-        self.context = zmq.Context.instance()
-        self.socket = self.context.socket(zmq.PUB)
-        self.socket.setsockopt(zmq.SNDHWM, high_water_mark)  # per subscriber; beyond it PUB drops
-        self.socket.setsockopt(zmq.LINGER, 0)
-        try:
-            self.socket.bind(address)
-        except zmq.ZMQError as error:
-            self.socket.close()
-            raise InputError(f"cannot publish on {address}: {error}; choose another with --sink zmq:ADDRESS") from None
+        self._publisher = Publisher(address, encoding, high_water_mark)
         self.address = address
 
-    def _send(self, topic: bytes, payload: bytes) -> None:
-        try:
-            self.socket.send_multipart([topic, payload], flags=self._zmq.NOBLOCK)
-        except self._zmq.Again:
+    def _send(self, topic: bytes, message: dict) -> None:
+        if not self._publisher.send(topic, message):
             self.counters["zmq_dropped"] += 1
 
     def publish(self, message: dict) -> None:
-        self._send(PREDICTION_TOPIC + self._suffix, self._pack(message))
+        self._send(PREDICTION_TOPIC, message)
 
     def publish_counters(self, counters: dict[str, int]) -> None:
-        self._send(COUNTERS_TOPIC + self._suffix, self._pack(counters))
+        self._send(COUNTERS_TOPIC, counters)
 
     def publish_status(self, status: dict) -> None:
-        self._send(STATUS_TOPIC + self._suffix, self._pack(status))
+        self._send(STATUS_TOPIC, status)
 
     def close(self) -> None:
-        self.socket.close()
+        self._publisher.close()
 
 
 class JsonLinesSink:
@@ -96,7 +71,7 @@ class JsonLinesSink:
         self.stream = open(path, "a", buffering=1) if path is not None else (stream or sys.stdout)
 
     def publish(self, message: dict) -> None:
-        self.stream.write(encode(message).decode() + "\n")
+        self.stream.write(encode_json(message).decode() + "\n")
         self.stream.flush()
 
     def publish_counters(self, counters: dict[str, int]) -> None:
@@ -141,7 +116,7 @@ def make_sink(spec: str) -> Sink:
     """``zmq`` / ``zmq:ADDRESS`` (JSON), ``zmq+msgpack[:ADDRESS]``, ``jsonl`` (stdout) / ``jsonl:FILE``, ``lsl``."""
     kind, _, argument = spec.partition(":")
     if kind in ("zmq", "zmq+msgpack"):
-        return ZmqSink(argument or DEFAULT_PUB, encoding="msgpack" if kind == "zmq+msgpack" else "json")
+        return ZmqSink(argument or DEFAULT_ADDRESS, encoding="msgpack" if kind == "zmq+msgpack" else "json")
     if kind == "jsonl":
         return JsonLinesSink(Path(argument) if argument else None)
     if kind == "lsl":

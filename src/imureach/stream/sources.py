@@ -1,19 +1,22 @@
 """Where samples come from: a serial device (either protocol), or episodes of a dataset replayed.
 
-A source yields ``ImuSample``s and ``Boundary`` events (a replayed episode starts, the device
-came back after a disconnect): the pipeline resets the predictor on each boundary. A serial
-source that has no sample to give yields ``Waiting`` (what it waits for) at least every 0.25 s,
-so the pipeline can tell its subscribers, and give up, while the device is absent or silent.
+A source (the ``Source`` protocol) yields ``ImuSample``s and ``Boundary`` events (a replayed
+episode starts, the device came back after a disconnect): the pipeline resets the predictor on
+each boundary. A serial source that has no sample to give yields ``Waiting`` (what it waits for)
+at least every 0.25 s, so the pipeline can tell its subscribers, and give up, while the device is
+absent or silent. ``make_source`` builds one from its spec, ``serial:PORT`` or ``replay:DATASET``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event
+from typing import Protocol
 
 import numpy as np
 
@@ -22,6 +25,7 @@ from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import InputError
 from imureach.stream.protocol import make_decoder
 from imureach.stream.protocol.framed import channels_of_blocks
+from imureach.stream.protocol.legacy import LegacyUnits
 from imureach.stream.sample import ImuSample
 
 
@@ -48,6 +52,20 @@ class Waiting:
 
 
 WAIT_SLICE_S = 0.25  # a source waiting longer (a reconnect backoff) yields Waiting this often
+
+
+class Source(Protocol):
+    """Where samples come from: what the pipeline and the recorder read."""
+
+    description: str  # e.g. "serial:/dev/ttyACM0", in messages and the stream's status
+    sample_rate_hz: float
+    channels: tuple[str, ...]  # the IMU channels it sends (a framed device may change them)
+    counters: Counter[str]
+    stop: Event  # set to end the iteration (close() sets it too)
+
+    def __iter__(self) -> Iterator[ImuSample | Boundary | Waiting | Idle]: ...
+
+    def close(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -224,3 +242,31 @@ def _sleep_until(deadline: float) -> None:
     remaining = deadline - time.perf_counter()
     if remaining > 0:
         time.sleep(remaining)
+
+
+# the source kinds, as written in a spec, with how a user writes them
+SOURCE_USAGE = {"serial": "serial:PORT (e.g. serial:/dev/ttyACM0)", "replay": "replay:DATASET_FOLDER"}
+
+
+def make_source(spec: str, stop: Event | None = None, serial: SerialConfig = SerialConfig(port=""),
+                replay: ReplayConfig = ReplayConfig(dataset=Path()),
+                kinds: tuple[str, ...] = tuple(SOURCE_USAGE)) -> Source:
+    """The source of ``spec``: ``serial:PORT`` (``serial`` gives the other settings) or
+    ``replay:DATASET`` (``replay`` gives them), of the ``kinds`` the caller takes."""
+    kind, _, where = spec.partition(":")
+    if kind in kinds and where:
+        if kind == "serial":
+            return SerialSource(dataclasses.replace(serial, port=where), stop)
+        if kind == "replay":
+            return ReplaySource(dataclasses.replace(replay, dataset=Path(where)), stop)
+    usage = " or ".join(SOURCE_USAGE[k] for k in kinds)
+    raise InputError(f"--source {spec!r}: use {usage}")
+
+
+def decoder_options(protocol: str, legacy_units: str) -> dict:
+    """A serial decoder's options: for legacy, the units of its gyro, accel and mag values,
+    written "gyro,accel,mag" (e.g. "deg/s,g,mG")."""
+    if protocol != "legacy":
+        return {}
+    gyro, accel, mag = (legacy_units.split(",") + ["", "", ""])[:3]
+    return {"units": LegacyUnits(gyro=gyro, accel=accel, mag=mag)}
