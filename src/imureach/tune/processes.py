@@ -31,8 +31,7 @@ def worker_process(url: str, name: str, out: str, data: str | None, wrist: str |
     import optuna
     import torch
 
-    from imureach.cli import os_error_message
-    from imureach.errors import ImureachError
+    from imureach.errors import ImureachError, os_error_message
     from imureach.tune.queue import load
     from imureach.tune.spec import spec_of
     from imureach.tune.storage import open_storage
