@@ -142,7 +142,8 @@ def test_unknown_and_duplicate_kinds_are_refused() -> None:
     assert str(error.value) == "unknown model kind 'lstm9' (expected 'wrist' or 'target')"
     with pytest.raises(InputError, match="^model kind 'wrist' is registered already$"):
         registry.register(MODEL_KINDS["wrist"])
-    with pytest.raises(InputError, match=r"^model kind 'x': family must be one of \('wrist', 'target'\), got 'arm'$"):
+    family = r"^model kind 'x': family must be one of \('wrist', 'target'\), got 'arm'$"
+    with pytest.raises(InputError, match=family):
         dataclasses.replace(MODEL_KINDS["wrist"], name="x", family="arm")
     with pytest.raises(InputError, match="^model kind 'x': a target kind has a stepper, a wrist kind none$"):
         dataclasses.replace(MODEL_KINDS["target"], name="x", stepper=None)
@@ -159,8 +160,8 @@ def test_a_checkpoint_of_an_unregistered_kind_is_refused(toy_kinds, written_data
             load_checkpoint(folder)
     finally:
         registry.register(toy_kinds[0])
-    assert str(error.value) == (f"{folder / 'checkpoint.json'}: kind is 'toy_linear_wrist' (expected one of 'wrist', "
-                                "'target', 'toy_recurrent_target'); restore the checkpoint or retrain")
+    assert str(error.value) == (f"{folder / 'checkpoint.json'}: kind is 'toy_linear_wrist' (expected one of "
+                                "'wrist', 'target', 'toy_recurrent_target'); restore the checkpoint or retrain")
 
 
 def test_a_target_checkpoint_refuses_a_target_model_as_its_wrist_model(written_dataset: Dataset,

@@ -90,11 +90,13 @@ class Step(nn.Module):
 def _recurrent_batch(checkpoint, imu: np.ndarray) -> np.ndarray:
     config = checkpoint.model.config
     estimates = registry.predict(checkpoint.wrist, imu) if config.uses_positions else None
+    inputs = torch.from_numpy(step_inputs(config, imu, estimates))
     with torch.no_grad():
-        return checkpoint.model.predict_sequence(torch.from_numpy(step_inputs(config, imu, estimates))).numpy()
+        return checkpoint.model.predict_sequence(inputs).numpy()
 
 
-def _recurrent_examples(model: RecurrentTarget, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+def _recurrent_examples(model: RecurrentTarget, batch: int,
+                        rng: np.random.Generator) -> dict[str, np.ndarray]:
     state = rng.standard_normal((batch, model.config.hidden_size)).astype(np.float32)
     return {**normal_inputs(lambda config: ())(model, batch, rng), "state": state}
 
@@ -103,7 +105,8 @@ TOY_KINDS = (
     ModelKind(name=LINEAR_WRIST, family=WRIST, config_type=LinearWristConfig, build=LinearWrist,
               channels=lambda config: feature_channels(config.feature_set),
               n_inputs=lambda config, channels: len(channels), predict=predict_wrist,
-              label=lambda config: f"linear[{config.feature_set}]", example_inputs=normal_inputs(lambda config: ())),
+              label=lambda config: f"linear[{config.feature_set}]",
+              example_inputs=normal_inputs(lambda config: ())),
     ModelKind(name=RECURRENT_TARGET, family=TARGET, config_type=RecurrentConfig, build=RecurrentTarget,
               channels=lambda config: feature_channels(config.feature_set) if config.uses_raw else (),
               n_inputs=lambda config, channels: len(channels) * config.uses_raw + 3 * config.uses_positions,

@@ -67,8 +67,9 @@ def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
     probe = example_inputs(checkpoint, 2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on LSTM batch sizes and deprecations
-        torch.onnx.export(kind.graph(checkpoint.model).eval(), tuple(torch.from_numpy(v) for v in probe.values()),
-                          str(staging), input_names=list(probe), output_names=list(kind.outputs),
+        args = tuple(torch.from_numpy(v) for v in probe.values())
+        torch.onnx.export(kind.graph(checkpoint.model).eval(), args, str(staging), input_names=list(probe),
+                          output_names=list(kind.outputs),
                           dynamic_axes={name: {0: "batch"} for name in (*probe, *kind.outputs)},
                           opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(staging))

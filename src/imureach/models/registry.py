@@ -14,8 +14,9 @@ Every kind serves one family, the part it plays for everything downstream:
   gives (E, T, 3). A target checkpoint's ``wrist/`` holds one.
 - ``"target"``, a target predictor: the reach's final wrist position from per-step inputs, the
   config's raw channels (``uses_raw``, of ``feature_set``) and then, if ``uses_positions``, the
-  wrist estimate (``input`` names the choice, e.g. "raw+positions"); its batch predict gives (E, T, 3) with NaN before its first prediction, and
-  its stepper runs it online (:mod:`imureach.models.stepper`).
+  wrist estimate (``input`` names the choice, e.g. "raw+positions"); its batch predict gives
+  (E, T, 3) with NaN before its first prediction, and its stepper runs it online
+  (:mod:`imureach.models.stepper`).
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class ModelKind:
     config_type: type  # a frozen dataclass, every field with a default
     build: Callable[[Any, int], nn.Module]  # (config, input count) -> untrained module (a NormalizedModule)
     channels: Callable[[Any], tuple[str, ...]]  # the raw IMU channels the model reads, IMU_CHANNELS order
-    n_inputs: Callable[[Any, Sequence[str]], int]  # input count, from the config and the checkpoint's channels
+    n_inputs: Callable[[Any, Sequence[str]], int]  # from the config and the checkpoint's channels
     predict: Callable[["Checkpoint", np.ndarray], np.ndarray]  # batch: (E, T, 18) IMU -> (E, T, 3) m
     label: Callable[[Any], str]  # the name evaluation gives the model, e.g. "mlp[all]"
     example_inputs: Callable[[nn.Module, int, np.random.Generator], dict[str, np.ndarray]]  # name -> (B, ...)
@@ -80,11 +81,13 @@ class ModelKind:
     outputs: tuple[str, ...] = (OUTPUT_NAME,)  # the graph's outputs: the positions first, a state last
     history: Callable[[Any], int] = lambda config: 1  # samples of an episode before the first prediction
     needs_wrist: Callable[[Any], bool] = lambda config: False  # reads a wrist model's estimates
-    stepper: Callable[[Run, Any, int, int], Stepper] | None = None  # target: (run, config, n_inputs, lookback)
+    # a target kind's online form: (run, config, n_inputs, lookback in samples) -> Stepper
+    stepper: Callable[[Run, Any, int, int], Stepper] | None = None
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
-            raise InputError(f"model kind {self.name!r}: family must be one of {FAMILIES}, got {self.family!r}")
+            raise InputError(f"model kind {self.name!r}: family must be one of {FAMILIES}, "
+                             f"got {self.family!r}")
         if (self.stepper is None) != (self.family == WRIST):
             raise InputError(f"model kind {self.name!r}: a target kind has a stepper, a wrist kind none")
 
@@ -143,7 +146,8 @@ def _target_label(config: TargetModelConfig) -> str:
 
 register(ModelKind(
     name="wrist", family=WRIST, config_type=WristModelConfig, build=WristMLP,  # the paper's wrist MLP
-    channels=lambda config: feature_channels(config.feature_set), n_inputs=lambda config, channels: len(channels),
+    channels=lambda config: feature_channels(config.feature_set),
+    n_inputs=lambda config, channels: len(channels),
     predict=predict_wrist, label=_wrist_label, example_inputs=normal_inputs(lambda config: ()),
 ))
 register(ModelKind(
