@@ -27,7 +27,8 @@ def edit_meta(folder: Path, change) -> None:
     (folder / META_FILE).write_text(json.dumps(meta))
 
 
-def test_the_board_of_the_training_data_is_saved_and_loaded(target_copy: Path, written_dataset: Dataset) -> None:
+def test_the_board_of_the_training_data_is_saved_and_loaded(target_copy: Path,
+                                                            written_dataset: Dataset) -> None:
     meta = json.loads((target_copy / META_FILE).read_text())
     assert meta["board"] == to_dict(written_dataset.meta.board)
     assert "board" not in json.loads((target_copy / "wrist" / META_FILE).read_text())  # a wrist model names no cell

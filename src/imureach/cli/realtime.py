@@ -91,8 +91,9 @@ def _add_stream(commands) -> None:
                    help="units of the legacy stream's gyro, accel, mag values (default deg/s,g,mG)")
     p.add_argument("--model", type=Path, required=True, help="target (or wrist) checkpoint folder")
     p.add_argument("--runtime", default="torch", choices=("torch", "onnx"), help="onnx needs `imureach export` first")
-    p.add_argument("--sink", action="append", help=f"zmq[:ADDRESS] (default {DEFAULT_ADDRESS}), zmq+msgpack[:ADDRESS], "
-                                                   "jsonl[:FILE], lsl; repeat for several (default zmq)")
+    p.add_argument("--sink", action="append", help=f"zmq[:ADDRESS] (default {DEFAULT_ADDRESS}), "
+                                                   "zmq+msgpack[:ADDRESS], jsonl[:FILE], lsl; repeat for several "
+                                                   "(default zmq)")
     p.add_argument("--onset", default="detect", choices=("detect", "none"),
                    help="start each reach at motion onset (default) or at the stream's start")
     p.add_argument("--realtime", action="store_true", help="replay at the recording's rate (default: as fast as possible)")
@@ -111,7 +112,8 @@ def _source(args: argparse.Namespace, stop):
 
     serial = SerialConfig(port="", protocol=args.protocol, baud=args.baud, poll=args.poll,
                           decoder_options=decoder_options(args.protocol, args.legacy_units))
-    return make_source(args.source, stop, serial=serial, replay=ReplayConfig(dataset=Path(), realtime=args.realtime))
+    replay = ReplayConfig(dataset=Path(), realtime=args.realtime)
+    return make_source(args.source, stop, serial=serial, replay=replay)
 
 
 def _threads_option(p) -> None:
@@ -171,7 +173,8 @@ def _give_up_after(args: argparse.Namespace) -> float | None:
 
 def _add_listen(commands) -> None:
     p = commands.add_parser("listen", help="print the predictions published by `imureach stream`")
-    p.add_argument("--sub", default=DEFAULT_ADDRESS, help=f"address to subscribe to (default {DEFAULT_ADDRESS})")
+    p.add_argument("--sub", default=DEFAULT_ADDRESS,
+                   help=f"address to subscribe to (default {DEFAULT_ADDRESS})")
     p.add_argument("--every", type=int, default=6, help="print every n-th prediction of a reach (default 6: 10 Hz)")
     p.add_argument("--count", type=int, help="stop after this many predictions")
     p.add_argument("--truth", type=Path, help="truth file of `imureach device simulate --truth`: print the error too")

@@ -138,7 +138,8 @@ def _record(args: argparse.Namespace, header, prompts):
     from imureach.stream.sources import SerialConfig, decoder_options, make_source
 
     stop = Event()
-    serial = SerialConfig(port="", protocol=header.protocol, baud=args.baud, sample_rate_hz=header.sample_rate_hz,
+    serial = SerialConfig(port="", protocol=header.protocol, baud=args.baud,
+                          sample_rate_hz=header.sample_rate_hz,
                           decoder_options=decoder_options(header.protocol, args.legacy_units))
     source = make_source(args.source, stop, serial=serial, kinds=("serial",))
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
