@@ -56,7 +56,7 @@ def _write(folder: Path) -> dict:
     episodes = [_episode(i, rng) for i in range(len(CELLS))]
     n = len(episodes) * FRAMES
     per_frame = {name: np.concatenate([e[name] for e in episodes]) for name in episodes[0]}
-    float32 = {name: pa.array(values, pa.float32()) for name, values in per_frame.items() if "accel" not in name}
+    float32 = {name: pa.array(v, pa.float32()) for name, v in per_frame.items() if "accel" not in name}
     table = pa.table({
         "episode_index": pa.array(np.repeat([10, 11, 12, 20], FRAMES), pa.int64()),
         "frame_index": pa.array(np.tile(np.arange(FRAMES), len(episodes)), pa.int32()),
@@ -73,8 +73,10 @@ def _write(folder: Path) -> dict:
     pq.write_table(table, folder / "episodes.parquet", compression="snappy")
     digest = hashlib.sha256((folder / "episodes.parquet").read_bytes()).hexdigest()
     meta = {
-        "format": "imureach.dataset", "schema_version": 1, "sample_rate_hz": RATE_HZ, "episode_length": FRAMES,
-        "participants": [{"name": "s07", "upper_arm_m": 0.31, "forearm_m": 0.27, "height_m": 1.82, "arm": "right"}],
+        "format": "imureach.dataset", "schema_version": 1, "sample_rate_hz": RATE_HZ,
+        "episode_length": FRAMES,
+        "participants": [{"name": "s07", "upper_arm_m": 0.31, "forearm_m": 0.27, "height_m": 1.82,
+                          "arm": "right"}],
         "board": BOARD, "splits": {"train": 3, "test": 1}, "gravity_m_s2": [0, 0, -9.80665],
         "magnetic_field_uT": FIELD_UT, "source": {"kind": "another-recorder"}, "extra": EXTRA,
         "content_hash": "sha256:" + digest,
@@ -92,11 +94,13 @@ def written(tmp_path_factory) -> tuple[Path, dict]:
 def test_the_metadata_is_read_as_written(written) -> None:
     folder, what = written
     meta = read_dataset(folder).meta
-    assert (meta.sample_rate_hz, meta.episode_length, meta.splits) == (RATE_HZ, FRAMES, {"train": 3, "test": 1})
+    assert (meta.sample_rate_hz, meta.episode_length) == (RATE_HZ, FRAMES)
+    assert meta.splits == {"train": 3, "test": 1}
     (person,) = meta.participants
     assert (person.name, person.upper_arm_m, person.forearm_m, person.height_m, person.arm) == (
         "s07", 0.31, 0.27, 1.82, "right")
-    assert (meta.board.columns, meta.board.rows, meta.board.cell_size_m, meta.board.centre_height_m) == (5, 4, 0.12, 1.1)
+    board = meta.board
+    assert (board.columns, board.rows, board.cell_size_m, board.centre_height_m) == (5, 4, 0.12, 1.1)
     assert meta.magnetic_field_uT == tuple(FIELD_UT) and meta.source == {"kind": "another-recorder"}
     assert meta.extra == EXTRA and meta.content_hash == "sha256:" + what["digest"]
 
@@ -116,6 +120,7 @@ def test_the_frames_are_read_as_written(written) -> None:
 
 def test_each_target_lies_in_front_of_its_cell(written) -> None:
     dataset = read_dataset(written[0])
-    for target, cell in zip(dataset.frames(("target_x", "target_y", "target_z"))[:, 0], dataset.episodes().target_cell):
+    targets = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
+    for target, cell in zip(targets, dataset.episodes().target_cell):
         centre = dataset.meta.board.cell_centre(cell)  # imureach's board geometry agrees with the document's
         np.testing.assert_allclose(target, centre + [0.0, -0.04, 0.0], atol=1e-6)

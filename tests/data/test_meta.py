@@ -62,16 +62,16 @@ def test_extra_and_source_must_be_objects(small_dataset_dir, tmp_path, key: str)
 @pytest.mark.parametrize("splits", [[84, 42], {"train": 84.0, "test": 42}, {"train": -1}, {"train": True}])
 def test_splits_must_count_episodes(small_dataset_dir, tmp_path, splits) -> None:
     folder = _folder(small_dataset_dir, tmp_path, splits=splits)
-    _refused(folder, f"{folder / META_FILE}: splits is {splits!r} (expected an object of episodes per split, e.g. "
-                     '{"train": 840, "test": 336})')
+    _refused(folder, f"{folder / META_FILE}: splits is {splits!r} (expected an object of episodes per split, "
+                     'e.g. {"train": 840, "test": 336})')
 
 
 @pytest.mark.hostile("damaged dataset")
 def test_an_unknown_key_points_to_extra(small_dataset_dir, tmp_path) -> None:
     folder = _folder(small_dataset_dir, tmp_path, session=3, lab="north")
     known = sorted(json.loads((small_dataset_dir / META_FILE).read_text()) | {"extra": {}})
-    _refused(folder, f"{folder / META_FILE}: unknown key(s) ['lab', 'session']; known keys are {known}; a writer's "
-                     'own keys go inside "extra" (an object imureach keeps and does not read)')
+    _refused(folder, f"{folder / META_FILE}: unknown key(s) ['lab', 'session']; known keys are {known}; "
+                     'a writer\'s own keys go inside "extra" (an object imureach keeps and does not read)')
 
 
 @pytest.mark.hostile("damaged dataset")
@@ -79,8 +79,8 @@ def test_a_hash_without_its_prefix_is_named_as_such(small_dataset_dir, tmp_path)
     digest = json.loads((small_dataset_dir / META_FILE).read_text())["content_hash"].removeprefix("sha256:")
     for written in (digest, digest.upper()):
         folder = _folder(small_dataset_dir, tmp_path / written[:3], content_hash=written)
-        _refused(folder, f'{folder / META_FILE}: content_hash {written!r} lacks the "sha256:" prefix; set it to '
-                         f'"sha256:{digest}"')
+        _refused(folder, f'{folder / META_FILE}: content_hash {written!r} lacks the "sha256:" prefix; '
+                         f'set it to "sha256:{digest}"')
         folder_fixed = _folder(folder, tmp_path / f"{written[:3]}-fixed", content_hash=f"sha256:{digest}")
         assert read_dataset(folder_fixed).meta.content_hash == f"sha256:{digest}"  # the fix the message names
 
@@ -89,6 +89,7 @@ def test_a_hash_without_its_prefix_is_named_as_such(small_dataset_dir, tmp_path)
 @pytest.mark.parametrize("written", ["sha256:abc", "md5:0123", "sha256:" + "A" * 64])
 def test_a_hash_of_another_form_is_named_as_such(small_dataset_dir, tmp_path, written: str) -> None:
     folder = _folder(small_dataset_dir, tmp_path, content_hash=written)
-    _refused(folder, f'{folder / META_FILE}: content_hash {written!r} is not "sha256:" and 64 lowercase hex digits; '
-                     f'set it to "sha256:" followed by the output of `sha256sum {folder / FRAMES_FILE}`')
+    _refused(folder, f'{folder / META_FILE}: content_hash {written!r} is not "sha256:" and 64 lowercase hex '
+                     'digits; set it to "sha256:" followed by the output of '
+                     f"`sha256sum {folder / FRAMES_FILE}`")
     assert read_dataset(folder, verify_hash=False).meta.content_hash == written  # skipped with the hash check

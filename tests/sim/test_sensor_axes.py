@@ -20,7 +20,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module")
 def dataset():
     protocol = ProtocolConfig(train_per_cell=1, test_per_cell=0, train_sessions=1, test_sessions=1)
-    config = SimulatorConfig(seed=4, protocol=protocol, imu=ImuConfig(enabled=False), mocap_noise_m=0.0)  # ideal
+    ideal = {"imu": ImuConfig(enabled=False), "mocap_noise_m": 0.0}  # no sensor or marker noise
+    config = SimulatorConfig(seed=4, protocol=protocol, **ideal)
     nominal = dataclasses.replace(config.donning, axial_std_deg=0.0, tilt_std_deg=0.0, shift_std_m=0.0)
     return to_dataset(run_simulation(dataclasses.replace(config, donning=nominal)))
 

@@ -73,7 +73,8 @@ def test_only_viz_draws_and_only_viz_figure_picks_the_backend_or_saves() -> None
 @pytest.mark.parametrize("folder", COMPUTING)
 def test_what_viz_draws_from_never_imports_viz(folder: str) -> None:
     for path in sorted((PACKAGE / folder).rglob("*.py")):
-        assert not any(m.startswith("imureach.viz") for m in _imports(path)), f"{path.relative_to(PACKAGE)} imports viz"
+        name = path.relative_to(PACKAGE)
+        assert not any(m.startswith("imureach.viz") for m in _imports(path)), f"{name} imports viz"
 
 
 def test_viz_imports_no_command_line_code() -> None:

@@ -42,7 +42,8 @@ def test_dataset_figures(small_dataset, tmp_path) -> None:
 def test_evaluation_figures(tmp_path) -> None:
     rng, board = np.random.default_rng(0), Board()
     results = [_evaluation(f"lstm_pos H={w}", w, rng, board) for w in (20, 40, 60)]
-    assert png_size(plot_error_over_time(results, RATE_HZ, tmp_path / "time.png")) == (8 * DPI, round(4.5 * DPI))
+    over_time = plot_error_over_time(results, RATE_HZ, tmp_path / "time.png")
+    assert png_size(over_time) == (8 * DPI, round(4.5 * DPI))
     assert png_size(plot_error_vs_window(results, tmp_path / "window.png")) == (6 * DPI, 4 * DPI)
     times = len(results[0].summary.heatmaps_mm)
     assert png_size(plot_heatmaps(results[0], board, tmp_path / "cells.png")) == (round(4.2 * times * DPI),
@@ -51,11 +52,13 @@ def test_evaluation_figures(tmp_path) -> None:
 
 def test_rendezvous_distributions(tmp_path) -> None:
     trials = [_trial("predictive", 30.0, 0.2), _trial("reactive", 120.0, None), _trial("reactive", 50.0, 0.6)]
-    assert png_size(plot_distributions(trials, StudyConfig(), tmp_path / "d.png")) == (10 * DPI, round(3.8 * DPI))
+    figure = plot_distributions(trials, StudyConfig(), tmp_path / "d.png")
+    assert png_size(figure) == (10 * DPI, round(3.8 * DPI))
 
 
 def test_tuning_figures_keep_optuna_style_inside(tmp_path) -> None:
-    curves = [Curve(0, False, (0, 1, 2), (0.5, 1.0, 1.0), (0.0, 80.0, 70.0)), Curve(1, True, (0,), (0.3,), (0.0,))]
+    curves = [Curve(0, False, (0, 1, 2), (0.5, 1.0, 1.0), (0.0, 80.0, 70.0)),
+              Curve(1, True, (0,), (0.3,), (0.0,))]
     before = plt.rcParams["axes.facecolor"]
     with optuna_style():
         width, height = png_size(plot_curriculum(curves, "s", tmp_path / "curriculum.png"))
@@ -67,5 +70,6 @@ def test_tuning_figures_keep_optuna_style_inside(tmp_path) -> None:
 
 @pytest.mark.parametrize("episode", [-1, 10_000])
 def test_an_unknown_episode_names_the_range(small_dataset, tmp_path, episode: int) -> None:
-    with pytest.raises(ValueError, match=rf"episode {episode} not in dataset \(episode_index runs 0\.\.125\)"):
+    message = rf"episode {episode} not in dataset \(episode_index runs 0\.\.125\)"
+    with pytest.raises(ValueError, match=message):
         plot_episode(small_dataset, episode, tmp_path / "x.png")

@@ -185,10 +185,10 @@ def _check_hash_form(content_hash: str, meta_path: Path, frames_path: Path) -> N
     if HASH_FORM.fullmatch(content_hash):
         return
     if re.fullmatch(r"[0-9a-fA-F]{64}", content_hash):
-        raise DatasetError(f'{meta_path}: content_hash {content_hash!r} lacks the "sha256:" prefix; set it to '
-                           f'"sha256:{content_hash.lower()}"')
-    raise DatasetError(f'{meta_path}: content_hash {content_hash!r} is not "sha256:" and 64 lowercase hex digits; '
-                       f'set it to "sha256:" followed by the output of `sha256sum {frames_path}`')
+        raise DatasetError(f'{meta_path}: content_hash {content_hash!r} lacks the "sha256:" prefix; '
+                           f'set it to "sha256:{content_hash.lower()}"')
+    raise DatasetError(f'{meta_path}: content_hash {content_hash!r} is not "sha256:" and 64 lowercase hex '
+                       f'digits; set it to "sha256:" followed by the output of `sha256sum {frames_path}`')
 
 
 def _read_table(path: Path) -> pa.Table:

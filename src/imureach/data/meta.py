@@ -73,7 +73,7 @@ class DatasetMeta:
     schema_version: int = SCHEMA_VERSION
     format: str = FORMAT_NAME
     board_frame: str = BOARD_FRAME
-    extra: dict[str, Any] = field(default_factory=dict)  # a writer's own keys: kept as read, never interpreted
+    extra: dict[str, Any] = field(default_factory=dict)  # a writer's own keys: kept, never interpreted
 
     def __post_init__(self) -> None:
         check_sample_rate(self.sample_rate_hz)
@@ -143,8 +143,8 @@ def _check_keys(data: dict[str, Any], where: str) -> None:
     known = sorted(f.name for f in dataclasses.fields(DatasetMeta))
     unknown = sorted(set(data) - set(known))
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; known keys are {known}; a writer's own keys go "
-                          'inside "extra" (an object imureach keeps and does not read)')
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; known keys are {known}; a writer's own "
+                          'keys go inside "extra" (an object imureach keeps and does not read)')
 
 
 def _check_header(data: dict[str, Any], where: str) -> None:

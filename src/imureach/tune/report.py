@@ -12,7 +12,14 @@ import optuna
 from optuna.trial import FrozenTrial, TrialState
 
 from imureach.tune.objective import decode
-from imureach.viz.tuning import Curve, optuna_style, plot_curriculum, plot_history, plot_importances, plot_note
+from imureach.viz.tuning import (
+    Curve,
+    optuna_style,
+    plot_curriculum,
+    plot_history,
+    plot_importances,
+    plot_note,
+)
 
 TOP = 5  # trials in the table
 

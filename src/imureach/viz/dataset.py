@@ -104,7 +104,8 @@ def plot_coverage(dataset: Dataset, path: str | Path) -> Path:
     board = dataset.meta.board
     info = dataset.episodes()
     targets = dataset.frames(TARGET_COLUMNS)[:, 0]
-    fig, axes = plt.subplots(1, len(dataset.meta.splits), figsize=(6 * len(dataset.meta.splits), 5), squeeze=False)
+    splits = len(dataset.meta.splits)
+    fig, axes = plt.subplots(1, splits, figsize=(6 * splits, 5), squeeze=False)
     for ax, split in zip(axes[0], dataset.meta.splits):
         chosen = info.split == split
         counts = np.zeros((board.rows, board.columns))

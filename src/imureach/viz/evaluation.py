@@ -38,7 +38,8 @@ def plot_error_vs_window(results: list[Evaluation], path: Path) -> Path:
     windows = [r.info["window"] for r in ordered]
     ax.errorbar(windows, [r.summary.mean_mm for r in ordered], yerr=[r.summary.std_mm for r in ordered],
                 marker="o", capsize=3)
-    ax.set(xlabel="window length H (samples)", ylabel="target error (mm)", title="Error against window length")
+    ax.set(xlabel="window length H (samples)", ylabel="target error (mm)",
+           title="Error against window length")
     ax.grid(alpha=0.3)
     return save_figure(fig, path)
 
@@ -46,9 +47,11 @@ def plot_error_vs_window(results: list[Evaluation], path: Path) -> Path:
 def plot_heatmaps(result: Evaluation, board: Board, path: Path) -> Path:
     """Mean error per board cell at each evaluated time (the paper's Fig. 9 and Fig. 10)."""
     times = list(result.summary.heatmaps_mm)
-    grids = [np.array([[np.nan if v is None else v for v in row] for row in result.summary.heatmaps_mm[t]]) for t in times]
+    grids = [np.array([[np.nan if v is None else v for v in row] for row in result.summary.heatmaps_mm[t]])
+             for t in times]
     top = np.nanmax([np.nanmax(g) for g in grids])
-    fig, axes = plt.subplots(1, len(times), figsize=(4.2 * len(times), 3.8), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(times), figsize=(4.2 * len(times), 3.8), constrained_layout=True,
+                             squeeze=False)
     for ax, t, grid in zip(axes[0], times, grids):
         image = ax.imshow(grid, origin="lower", cmap="magma_r", vmin=0, vmax=top)
         for row in range(board.rows):

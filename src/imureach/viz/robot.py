@@ -22,7 +22,8 @@ def plot_distributions(trials: list[Trial], config: StudyConfig, path: Path) -> 
     bins = np.linspace(0, max(200.0, float(np.percentile(finals, 98))), 30)
     for robot in ROBOTS:
         mine = [t for t in trials if t.robot == robot]
-        left.hist([min(t.final_mm, bins[-1]) for t in mine], bins=bins, alpha=0.55, color=COLOURS[robot], label=robot)
+        left.hist([min(t.final_mm, bins[-1]) for t in mine], bins=bins, alpha=0.55, color=COLOURS[robot],
+                  label=robot)
         waits = [t.wait_s for t in mine if t.wait_s is not None]
         right.hist(waits, bins=np.linspace(0, config.window_s, 21), alpha=0.55, color=COLOURS[robot],
                    label=f"{robot} ({len(waits)}/{len(mine)} arrived)")
@@ -45,7 +46,8 @@ def plot_trial_frames(panda: Panda, trials: list[tuple[Reaches, Trial]], path: P
         cycles = len(trial.tcp_m)
         for column, k in enumerate(np.linspace(0, cycles - 1, frames).round().astype(int)):
             _draw_frame(axes[row, column], panda, reaches, trial, k)
-        axes[row, 0].set_ylabel(f"{trial.participant} {trial.robot}\nreach {trial.reach} ({trial.cell})", fontsize=8)
+        label = f"{trial.participant} {trial.robot}\nreach {trial.reach} ({trial.cell})"
+        axes[row, 0].set_ylabel(label, fontsize=8)
     figure.tight_layout()
     return save_figure(figure, path)
 

@@ -38,7 +38,8 @@ def optuna_style() -> Iterator[None]:
         yield
 
 
-def plot_history(study: optuna.Study, target: Callable[[FrozenTrial], float], target_name: str, path: Path) -> Path:
+def plot_history(study: optuna.Study, target: Callable[[FrozenTrial], float], target_name: str,
+                 path: Path) -> Path:
     """Optuna's optimisation history of ``target`` (NaN leaves a trial out)."""
     axes = plots.plot_optimization_history(study, target=target, target_name=target_name)
     return save_figure(axes.figure, path, crop=True)
