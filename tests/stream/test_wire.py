@@ -15,6 +15,7 @@ from imureach.robot.live import LiveConfig
 from imureach.stream.wire import (
     COUNTERS_TOPIC,
     DEFAULT_ADDRESS,
+    MAX_MESSAGE_BYTES,
     MSGPACK_SUFFIX,
     PREDICTION_TOPIC,
     STATE_TOPIC,
@@ -87,6 +88,17 @@ def test_a_publisher_with_nobody_reading_never_blocks() -> None:
         publisher.close()
         idle.close()
     assert elapsed < 5 and kept < 1000  # past the queues PUB drops: the sender never waits
+
+
+@pytest.mark.hostile("malformed robot messages")
+@pytest.mark.parametrize("topic", [PREDICTION_TOPIC, PREDICTION_TOPIC + MSGPACK_SUFFIX])
+def test_a_payload_over_the_size_limit_is_skipped_undecoded(topic: bytes, monkeypatch) -> None:
+    parsed = []
+    monkeypatch.setattr("imureach.stream.wire.json.loads", parsed.append)
+    monkeypatch.setattr(msgpack, "unpackb", parsed.append)
+    assert decode([topic, b" " * (MAX_MESSAGE_BYTES + 1)]) is None
+    assert parsed == []  # never handed to a parser
+    assert decode([topic, b" " * MAX_MESSAGE_BYTES]) is None and len(parsed) == 1  # at the limit: parsed
 
 
 def test_an_address_in_use_names_what_is_published_and_the_option() -> None:

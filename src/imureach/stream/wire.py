@@ -23,6 +23,10 @@ KINDS = {PREDICTION_TOPIC: "prediction", COUNTERS_TOPIC: "counters", STATUS_TOPI
          STATE_TOPIC: "robot"}  # topic -> kind
 STREAM_KINDS = frozenset({"prediction", "counters", "status"})  # what `imureach stream` publishes
 HIGH_WATER_MARK = 1000  # messages queued per subscriber; past it PUB drops that subscriber's messages
+# A prediction is about 400 bytes: a payload past this is skipped undecoded, so one hostile message
+# cannot stall a 60 Hz loop in the JSON parser. (ZeroMQ's own MAXMSGSIZE would drop the connection,
+# and libzmq does not make it again: one message would cut the robot off the stream.)
+MAX_MESSAGE_BYTES = 1 << 22
 
 
 def msgpack_module():
@@ -60,7 +64,7 @@ def decode(parts: list[bytes], kinds: frozenset[str] = STREAM_KINDS) -> tuple[st
     topic, payload = parts
     packed = topic.endswith(MSGPACK_SUFFIX)
     kind = KINDS.get(topic[: -len(MSGPACK_SUFFIX)] if packed else topic)
-    if kind not in kinds:
+    if kind not in kinds or len(payload) > MAX_MESSAGE_BYTES:
         return None
     try:
         message = msgpack_module().unpackb(payload) if packed else json.loads(payload)
