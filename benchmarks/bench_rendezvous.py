@@ -17,9 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _report import write_section  # noqa: E402
 
 from imureach.models.checkpoint import load_checkpoint  # noqa: E402
-from imureach.robot.models import train_full_models, train_quick_models  # noqa: E402
 from imureach.robot.rendezvous import run_study  # noqa: E402
 from imureach.robot.study import StudyConfig  # noqa: E402
+from imureach.train.default_models import train_default_models  # noqa: E402
 
 REACHES = 200
 
@@ -38,16 +38,16 @@ def _row(models: str, name: str, entry: dict) -> str:
             f"{reactive['final_mm_median']:.0f} | {'-' if median is None else f'{median:.0f}'} |")
 
 
-PROFILES = {"quick": train_quick_models, "full": train_full_models}
+PROFILES = ("quick", "full")  # named training profiles (imureach.train.profiles)
 
 
 def main() -> None:
     config = StudyConfig(reaches=REACHES)
     results, times = {}, {}
     with tempfile.TemporaryDirectory() as folder:
-        for profile, train in PROFILES.items():
+        for profile in PROFILES:
             started = time.perf_counter()
-            model = train(Path(folder) / profile)
+            model = train_default_models(Path(folder) / profile, profile)
             trained = time.perf_counter() - started
             started = time.perf_counter()
             results[profile] = run_study(load_checkpoint(model), config, Path(folder) / f"study-{profile}", profile,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 from imureach.atomic import write_json
@@ -17,15 +16,12 @@ from imureach.eval.evaluate import (
     results_table,
     write_results,
 )
-from imureach.models.checkpoint import load_checkpoint, save_checkpoint
-from imureach.models.target import TargetModelConfig
-from imureach.models.wrist import WristModelConfig
+from imureach.models.checkpoint import load_checkpoint
 from imureach.outputs import DEMO, check_into
 from imureach.sim.config import SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
-from imureach.train.curriculum import CurriculumConfig
-from imureach.train.target import TargetTrainConfig, train_target
-from imureach.train.wrist import WristTrainConfig, train_wrist
+from imureach.train.default_models import train_pair
+from imureach.train.profiles import training_profile
 from imureach.viz.dataset import plot_coverage, plot_episode
 from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 
@@ -54,19 +50,10 @@ def _figures(ctx: DemoContext) -> None:
     ctx.results.append(f"figures: {', '.join(str(f) for f in figures)}")
 
 
-# Quick profile: few epochs and coarse curriculum blocks, so the demo takes minutes on 2 cores.
-QUICK_WRIST = WristTrainConfig(epochs=6, curriculum=CurriculumConfig(block=30, threshold_mm=75.0, max_epochs_per_stage=3))
-QUICK_TARGET = TargetTrainConfig(epochs=4, curriculum=CurriculumConfig(block=31, threshold_mm=150.0,
-                                                                        max_epochs_per_stage=3))
-
-
 def _train(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    wrist = train_wrist(dataset, WristModelConfig(), replace(QUICK_WRIST, seed=ctx.seed))
-    save_checkpoint(wrist, ctx.out / "models" / "wrist")
+    wrist, target = train_pair(dataset, training_profile("quick").with_seed(ctx.seed), ctx.out / "models")
     print(f"    wrist MLP: {wrist.parameter_count} parameters, validation error {wrist.metrics['val_mm']:.1f} mm")
-    target = train_target(dataset, wrist, TargetModelConfig(), replace(QUICK_TARGET, seed=ctx.seed))
-    save_checkpoint(target, ctx.out / "models" / "lstm_pos")
     print(f"    LSTM-Pos: {target.parameter_count} parameters, validation error {target.metrics['val_mm']:.1f} mm")
     ctx.results.append(f"models: {ctx.out / 'models' / 'wrist'}, {ctx.out / 'models' / 'lstm_pos'}")
 

@@ -47,7 +47,8 @@ def test_job_keys_change_with_what_determines_a_result() -> None:
     assert job.key("sha256:a", profile) == Job("wrist", 0, "all", True).key("sha256:a", profile)
     assert job.key("sha256:a", profile) != job.key("sha256:b", profile)
     assert job.key("sha256:a", profile) != Job("wrist", 1, "all", True).key("sha256:a", profile)
-    longer = dataclasses.replace(profile, wrist_train=dataclasses.replace(profile.wrist_train, epochs=99))
+    wrist = dataclasses.replace(profile.training.wrist, epochs=99)
+    longer = dataclasses.replace(profile, training=dataclasses.replace(profile.training, wrist=wrist))
     assert job.key("sha256:a", profile) != job.key("sha256:a", longer)
     target = Job("target", 0, "all", input="positions")
     assert target.key("sha256:a", profile) != target.key("sha256:a", longer)  # its wrist model changed

@@ -48,7 +48,7 @@ class Job:
         return Job("wrist", self.seed, features, True)
 
     def key(self, data_hash: str, profile: StudyProfile) -> str:
-        training = profile.wrist_train if self.kind == "wrist" else profile.target_train
+        training = profile.training.wrist if self.kind == "wrist" else profile.training.target
         payload = {"job": self.__dict__, "data": data_hash, "train": to_dict(training),
                    "version": imureach.__version__}
         if self.wrist_dependency is not None:
@@ -89,11 +89,11 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
         if job.wrist_dependency is not None:
             wrist = load_checkpoint(Path(cache) / job.wrist_dependency.key(dataset.meta.content_hash, profile) / "model")
         if job.kind == "wrist":
-            config = profile.wrist_train if job.curriculum else profile.wrist_train.without_curriculum()
+            config = profile.training.wrist if job.curriculum else profile.training.wrist.without_curriculum()
             checkpoint = train_wrist(dataset, WristModelConfig(feature_set=job.feature_set), config, progress=False)
         elif job.kind == "target":
             model_config = TargetModelConfig(input=job.input, feature_set=job.feature_set, window=job.window)
-            checkpoint = train_target(dataset, wrist, model_config, profile.target_train, progress=False)
+            checkpoint = train_target(dataset, wrist, model_config, profile.training.target, progress=False)
         else:
             evaluations = evaluate_baselines(dataset, wrist, window=job.window)
             result = {"status": "complete", "evaluations": [e.to_dict() for e in evaluations]}

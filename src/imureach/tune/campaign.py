@@ -1,5 +1,6 @@
-"""What a study trains on when no dataset is given: the quick profile's campaign, simulated into
-the output folder (and, for the target model, a wrist model trained on it)."""
+"""What a study trains on when no dataset is given: the quick study's campaign (so that tuned
+errors compare with the quick report's), simulated into the output folder, and, for the target
+model, a wrist model trained on it with the quick training profile."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from imureach.models.wrist import WristModelConfig
 from imureach.outputs import WRIST, check_replace
 from imureach.sim.simulator import simulate_dataset
 from imureach.study.profiles import quick
+from imureach.train.profiles import training_profile
 from imureach.train.wrist import train_wrist
 
 
@@ -35,7 +37,7 @@ def default_dataset(out: Path, seed: int) -> Path:
 
 
 def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True) -> Path:
-    """``out/wrist``: the default wrist MLP on the quick profile's training, for tuning the target model;
+    """``out/wrist``: the default wrist MLP on the quick training profile, for tuning the target model;
     reused when it was trained with this seed on this dataset."""
     path = out / "wrist"
     if (path / "checkpoint.json").exists():
@@ -47,7 +49,7 @@ def default_wrist(dataset: Dataset, out: Path, seed: int, progress: bool = True)
     else:
         check_replace(path, WRIST, overwrite=False, command="tune")  # new or empty: nothing of the user's is lost
         print(f"training the default wrist model into {path} (the target model reads its estimates) ...")
-        config = dataclasses.replace(quick().wrist_train, seed=seed)
+        config = dataclasses.replace(training_profile("quick").wrist, seed=seed)
         checkpoint: Checkpoint = train_wrist(dataset, WristModelConfig(), config, progress=progress)
         save_checkpoint(checkpoint, path)
     return path

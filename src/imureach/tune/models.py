@@ -15,8 +15,8 @@ from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.target import space as target_space
 from imureach.models.wrist import space as wrist_space
-from imureach.study.profiles import quick
 from imureach.train.loop import TrainConfig
+from imureach.train.profiles import training_profile
 from imureach.train.target import TargetTrainConfig, train_target
 from imureach.train.wrist import WristTrainConfig, train_wrist
 
@@ -49,9 +49,11 @@ def _train_target(dataset, wrist, model_config, train_config, state_dir) -> Chec
 
 TUNABLES: dict[str, Tunable] = {
     "wrist": Tunable("wrist", wrist_space.SPACE, wrist_space.DEFAULT, wrist_space.TRAIN_PARAMS,
-                     wrist_space.model_config, WristTrainConfig, _train_wrist, quick().wrist_train),
+                     wrist_space.model_config, WristTrainConfig, _train_wrist,
+                     training_profile("quick").wrist),
     "target": Tunable("target", target_space.SPACE, target_space.DEFAULT, target_space.TRAIN_PARAMS,
-                      target_space.model_config, TargetTrainConfig, _train_target, quick().target_train),
+                      target_space.model_config, TargetTrainConfig, _train_target,
+                      training_profile("quick").target),
 }
 
 
