@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterator
 
@@ -115,6 +116,44 @@ def test_resuming_a_disqualified_run_trains_nothing(tmp_path) -> None:
     assert again.status == "disqualified"
     assert task.admitted_seen == []
     assert again.history == first.history
+
+
+def test_the_epoch_hook_sees_every_epoch_with_the_result_so_far() -> None:
+    seen = []
+
+    def hook(epoch, result) -> bool:
+        seen.append((epoch, result.history[-1]["epoch"], len(result.history), result.status, result.best_val_mm))
+        return False
+
+    task = ScriptedTask(25, [120.0, 110.0, 100.0])
+    final = fit(ScriptedModel([40.0]), task, config(3, max_epochs_per_stage=5), progress=False, on_epoch_end=hook)
+    # admits 10, then 20; all 25 after the second epoch: complete, its error is the best since
+    assert seen == [(1, 1, 1, "incomplete", 120.0), (2, 2, 2, "complete", 110.0), (3, 3, 3, "complete", 100.0)]
+    assert (final.status, final.best_val_mm, len(final.history)) == ("complete", 100.0, 3)
+
+
+def test_the_epoch_hook_stops_training_as_a_shorter_run_would_end() -> None:
+    curriculum_off = TrainConfig(epochs=5, learning_rate=0.01, curriculum=CurriculumConfig(enabled=False))
+    errors = [90.0, 70.0, 80.0, 75.0, 60.0]
+    stopped_task, model = ScriptedTask(25, errors), ScriptedModel([10.0])
+    stopped = fit(model, stopped_task, curriculum_off, progress=False, on_epoch_end=lambda epoch, _: epoch == 3)
+    short_task, short_model = ScriptedTask(25, errors), ScriptedModel([10.0])
+    short = fit(short_model, short_task, dataclasses.replace(curriculum_off, epochs=3), progress=False)
+    assert len(stopped_task.weights_seen) == 3  # no epoch after the hook said stop
+    assert stopped.history == short.history and stopped.best_val_mm == short.best_val_mm == 70.0
+    assert float(model.weight.detach()) == float(short_model.weight.detach()) == stopped_task.weights_seen[1]
+
+
+def test_the_epoch_hook_sees_the_disqualifying_epoch_last() -> None:
+    epochs = []
+
+    def hook(epoch, result) -> bool:
+        epochs.append((epoch, result.status))
+        return False
+
+    fit(ScriptedModel([90.0]), ScriptedTask(25, [100.0]), config(20, max_epochs_per_stage=3), progress=False,
+        on_epoch_end=hook)
+    assert epochs == [(1, "incomplete"), (2, "incomplete"), (3, "disqualified")]  # then the run ends
 
 
 @pytest.mark.hostile("bad training option")

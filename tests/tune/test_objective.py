@@ -9,6 +9,7 @@ import pytest
 
 from imureach.models.checkpoint import load_checkpoint
 from imureach.train.curriculum import CurriculumConfig
+from imureach.tune import models as tune_models
 from imureach.tune.models import tunable
 from imureach.tune.objective import STALL_MM, TrialSetup, decode, run_trial, score
 from tests.tune.studies import tiny_spec
@@ -35,8 +36,8 @@ def test_decode_inverts_score(status, fraction, error):
     assert decode(score(status, fraction, error)) == pytest.approx((fraction, error))
 
 
-def _one_trial(spec, dataset, out, params):
-    study = optuna.create_study(study_name="tuned")
+def _one_trial(spec, dataset, out, params, pruner=None):
+    study = optuna.create_study(study_name="tuned", pruner=pruner)
     study.enqueue_trial(params)
     trial = study.ask()
     value = run_trial(trial, TrialSetup(spec, dataset, None, out))
@@ -70,3 +71,45 @@ def test_the_trial_checkpoint_holds_the_reported_error(small_dataset_dir, writte
                                 checkpoint.metrics["val_mm"])
     assert trial.user_attrs["checkpoint"] == str((tmp_path / "trials" / "tuned" / "0").resolve())
     assert not list((tmp_path / "trials").rglob(".*training"))  # the resumable state is cleaned up
+
+
+class _PruneFrom(optuna.pruners.BasePruner):
+    """Prunes every trial once it has reported ``step``."""
+
+    def __init__(self, step: int) -> None:
+        self.step = step
+
+    def prune(self, study, trial) -> bool:
+        return trial.last_step is not None and trial.last_step >= self.step
+
+
+def test_a_pruned_trial_stops_in_its_one_training_run(small_dataset_dir, written_dataset, tmp_path, monkeypatch):
+    runs = []
+    train_wrist = tune_models.train_wrist
+
+    def counted(*args, **kwargs):
+        runs.append(1)
+        return train_wrist(*args, **kwargs)
+
+    monkeypatch.setattr(tune_models, "train_wrist", counted)
+    spec = tiny_spec(small_dataset_dir, written_dataset, 1, epochs=4, curriculum=CurriculumConfig(enabled=False))
+    study = optuna.create_study(study_name="tuned", pruner=_PruneFrom(2))
+    study.enqueue_trial(dict(tunable("wrist").default, layers=1, width=32))
+    trial = study.ask()
+    with pytest.raises(optuna.TrialPruned, match=r"^pruned at epoch 2 \(score \d+\.\d\)$"):
+        run_trial(trial, TrialSetup(spec, written_dataset, None, tmp_path))
+    study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+    pruned = study.trials[0]
+    assert runs == [1]  # one training run, stopped by the epoch hook: not one run per epoch
+    assert sorted(pruned.intermediate_values) == [1, 2] and pruned.user_attrs["epochs"] == 2
+    assert pruned.user_attrs["status"] == "complete"  # direct training: complete from the first epoch
+    assert pruned.intermediate_values[2] == score("complete", 1.0, pruned.user_attrs["val_mm"])
+    assert "checkpoint" not in pruned.user_attrs  # as before: a checkpoint is kept for finished trials only
+
+
+def test_the_last_epoch_is_never_pruned(small_dataset_dir, written_dataset, tmp_path):
+    spec = tiny_spec(small_dataset_dir, written_dataset, 1, epochs=2, curriculum=CurriculumConfig(enabled=False))
+    trial = _one_trial(spec, written_dataset, tmp_path, dict(tunable("wrist").default, layers=1, width=32),
+                       pruner=_PruneFrom(2))
+    assert trial.state is optuna.trial.TrialState.COMPLETE and sorted(trial.intermediate_values) == [1, 2]
+    assert trial.value == trial.intermediate_values[2]

@@ -78,9 +78,17 @@ class Task(Protocol):
 @dataclass
 class FitResult:
     history: list[dict[str, Any]]
-    status: str  # "complete" | "disqualified"
+    status: str  # "complete" | "incomplete" (epochs ran out) | "disqualified"
     fraction_reached: float
     best_val_mm: float
+
+
+class EpochHook(Protocol):
+    """Called by ``fit`` after every epoch it trains, with the 1-based epoch number and the result
+    as it would be if training ended now (``result.history[-1]`` is this epoch's record);
+    returning True stops training there (e.g. an Optuna pruner's verdict)."""
+
+    def __call__(self, epoch: int, result: FitResult) -> bool: ...
 
 
 def fit(
@@ -90,8 +98,13 @@ def fit(
     state_dir: Path | None = None,
     progress: bool = True,
     label: str = "train",
+    on_epoch_end: EpochHook | None = None,
 ) -> FitResult:
-    """Train ``model`` in place (ending on its best validation weights); resumable from ``state_dir``."""
+    """Train ``model`` in place (ending on its best validation weights); resumable from ``state_dir``.
+
+    ``on_epoch_end`` sees each epoch trained in this call (not those restored from ``state_dir``)
+    and may stop the run early; a stopped run returns its result so far.
+    """
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
@@ -123,17 +136,22 @@ def fit(
         bar.set_postfix(stage=f"{admitted}/{task.n_steps}", train=f"{train_mm:.1f}mm", val=f"{val_mm:.1f}mm")
         if state_dir is not None:
             _save_state(state_dir, epoch + 1, model, optimizer, plateau, curriculum, history, best, rng)
-        if curriculum.state is State.DISQUALIFIED:
+        stop = on_epoch_end is not None and on_epoch_end(epoch + 1, _result(history, curriculum, best))
+        if stop or curriculum.state is State.DISQUALIFIED:
             break
     bar.close()
     if best["weights"] is not None:
         model.load_state_dict(best["weights"])
-    elif history:  # never complete: the last epoch's weights and error stand
-        best["val_mm"] = history[-1]["val_mm"]
-    status = "disqualified" if curriculum.state is State.DISQUALIFIED else "complete"
-    if curriculum.state is State.TRAINING:
-        status = "incomplete"  # the epoch budget ran out before every step was admitted
-    return FitResult(history, status, curriculum.fraction_reached, best["val_mm"])
+    return _result(history, curriculum, best)
+
+
+def _result(history: list[dict[str, Any]], curriculum: ReverseCurriculum, best: dict[str, Any]) -> FitResult:
+    """The run so far: its best validation error since the curriculum completed, else (never
+    complete) the last epoch's error."""
+    val_mm = best["val_mm"] if best["weights"] is not None or not history else history[-1]["val_mm"]
+    # "incomplete": the epoch budget ran out before every step was admitted
+    status = {State.DISQUALIFIED: "disqualified", State.TRAINING: "incomplete"}.get(curriculum.state, "complete")
+    return FitResult(list(history), status, curriculum.fraction_reached, val_mm)
 
 
 def _train_epoch(model, task: Task, optimizer, admitted: int, config: TrainConfig, rng) -> float:

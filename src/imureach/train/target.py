@@ -24,7 +24,7 @@ from imureach.models.inference import predict_wrist, step_inputs, windows_of
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
-from imureach.train.loop import MAX_EPOCHS, TrainConfig, check_count, fit
+from imureach.train.loop import MAX_EPOCHS, EpochHook, TrainConfig, check_count, fit
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,7 @@ def train_target(
     train_config: TargetTrainConfig = TargetTrainConfig(),
     state_dir: Path | None = None,
     progress: bool = True,
+    on_epoch_end: EpochHook | None = None,
 ) -> Checkpoint:
     if model_config.uses_positions and wrist is None:
         raise InputError(f"target model input {model_config.input!r} needs a wrist model (--wrist CKPT)")
@@ -99,7 +100,7 @@ def train_target(
     task = TargetTask(inputs, train.final_wrist, val_inputs, val.final_wrist, model_config.window,
                       train_config.val_stride, train_config.window_stride)
     result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
-                 label=f"{model_config.name}[{model_config.input}]")
+                 on_epoch_end=on_epoch_end, label=f"{model_config.name}[{model_config.input}]")
     channels = feature_channels(model_config.feature_set) if model_config.uses_raw else ()
     return Checkpoint(
         model=model,

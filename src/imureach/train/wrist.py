@@ -17,7 +17,7 @@ from imureach.models.checkpoint import Checkpoint
 from imureach.models.wrist import WristMLP, WristModelConfig
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays, split_by_session
-from imureach.train.loop import TrainConfig, fit
+from imureach.train.loop import EpochHook, TrainConfig, fit
 
 
 @dataclass(frozen=True)
@@ -56,6 +56,7 @@ def train_wrist(
     train_config: WristTrainConfig = WristTrainConfig(),
     state_dir: Path | None = None,
     progress: bool = True,
+    on_epoch_end: EpochHook | None = None,
 ) -> Checkpoint:
     """Train on the dataset's training split, validating on held-out sessions."""
     arrays = episode_arrays(dataset, "train")
@@ -67,7 +68,7 @@ def train_wrist(
     model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
     task = WristTask(features, train.wrist, select_channels(val.imu, model_config.feature_set), val.wrist)
     result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
-                 label=f"wrist[{model_config.feature_set}]")
+                 on_epoch_end=on_epoch_end, label=f"wrist[{model_config.feature_set}]")
     return Checkpoint(
         model=model,
         kind="wrist",

@@ -7,7 +7,6 @@ same configuration and seed, which gives the same weights.
 
 from __future__ import annotations
 
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,8 +67,7 @@ def _kept(trial: FrozenTrial) -> Checkpoint | None:
 def _retrain(trial: FrozenTrial, setup: TrialSetup) -> Checkpoint:
     tunable = setup.spec.tunable
     model_config, train_config = tunable.configs(trial.params, setup.spec.feature_set, setup.spec.train_config())
-    with tempfile.TemporaryDirectory(prefix="imureach-tune-") as scratch:
-        return tunable.train(setup.dataset, setup.wrist, model_config, train_config, Path(scratch) / "state")
+    return tunable.train(setup.dataset, setup.wrist, model_config, train_config, None)
 
 
 def _config(study: optuna.Study, trial: FrozenTrial, checkpoint: Checkpoint, source: str) -> dict[str, Any]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from optuna.distributions import BaseDistribution
@@ -15,7 +14,7 @@ from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.target import space as target_space
 from imureach.models.wrist import space as wrist_space
-from imureach.train.loop import TrainConfig
+from imureach.train.loop import EpochHook, TrainConfig
 from imureach.train.profiles import training_profile
 from imureach.train.target import TargetTrainConfig, train_target
 from imureach.train.wrist import WristTrainConfig, train_wrist
@@ -29,8 +28,8 @@ class Tunable:
     train_params: tuple[str, ...]  # the names in ``space`` that belong to the training config
     model_config: Callable[[dict[str, Any], str], Any]  # (params, feature_set) -> model config
     train_class: type[TrainConfig]
-    # (dataset, wrist checkpoint or None, model config, train config, state dir) -> checkpoint
-    train: Callable[[Dataset, Checkpoint | None, Any, Any, Path], Checkpoint]
+    # (dataset, wrist checkpoint or None, model config, train config, epoch hook or None) -> checkpoint
+    train: Callable[[Dataset, Checkpoint | None, Any, Any, EpochHook | None], Checkpoint]
     trial_train: TrainConfig  # a trial's training: the quick profile's, minutes per study on 2 cores
 
     def configs(self, params: dict[str, Any], feature_set: str, base: TrainConfig) -> tuple[Any, TrainConfig]:
@@ -39,12 +38,12 @@ class Tunable:
         return model, dataclasses.replace(base, **{name: params[name] for name in self.train_params})
 
 
-def _train_wrist(dataset, _wrist, model_config, train_config, state_dir) -> Checkpoint:
-    return train_wrist(dataset, model_config, train_config, state_dir=state_dir, progress=False)
+def _train_wrist(dataset, _wrist, model_config, train_config, on_epoch_end) -> Checkpoint:
+    return train_wrist(dataset, model_config, train_config, progress=False, on_epoch_end=on_epoch_end)
 
 
-def _train_target(dataset, wrist, model_config, train_config, state_dir) -> Checkpoint:
-    return train_target(dataset, wrist, model_config, train_config, state_dir=state_dir, progress=False)
+def _train_target(dataset, wrist, model_config, train_config, on_epoch_end) -> Checkpoint:
+    return train_target(dataset, wrist, model_config, train_config, progress=False, on_epoch_end=on_epoch_end)
 
 
 TUNABLES: dict[str, Tunable] = {

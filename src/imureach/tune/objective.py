@@ -1,4 +1,4 @@
-"""The curriculum-aware objective: train one trial epoch by epoch, report, prune, score.
+"""The curriculum-aware objective: train one trial, report and prune per epoch, score.
 
 A trial's score is its best validation error (mm, held-out session) when it completes the
 reverse curriculum. A trial that does not (disqualified: a stage missed its threshold within
@@ -9,9 +9,7 @@ is reported, so the pruner stops trials that lag behind the others in the curric
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import shutil
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +20,7 @@ from optuna.distributions import BaseDistribution, CategoricalDistribution, Floa
 
 from imureach.data.dataset import Dataset
 from imureach.models.checkpoint import Checkpoint, save_checkpoint
+from imureach.train.loop import FitResult
 from imureach.tune.spec import TuneSpec
 
 STALL_MM = 1e6  # 1 km: above any real error, so it separates the stalled from the complete
@@ -71,36 +70,42 @@ def suggest(trial: optuna.Trial, space: dict[str, BaseDistribution]) -> dict[str
 
 
 def run_trial(trial: optuna.Trial, setup: TrialSetup) -> float:
-    """Train the trial's configuration, reporting the score per epoch; returns the final score.
+    """Train the trial's configuration once, reporting its score after every epoch; returns the final score.
 
-    Epoch ``k`` resumes the run of ``k - 1`` epochs from its saved state (the training loop's
-    resume), so the result is the same as one uninterrupted run, and the pruner sees every epoch.
+    The training loop calls back after each epoch (``EpochReport``), so the pruner sees every
+    epoch and a pruned trial stops where it stands, with its metrics recorded.
     """
     spec, tunable = setup.spec, setup.spec.tunable
     model_config, train_config = tunable.configs(suggest(trial, tunable.space), spec.feature_set,
                                                  spec.train_config())
+    report = EpochReport(trial, train_config.epochs)
+    checkpoint = tunable.train(setup.dataset, setup.wrist, model_config, train_config, report)
+    _record(trial, checkpoint, len(checkpoint.history))
+    if report.pruned_at is not None:
+        raise optuna.TrialPruned(f"pruned at epoch {report.pruned_at} (score {report.value:.1f})")
     folder = setup.out / "trials" / trial.study.study_name  # studies may share an output folder
-    state_dir = folder / f".{trial.number}.training"
-    shutil.rmtree(state_dir, ignore_errors=True)
-    try:
-        for epoch in range(1, train_config.epochs + 1):
-            checkpoint = tunable.train(setup.dataset, setup.wrist, model_config,
-                                       dataclasses.replace(train_config, epochs=epoch), state_dir)
-            metrics = checkpoint.metrics
-            value = score(metrics["status"], metrics["fraction_reached"], metrics["val_mm"])
-            trial.report(value, epoch)
-            if metrics["status"] == "disqualified":
-                break
-            if epoch < train_config.epochs and trial.should_prune():
-                _record(trial, checkpoint, epoch)
-                raise optuna.TrialPruned(f"pruned at epoch {epoch} (score {value:.1f})")
-        _record(trial, checkpoint, epoch)
-        path = save_checkpoint(checkpoint, folder / str(trial.number))
-        trial.set_user_attr("checkpoint", str(path.resolve()))
-        trial.set_user_attr("weights_hash", checkpoint.weights_hash)
-        return value
-    finally:
-        shutil.rmtree(state_dir, ignore_errors=True)
+    path = save_checkpoint(checkpoint, folder / str(trial.number))
+    trial.set_user_attr("checkpoint", str(path.resolve()))
+    trial.set_user_attr("weights_hash", checkpoint.weights_hash)
+    metrics = checkpoint.metrics
+    return score(metrics["status"], metrics["fraction_reached"], metrics["val_mm"])
+
+
+class EpochReport:
+    """The training loop's epoch hook for one trial: reports the epoch's score and stops the run
+    when the pruner says so (never on the last epoch, nor once the run is disqualified: it ends)."""
+
+    def __init__(self, trial: optuna.Trial, epochs: int) -> None:
+        self.trial, self.epochs = trial, epochs
+        self.value = math.nan  # the last score reported
+        self.pruned_at: int | None = None
+
+    def __call__(self, epoch: int, result: FitResult) -> bool:
+        self.value = score(result.status, result.fraction_reached, result.best_val_mm)
+        self.trial.report(self.value, epoch)
+        if epoch < self.epochs and result.status != "disqualified" and self.trial.should_prune():
+            self.pruned_at = epoch
+        return self.pruned_at is not None
 
 
 def _record(trial: optuna.Trial, checkpoint: Checkpoint, epochs: int) -> None:
