@@ -60,3 +60,13 @@ def saved_wrist_dir(tiny_wrist: Checkpoint, tmp_path_factory: pytest.TempPathFac
 @pytest.fixture(scope="session")
 def saved_target_dir(tiny_target: Checkpoint, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return save_checkpoint(tiny_target, tmp_path_factory.mktemp("checkpoints") / "target")
+
+
+@pytest.fixture(scope="session")
+def tiny_armvec(written_dataset: Dataset) -> Checkpoint:
+    """The arm-vector model, as small and briefly trained as ``tiny_wrist``."""
+    from imureach.models.armvec import ArmVecModelConfig
+    from imureach.train.armvec import train_armvec
+
+    config = ArmVecModelConfig(hidden_sizes=(16,))
+    return train_armvec(written_dataset, config, TINY_WRIST_TRAIN, progress=False)

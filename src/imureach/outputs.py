@@ -26,6 +26,7 @@ class Kind:
 DATASET = Kind("a dataset", ("dataset.json",))
 WRIST = Kind("a wrist checkpoint", ("checkpoint.json",), checkpoint="wrist")
 TARGET = Kind("a target checkpoint", ("checkpoint.json",), checkpoint="target")
+ARMVEC = Kind("an armvec wrist checkpoint", ("checkpoint.json",), checkpoint="armvec")
 RECORDING = Kind("a recording", ("recording.json",))
 TUNING = Kind("a tuning folder", ("study.journal", "best.json", "trials"))
 TUNING_REPORT = Kind("a tuning report", ("best_trials.json",))
@@ -34,12 +35,13 @@ RENDEZVOUS = Kind("a rendezvous study", ("distributions.png", "trials.png"))
 EVALUATION = Kind("an evaluation", ("results.json",))
 DEMO = Kind("a demo folder", ("demo.json", "figures/coverage.png"))
 # The most specific first: a report and a rendezvous study also hold a results.json.
-KINDS = (DATASET, WRIST, TARGET, RECORDING, TUNING, TUNING_REPORT, REPORT, RENDEZVOUS, DEMO, EVALUATION)
+KINDS = (DATASET, WRIST, TARGET, ARMVEC, RECORDING, TUNING, TUNING_REPORT, REPORT, RENDEZVOUS, DEMO,
+         EVALUATION)
 
 
 def checkpoint_kind(kind: str) -> Kind:
-    """The output kind of a model of ``kind`` ("wrist" or "target")."""
-    return {"wrist": WRIST, "target": TARGET}[kind]
+    """The output kind of a model of ``kind`` ("wrist", "armvec" or "target")."""
+    return {"wrist": WRIST, "armvec": ARMVEC, "target": TARGET}[kind]
 
 
 def what_is(path: Path) -> Kind | None:

@@ -139,7 +139,7 @@ def test_a_stateful_kind_replays_a_reach_found_late(toy_kinds, written_dataset: 
 def test_unknown_and_duplicate_kinds_are_refused() -> None:
     with pytest.raises(InputError) as error:
         model_kind("lstm9")
-    assert str(error.value) == "unknown model kind 'lstm9' (expected 'wrist' or 'target')"
+    assert str(error.value) == "unknown model kind 'lstm9' (expected one of 'wrist', 'target', 'armvec')"
     with pytest.raises(InputError, match="^model kind 'wrist' is registered already$"):
         registry.register(MODEL_KINDS["wrist"])
     family = r"^model kind 'x': family must be one of \('wrist', 'target'\), got 'arm'$"
@@ -147,6 +147,8 @@ def test_unknown_and_duplicate_kinds_are_refused() -> None:
         dataclasses.replace(MODEL_KINDS["wrist"], name="x", family="arm")
     with pytest.raises(InputError, match="^model kind 'x': a target kind has a stepper, a wrist kind none$"):
         dataclasses.replace(MODEL_KINDS["target"], name="x", stepper=None)
+    with pytest.raises(InputError, match="^model kind 'x': only a wrist kind takes a shoulder$"):
+        dataclasses.replace(MODEL_KINDS["target"], name="x", shoulder_prior=lambda model: np.zeros(3))
     assert {k.family for k in MODEL_KINDS.values()} == {WRIST, TARGET}
     assert all(isinstance(k, ModelKind) for k in MODEL_KINDS.values())
 
@@ -161,7 +163,8 @@ def test_a_checkpoint_of_an_unregistered_kind_is_refused(toy_kinds, written_data
     finally:
         registry.register(toy_kinds[0])
     assert str(error.value) == (f"{folder / 'checkpoint.json'}: kind is 'toy_linear_wrist' (expected one of "
-                                "'wrist', 'target', 'toy_recurrent_target'); restore the checkpoint or retrain")
+                                "'wrist', 'target', 'armvec', 'toy_recurrent_target'); restore the "
+                                "checkpoint or retrain")
 
 
 def test_a_target_checkpoint_refuses_a_target_model_as_its_wrist_model(written_dataset: Dataset,

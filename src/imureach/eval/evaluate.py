@@ -13,6 +13,7 @@ from imureach.data.dataset import Dataset
 from imureach.eval.metrics import ErrorSummary, errors_mm, summarize
 from imureach.models.baselines import TARGET_BASELINES, FilterForwardKinematics
 from imureach.models.checkpoint import Checkpoint, check_compatible
+from imureach.models.inference import predict_separated
 from imureach.models.registry import TARGET, WRIST, model_kind, predict
 from imureach.train.data import EpisodeArrays, episode_arrays
 
@@ -51,7 +52,19 @@ def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "
     info = {"parameter_count": checkpoint.parameter_count, "seconds": time.perf_counter() - start,
             "status": checkpoint.metrics.get("status"),
             "window": kind.history(config) if kind.family == TARGET else None}
+    if kind.shoulder_prior is not None:
+        info.update(shoulder_errors(checkpoint, dataset, split, arrays))
     return Evaluation(name or kind.label(config), kind.family, _summarize(errors, arrays, dataset), info)
+
+
+def shoulder_errors(checkpoint: Checkpoint, dataset: Dataset, split: str, arrays: EpisodeArrays) -> dict:
+    """For a model that keeps the shoulder separate: its arm-vector error, and its wrist error with
+    the true shoulder given (standing in for calibration), mean mm over all frames; the summary's
+    wrist error is the one with the model's prior."""
+    shoulder = dataset.frames(("shoulder_x", "shoulder_y", "shoulder_z"), split)
+    wrist, arm = predict_separated(checkpoint, arrays.imu, shoulder)
+    return {"arm_vector_mm": float(errors_mm(arm, arrays.wrist - shoulder).mean()),
+            "wrist_true_shoulder_mm": float(errors_mm(wrist, arrays.wrist).mean())}
 
 
 def evaluate_baselines(dataset: Dataset, wrist: Checkpoint, split: str = "test", window: int = 60,
@@ -85,6 +98,9 @@ def results_table(results: list[Evaluation], times: tuple[str, ...] = ("1", "1.3
         if r.kind == "target":
             row += "".join(f" {r.summary.at_times_mm[t]:8.1f}" for t in times)
         lines.append(row)
+        if "arm_vector_mm" in r.info:
+            lines.append(f"{'':34s}   arm vector {r.info['arm_vector_mm']:.1f} mm; wrist with the true "
+                         f"shoulder {r.info['wrist_true_shoulder_mm']:.1f} mm")
     return lines
 
 

@@ -55,3 +55,17 @@ def predict_targets(checkpoint: "Checkpoint", imu: np.ndarray, estimates: np.nda
     predictions = np.full(imu.shape[:-1] + (3,), np.nan, dtype=np.float32)
     predictions[:, config.window - 1:] = out.numpy().reshape(windows.shape[0], windows.shape[1], 3)
     return predictions
+
+
+@torch.no_grad()
+def predict_separated(checkpoint: "Checkpoint", imu: np.ndarray, shoulder: np.ndarray | None = None,
+                      batch: int = 65536) -> tuple[np.ndarray, np.ndarray]:
+    """(E, T, 3) wrist estimates and (E, T, 3) arm vectors, m, board frame, of a model that keeps the
+    shoulder separate (its module's ``arm_vector`` and ``shoulder_mean``, e.g. kind "armvec"), for
+    (E, T, 18) IMU values; ``shoulder``: (E, T, 3) or (3,) m, board frame (default the model's prior)."""
+    index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
+    flat = torch.from_numpy(np.ascontiguousarray(imu[..., index], dtype=np.float32).reshape(-1, len(index)))
+    arm = torch.cat([checkpoint.model.arm_vector(flat[i:i + batch]) for i in range(0, len(flat), batch)])
+    arm = arm.numpy().reshape(imu.shape[:-1] + (3,))
+    base = checkpoint.model.shoulder_mean.numpy() if shoulder is None else np.asarray(shoulder, np.float32)
+    return (base + arm).astype(np.float32), arm

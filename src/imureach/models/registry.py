@@ -11,7 +11,9 @@ Every kind serves one family, the part it plays for everything downstream:
 - ``"wrist"``, a wrist-position estimator: one IMU sample of its ``channels`` -> the wrist
   position (m, board frame). Its graph's first output is (B, 3) positions for (B, C) samples
   (outputs after it, such as an arm vector and a shoulder estimate, are free); its batch predict
-  gives (E, T, 3). A target checkpoint's ``wrist/`` holds one.
+  gives (E, T, 3). A target checkpoint's ``wrist/`` holds one. A kind with a ``shoulder_prior``
+  keeps the shoulder's place separate (``armvec``): its graph's second input is the shoulder,
+  (B, 3) m, board frame, the one place where a run time replaces the model's own estimate.
 - ``"target"``, a target predictor: the reach's final wrist position from per-step inputs, the
   config's raw channels (``uses_raw``, of ``feature_set``) and then, if ``uses_positions``, the
   wrist estimate (``input`` names the choice, e.g. "raw+positions"); its batch predict gives
@@ -29,6 +31,7 @@ from torch import nn
 
 from imureach.errors import InputError
 from imureach.features.sets import feature_channels
+from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig, SeparatedGraph
 from imureach.models.inference import predict_targets, predict_wrist
 from imureach.models.stepper import Run, Stepper, WindowStepper
 from imureach.models.target import TargetLSTM, TargetModelConfig
@@ -83,6 +86,9 @@ class ModelKind:
     needs_wrist: Callable[[Any], bool] = lambda config: False  # reads a wrist model's estimates
     # a target kind's online form: (run, config, n_inputs, lookback in samples) -> Stepper
     stepper: Callable[[Run, Any, int, int], Stepper] | None = None
+    # a wrist kind whose graph takes the shoulder as its second input: the module -> its own
+    # estimate, (3,) m, board frame (the training prior), used unless the run time gives one
+    shoulder_prior: Callable[[nn.Module], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
@@ -90,6 +96,8 @@ class ModelKind:
                              f"got {self.family!r}")
         if (self.stepper is None) != (self.family == WRIST):
             raise InputError(f"model kind {self.name!r}: a target kind has a stepper, a wrist kind none")
+        if self.shoulder_prior is not None and self.family != WRIST:
+            raise InputError(f"model kind {self.name!r}: only a wrist kind takes a shoulder")
 
 
 MODEL_KINDS: dict[str, ModelKind] = {}
@@ -156,4 +164,21 @@ register(ModelKind(
     example_inputs=normal_inputs(lambda config: (config.window,)), history=lambda config: config.window,
     needs_wrist=lambda config: config.uses_positions,
     stepper=lambda run, config, n_inputs, lookback: WindowStepper(run, config.window, n_inputs),
+))
+
+
+def _separated_examples(model: ArmVecMLP, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Samples around the training inputs, shoulders around the prior (10 cm where it has no spread)."""
+    mean, std = model.shoulder_mean.numpy(), model.shoulder_std.numpy()
+    shoulder = mean + np.where(std > 0, std, 0.1) * rng.standard_normal((batch, 3))
+    return {**normal_inputs(lambda config: ())(model, batch, rng), "shoulder_m": shoulder.astype(np.float32)}
+
+
+register(ModelKind(
+    name="armvec", family=WRIST, config_type=ArmVecModelConfig, build=ArmVecMLP,  # arm vector, shoulder prior
+    channels=lambda config: feature_channels(config.feature_set),
+    n_inputs=lambda config, channels: len(channels),
+    predict=predict_wrist, label=lambda config: f"armvec[{config.feature_set}]",
+    example_inputs=_separated_examples, graph=SeparatedGraph, outputs=("wrist", "arm_vector", "shoulder"),
+    shoulder_prior=lambda model: model.shoulder_mean.numpy().copy(),
 ))

@@ -49,6 +49,10 @@ class PredictorConfig:
     # ONNX Runtime's threads per model (None: one per core); PyTorch's are the process's, see
     # imureach.stream.threads. One: a sample at a time gains nothing from more (docs/streaming.md)
     onnx_threads: int | None = 1
+    # the shoulder's place, (x, y, z) m, board frame, for a wrist model that keeps it separate
+    # (kind "armvec"): the one run-time input that replaces its training prior (calibration, a
+    # torso band); None: the model's prior. Refused for a model without a shoulder input
+    shoulder_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.onset not in ONSET_MODES:
@@ -59,6 +63,10 @@ class PredictorConfig:
             raise InputError("hold_after_s must be positive (or None)")
         if self.onnx_threads is not None:
             check_threads(self.onnx_threads, "onnx_threads")
+        shoulder = self.shoulder_m
+        if shoulder is not None and not (len(shoulder) == 3 and np.isfinite(shoulder).all()):
+            raise InputError(f"shoulder_m must be three finite coordinates in m (x, y, z, board frame), "
+                             f"got {self.shoulder_m!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +96,7 @@ class StreamingPredictor:
         self.counters: Counter[str] = Counter()
         self._target_config = self.target_model.model.config if self.target_model else None
         self._wrist_index = _indices(self.wrist_model.channels) if self.wrist_model else None
+        self.shoulder_m = _shoulder(self.wrist_model, config.shoulder_m)  # (3,) m, or None: no such input
         self._raw_index = (_indices(self.target_model.channels)
                            if self._target_config and self._target_config.uses_raw else None)
         self._pre_samples = round(config.pre_onset_s * self.sample_rate_hz)
@@ -160,7 +169,7 @@ class StreamingPredictor:
         if self._last_values is None:
             return
         if self._wrist is not None:
-            self._wrist(self._last_values[self._wrist_index][None])
+            self._wrist(*self._wrist_inputs(self._last_values))
         if self._stepper is not None:
             self._stepper.warm()
 
@@ -189,7 +198,7 @@ class StreamingPredictor:
     def _take(self, values: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
         values = np.asarray(values, dtype=np.float32)
-        wrist = self._wrist(values[self._wrist_index][None])[0][0] if self._wrist is not None else None
+        wrist = self._wrist(*self._wrist_inputs(values))[0][0] if self._wrist is not None else None
         if self._stepper is not None:
             raw = values[self._raw_index] if self._raw_index is not None else None
             self._stepper.push(assemble_inputs(self._target_config, raw, wrist))
@@ -205,6 +214,11 @@ class StreamingPredictor:
         self._count += 1
         self._last_values = values
         return wrist, onset
+
+    def _wrist_inputs(self, values: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The wrist graph's inputs for a sample: (1, C) values, then the (1, 3) m shoulder if it takes one."""
+        sample = values[self._wrist_index][None]
+        return (sample,) if self.shoulder_m is None else (sample, self.shoulder_m[None])
 
     def _reach_samples(self) -> int:
         return 0 if self._reach_start is None else self._count - self._reach_start
@@ -229,6 +243,20 @@ class StreamingPredictor:
 def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:
     """(target model, wrist model) of a checkpoint, by its kind's family."""
     return (None, checkpoint) if checkpoint.family == WRIST else (checkpoint, checkpoint.wrist)
+
+
+def _shoulder(wrist: Checkpoint | None, given: tuple[float, float, float] | None) -> np.ndarray | None:
+    """(3,) float32 m: the shoulder the wrist graph takes (``given``, else the model's prior); None
+    for a model without a shoulder input, which refuses one given."""
+    prior = model_kind(wrist.kind).shoulder_prior if wrist is not None else None
+    if prior is None:
+        if given is not None:
+            model = wrist.kind if wrist is not None else "plain LSTM"
+            raise StreamError(f"a shoulder was given, but the {model} model does not keep the shoulder "
+                              "separate; drop --shoulder, or use an armvec wrist model "
+                              "(`imureach train wrist --kind armvec`)")
+        return None
+    return np.asarray(prior(wrist.model) if given is None else given, dtype=np.float32)
 
 
 def _stepper(target: Checkpoint, config: PredictorConfig, lookback: int) -> Stepper:

@@ -1,0 +1,73 @@
+"""Training the arm-vector model: the wrist MLP's loop, curriculum and validation sessions, on the
+label wrist - shoulder, with the shoulder's place kept as a prior from the training split."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from imureach.config import to_dict
+from imureach.data.dataset import Dataset
+from imureach.features.normalizer import Normalizer
+from imureach.features.sets import feature_channels, select_channels
+from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
+from imureach.models.checkpoint import Checkpoint
+from imureach.train.data import episode_arrays, split_by_session
+from imureach.train.loop import EpochHook, fit
+from imureach.train.wrist import WristTask, WristTrainConfig
+
+SHOULDER = ("shoulder_x", "shoulder_y", "shoulder_z")
+
+
+class ArmVecTask(WristTask):
+    """The wrist task on the arm vector: its ``wrist`` arrays hold wrist - shoulder (m); batches
+    give it as ``arm``, and the validation error is the arm vector's (what selects the epoch)."""
+
+    def batches(self, admitted: int, batch_size: int,
+                rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
+        for batch in super().batches(admitted, batch_size, rng):
+            yield {"imu": batch["imu"], "arm": batch["wrist"]}
+
+    @torch.no_grad()
+    def validation_error_mm(self, model: ArmVecMLP) -> float:
+        predicted = model.arm_vector(self.val_features)
+        return float(1000.0 * torch.linalg.vector_norm(predicted - self.val_wrist, dim=-1).mean())
+
+
+def train_armvec(
+    dataset: Dataset,
+    model_config: ArmVecModelConfig = ArmVecModelConfig(),
+    train_config: WristTrainConfig = WristTrainConfig(),
+    state_dir: Path | None = None,
+    progress: bool = True,
+    on_epoch_end: EpochHook | None = None,
+) -> Checkpoint:
+    """Train on the dataset's training split, validating on held-out sessions' arm-vector error."""
+    arrays = episode_arrays(dataset, "train")
+    shoulder = dataset.frames(SHOULDER, "train").astype(np.float32)
+    train, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder),
+                                  train_config.val_sessions)
+    features = select_channels(train.imu, model_config.feature_set)
+    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
+    model = ArmVecMLP(model_config, features.shape[-1])
+    inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
+    model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
+    prior = shoulder.reshape(-1, 3).astype(np.float64)
+    model.set_shoulder_prior(prior.mean(axis=0), prior.std(axis=0))
+    task = ArmVecTask(features, train.wrist, select_channels(val.imu, model_config.feature_set), val.wrist)
+    result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
+                 on_epoch_end=on_epoch_end, label=f"armvec[{model_config.feature_set}]")
+    return Checkpoint(
+        model=model, kind="armvec", channels=feature_channels(model_config.feature_set),
+        sample_rate_hz=dataset.meta.sample_rate_hz, data_hash=dataset.meta.content_hash,
+        train_config=to_dict(train_config), history=result.history,
+        metrics={"status": result.status, "fraction_reached": result.fraction_reached,
+                 "val_mm": result.best_val_mm, "val_measures": "arm vector",
+                 "shoulder_prior_m": prior.mean(axis=0).tolist(),
+                 "shoulder_prior_std_m": prior.std(axis=0).tolist(),
+                 "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
+    )

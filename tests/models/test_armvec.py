@@ -1,0 +1,85 @@
+"""The arm-vector model: its wrist is the shoulder plus the arm vector, in the module, its graph and
+its checkpoint; the prior travels in the checkpoint and the shoulder input replaces it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from imureach.data.dataset import Dataset
+from imureach.data.schema import IMU_CHANNELS
+from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig, SeparatedGraph
+from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from imureach.models.export import export_onnx, onnx_session
+from imureach.models.inference import predict_separated
+from imureach.models.registry import model_kind, predict
+from imureach.train.data import episode_arrays
+
+PRIOR, SPREAD = np.array([0.12, -0.43, 0.31]), np.array([0.05, 0.04, 0.03])
+
+
+def _model(n_inputs: int = 6) -> ArmVecMLP:
+    torch.manual_seed(0)
+    model = ArmVecMLP(ArmVecModelConfig(feature_set="accel", hidden_sizes=(8,)), n_inputs).eval()
+    model.set_normalization(np.full(n_inputs, 0.5), np.full(n_inputs, 2.0), [0.1, 0.2, -0.1], [0.2, 0.2, 0.1])
+    model.set_shoulder_prior(PRIOR, SPREAD)
+    return model
+
+
+def test_the_wrist_is_the_prior_or_the_given_shoulder_plus_the_arm_vector() -> None:
+    model = _model()
+    samples = torch.randn(5, 6)
+    with torch.no_grad():
+        arm = model.arm_vector(samples)
+        prior = torch.tensor(PRIOR, dtype=torch.float32)
+        np.testing.assert_allclose(model.predict(samples).numpy(), (arm + prior).numpy(), atol=1e-7)
+        shoulder = torch.randn(5, 3)
+        np.testing.assert_allclose(model.predict(samples, shoulder).numpy(), (arm + shoulder).numpy(),
+                                   atol=1e-7)
+        wrist, graph_arm, graph_shoulder = SeparatedGraph(model)(samples, shoulder)
+    np.testing.assert_array_equal(graph_arm.numpy(), arm.numpy())
+    np.testing.assert_array_equal(graph_shoulder.numpy(), shoulder.numpy())
+    np.testing.assert_allclose(wrist.numpy(), (arm + shoulder).numpy(), atol=1e-7)
+
+
+def test_training_loss_is_the_arm_vector_error_in_mm() -> None:
+    model = _model()
+    samples = torch.randn(4, 6)
+    with torch.no_grad():
+        label = model.arm_vector(samples) + torch.tensor([0.003, 0.004, 0.0])  # 5 mm off everywhere
+        _, info = model({"imu": samples, "arm": label})
+    assert info["error_mm"] == pytest.approx(5.0, abs=1e-3)
+
+
+def test_the_checkpoint_keeps_the_prior_and_onnx_takes_the_shoulder(written_dataset: Dataset,
+                                                                   tmp_path: Path) -> None:
+    kind = model_kind("armvec")
+    model = _model()
+    checkpoint = Checkpoint(model=model, kind="armvec", channels=kind.channels(model.config),
+                            sample_rate_hz=written_dataset.meta.sample_rate_hz,
+                            data_hash=written_dataset.meta.content_hash)
+    loaded = load_checkpoint(save_checkpoint(checkpoint, tmp_path / "armvec"))
+    assert isinstance(loaded.model, ArmVecMLP) and loaded.model.config == model.config
+    np.testing.assert_allclose(kind.shoulder_prior(loaded.model), PRIOR, atol=1e-7)
+    np.testing.assert_allclose(loaded.model.shoulder_std.numpy(), SPREAD, atol=1e-7)
+    imu = episode_arrays(written_dataset, "test").imu[:2]
+    prior_wrist, arm = predict_separated(loaded, imu)
+    np.testing.assert_allclose(predict(loaded, imu), prior_wrist, atol=1e-6)
+    np.testing.assert_allclose(prior_wrist, arm + PRIOR.astype(np.float32), atol=1e-6)
+    shoulder = np.array([0.0, -0.5, 0.4], np.float32)
+    given, _ = predict_separated(loaded, imu, shoulder)
+    np.testing.assert_allclose(given - prior_wrist, np.broadcast_to(shoulder - PRIOR, given.shape), atol=1e-6)
+
+    (onnx_file,) = export_onnx(loaded)
+    session = onnx_session(onnx_file)
+    assert [i.name for i in session.get_inputs()] == ["inputs", "shoulder_m"]
+    assert [o.name for o in session.get_outputs()] == ["wrist", "arm_vector", "shoulder"]
+    samples = imu[0, :4][:, [IMU_CHANNELS.index(c) for c in loaded.channels]]
+    shoulders = np.tile(shoulder, (4, 1))
+    wrist, onnx_arm, onnx_shoulder = session.run(None, {"inputs": samples, "shoulder_m": shoulders})
+    np.testing.assert_allclose(wrist, given[0, :4], atol=1e-5)
+    np.testing.assert_allclose(onnx_arm, arm[0, :4], atol=1e-5)
+    np.testing.assert_array_equal(onnx_shoulder, shoulders)
