@@ -16,7 +16,10 @@ def _add_train(commands) -> None:
     wrist = models.add_parser("wrist", help="the wrist-position MLP (paper's map Gamma)")
     _train_common(wrist)
     wrist.add_argument("--hidden", default="512,512,512", help="hidden layer widths (default 512,512,512)")
-    wrist.set_defaults(run=_run_train_wrist, kind="wrist")
+    wrist.add_argument("--kind", default="wrist", choices=("wrist", "armvec"),
+                       help="wrist: the paper's MLP (default); armvec: the arm vector (wrist - shoulder) "
+                            "and the shoulder's training prior, which `stream --shoulder` replaces")
+    wrist.set_defaults(run=_run_train_wrist)
     target = models.add_parser("target", help="LSTM-Pos, or the plain LSTM with --input raw (paper's map Phi)")
     _train_common(target)
     target.add_argument("--wrist", type=Path, help="wrist model checkpoint (needed unless --input raw)")
@@ -82,14 +85,19 @@ def _fit_and_save(args: argparse.Namespace, train) -> int:
 
 def _run_train_wrist(args: argparse.Namespace) -> int:
     from imureach.data.dataset import read_dataset
+    from imureach.models.armvec import ArmVecModelConfig
     from imureach.models.wrist import WristModelConfig
+    from imureach.train.armvec import train_armvec
     from imureach.train.wrist import WristTrainConfig, train_wrist
 
     dataset = read_dataset(args.data)
     hidden = tuple(int(h) for h in args.hidden.split(","))
-    model_config = WristModelConfig(feature_set=args.feature_set, hidden_sizes=hidden)
+    config_type, train = (ArmVecModelConfig, train_armvec) if args.kind == "armvec" else (WristModelConfig,
+                                                                                          train_wrist)
+    model_config = config_type(feature_set=args.feature_set, hidden_sizes=hidden)
     train_config = _train_config(args, WristTrainConfig())
-    return _fit_and_save(args, lambda state: train_wrist(dataset, model_config, train_config, state, not args.quiet))
+    return _fit_and_save(args, lambda state: train(dataset, model_config, train_config, state,
+                                                   not args.quiet))
 
 
 def _run_train_target(args: argparse.Namespace) -> int:

@@ -103,8 +103,24 @@ def _add_stream(commands) -> None:
     p.add_argument("--count", type=int, help="stop after this many samples")
     p.add_argument("--give-up-after", type=float, metavar="SECONDS",
                    help="stop with an error after this long without samples (default: wait until stopped)")
+    p.add_argument("--shoulder", metavar="X,Y,Z", help="the shoulder's place, m, board frame, for an armvec "
+                   "wrist model (default: the model's training prior)")
     _threads_option(p)
     p.set_defaults(run=_run_stream)
+
+
+def _shoulder(text: str | None) -> tuple[float, float, float] | None:
+    """``--shoulder X,Y,Z`` in m: three finite numbers, or an InputError with an example."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(abs(v) < float("inf") for v in values):
+        raise InputError(f"--shoulder {text}: expected three coordinates in m, x,y,z in the board frame, "
+                         "e.g. 0.1,-0.45,0.35")
+    return values
 
 
 def _source(args: argparse.Namespace, stop):
@@ -137,14 +153,19 @@ def _run_stream(args: argparse.Namespace) -> int:
     pin(args.cpu)
     give_up = _give_up_after(args)
     stop = Event()
-    predictor = StreamingPredictor(load_checkpoint(args.model), PredictorConfig(runtime=args.runtime, onset=args.onset,
-                                                                             onnx_threads=args.threads))
+    config = PredictorConfig(runtime=args.runtime, onset=args.onset, onnx_threads=args.threads,
+                             shoulder_m=_shoulder(args.shoulder))
+    predictor = StreamingPredictor(load_checkpoint(args.model), config)
     source = _source(args, stop)
     sinks = [make_sink(spec) for spec in (args.sink or ["zmq"])]
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     where = ", ".join(getattr(s, "address", type(s).__name__) for s in sinks)
     print(f"streaming {source.description} through {args.model} ({args.runtime}) to {where}; Ctrl-C stops",
           file=sys.stderr, flush=True)
+    if predictor.shoulder_m is not None:
+        where = "given" if args.shoulder else "the model's training prior"
+        place = ", ".join(f"{v:.3f}" for v in predictor.shoulder_m)
+        print(f"shoulder at {place} m ({where})", file=sys.stderr, flush=True)
     pipeline = Pipeline(source, predictor, sinks, PipelineConfig(max_samples=args.count,
                                                                  give_up_after_s=give_up),
                         tell=lambda line: print(f"imureach stream: {line}", file=sys.stderr, flush=True))
