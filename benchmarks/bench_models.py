@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import torch
+
 from _report import write_section
 
 from imureach.data.dataset import read_dataset, write_dataset
@@ -77,11 +78,14 @@ def main() -> None:
 
 
 def print_and_write(rows, baselines) -> None:
-    wrist_rows = [r for r in rows if r[0].kind == "wrist"] + [(b, None, None) for b in baselines if b.kind == "wrist"]
-    target_rows = [r for r in rows if r[0].kind == "target"] + [(b, None, None) for b in baselines if b.kind == "target"]
+    def of_kind(kind: str) -> list:
+        return [r for r in rows if r[0].kind == kind] + [(b, None, None) for b in baselines if b.kind == kind]
+
+    wrist_rows, target_rows = of_kind("wrist"), of_kind("target")
     body = ["Default simulated dataset (840 train / 336 test episodes), test split. Errors in mm: mean over all "
             "test frames (wrist) or windows (target), +/- std across test episodes.", "",
-            "### Wrist position", "", "| model | error (mm) | curriculum | training (s) | one prediction (ms, 1 core) |",
+            "### Wrist position", "",
+            "| model | error (mm) | curriculum | training (s) | one prediction (ms, 1 core) |",
             "|---|---:|---|---:|---:|"]
     for result, seconds, checkpoint in wrist_rows:
         latency = f"{latency_ms(checkpoint.model, torch.zeros(1, len(checkpoint.channels))):.3f}" if checkpoint else "-"
@@ -89,16 +93,19 @@ def print_and_write(rows, baselines) -> None:
                     f"{result.info.get('status') or '-'} | {seconds:.0f} | {latency} |" if seconds else
                     f"| {result.name} | {result.summary.mean_mm:.1f} +/- {result.summary.std_mm:.1f} | - | - | - |")
     body += ["", "### Target (final wrist position)", "",
-             "| model | mean over the motion | t = 1.0 s | t = 2.0 s | parameters | training (s) | one prediction (ms, 1 core) |",
+             "| model | mean over the motion | t = 1.0 s | t = 2.0 s | parameters | training (s) "
+             "| one prediction (ms, 1 core) |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for result, seconds, checkpoint in target_rows:
         s = result.summary
-        cells = f"| {result.name} | {s.mean_mm:.1f} +/- {s.std_mm:.1f} | {s.at_times_mm['1']:.1f} | {s.at_times_mm['2']:.1f} |"
+        cells = (f"| {result.name} | {s.mean_mm:.1f} +/- {s.std_mm:.1f} "
+                 f"| {s.at_times_mm['1']:.1f} | {s.at_times_mm['2']:.1f} |")
         if checkpoint is None:
             body.append(cells + " - | - | - |")
             continue
         example = torch.zeros(1, checkpoint.model.config.window, int(checkpoint.model.input_mean.numel()))
-        body.append(cells + f" {checkpoint.parameter_count} | {seconds:.0f} | {latency_ms(checkpoint.model, example):.2f} |")
+        latency = latency_ms(checkpoint.model, example)
+        body.append(cells + f" {checkpoint.parameter_count} | {seconds:.0f} | {latency:.2f} |")
     best_baseline = {t: min(b.summary.at_times_mm[t] for b in baselines if b.kind == "target") for t in ("1", "2")}
     best_mean = min(b.summary.mean_mm for b in baselines if b.kind == "target")
     pos = next(r[0] for r in rows if r[0].name.startswith("LSTM-Pos"))

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from _report import write_section
 
 from imureach.data.board import Board
@@ -37,8 +38,9 @@ from imureach.sim.session import UNIX_MINUS_PERF_S, simulate_session
 def record(folder: Path, prompts, session) -> float:
     header = RecordingHeader(participant=Participant("p1", 0.29, 0.285), protocol="framed", sample_rate_hz=60.0,
                              plan=tuple(prompts))
-    guided = GuidedSession(RecordingWriter(folder, header), prompts, SessionConfig(countdown_s=0.3, wait_for_enter=False),
-                           out=io.StringIO(), unix_minus_perf_s=UNIX_MINUS_PERF_S)
+    config = SessionConfig(countdown_s=0.3, wait_for_enter=False)
+    guided = GuidedSession(RecordingWriter(folder, header), prompts, config, out=io.StringIO(),
+                           unix_minus_perf_s=UNIX_MINUS_PERF_S)
     started = time.perf_counter()
     summary = guided.run(iter(session.samples))
     elapsed = time.perf_counter() - started
@@ -84,6 +86,9 @@ def main() -> None:
             f"{r['wrist_median_mm']:.2f} | {r['wrist_p99_mm']:.2f} | {r['episodes']} ({r['rejected']} left out) | "
             f"{r['seconds']:.1f} |" for name, r in (("\\|w x u\\| with the fitted forearm axis (default)", full),
                                                      ("\\|w\\| only (baseline)", baseline))]
+    header = ("| alignment | clock error median (ms) | max (ms) | drift found (ppm; true +40) "
+              "| wrist label error median (mm) | p99 (mm) | episodes | import (s) |\n"
+              "|---|---|---|---|---|---|---|---|")
     body = f"""A simulated session of {len(prompts)} reaches ({duration_s / 60:.1f} min at 60 Hz; the take's clock
 40 ppm fast, occlusions on), recorded through `GuidedSession` and imported with `build_dataset`.
 
@@ -91,8 +96,7 @@ def main() -> None:
   ({len(session.samples) / record_s / 60:,.0f} times the band's rate), every episode flushed and synced as it ended.
 - Simulating the session took {simulate_s:.1f} s (not part of recording).
 
-| alignment | clock error median (ms) | max (ms) | drift found (ppm; true +40) | wrist label error median (mm) | p99 (mm) | episodes | import (s) |
-|---|---|---|---|---|---|---|---|
+{header}
 {chr(10).join(rows)}
 
 Clock error ratio, baseline / default: median {baseline['clock_median_ms'] / full['clock_median_ms']:.1f}x,

@@ -30,8 +30,8 @@ def run_hostile_tests() -> tuple[dict[str, dict[str, int]], int]:
         out = Path(scratch) / "reliability.json"
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE), os.environ.get("PYTHONPATH")])),
                "IMUREACH_RELIABILITY_OUT": str(out)}
-        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "reliability_plugin",
-                              "-m", "hostile"], cwd=HERE.parent, env=env)
+        pytest = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+        run = subprocess.run([*pytest, "-p", "reliability_plugin", "-m", "hostile"], cwd=HERE.parent, env=env)
         return json.loads(out.read_text()), run.returncode
 
 

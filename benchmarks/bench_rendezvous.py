@@ -31,9 +31,11 @@ def _row(models: str, name: str, entry: dict) -> str:
         return f"{100 * robot['success']:.1f} % [{100 * robot['ci95'][0]:.1f}, {100 * robot['ci95'][1]:.1f}]"
 
     ratio = "-" if paired["ratio"] is None else f"{paired['ratio']:.2f}"
-    waits = "-" if not paired["n"] else f"{paired['predictive_mean_s']:.2f} / {paired['reactive_mean_s']:.2f} ({paired['n']})"
+    waits = ("-" if not paired["n"] else
+             f"{paired['predictive_mean_s']:.2f} / {paired['reactive_mean_s']:.2f} ({paired['n']})")
     median = predictive["target_error_mm_median"]
-    return (f"| {models} | {name} ({'trained' if entry['in_training'] else 'unseen'}) | {pct(predictive)} | {pct(reactive)} | "
+    return (f"| {models} | {name} ({'trained' if entry['in_training'] else 'unseen'}) "
+            f"| {pct(predictive)} | {pct(reactive)} | "
             f"{100 * entry['paper_success']:.1f} % | {waits} | {ratio} | {predictive['final_mm_median']:.0f} / "
             f"{reactive['final_mm_median']:.0f} | {'-' if median is None else f'{median:.0f}'} |")
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from _report import write_section
 
 from imureach.features.sets import feature_channels
@@ -112,8 +113,9 @@ def serial_run(model: Path, runtime: str, protocol: str, rate_hz: float, seconds
     sink.close()
     outcome = result.get(timeout=10)
     steady = np.array(latencies[int(rate_hz):]) * 1000  # the first second: caches and first-call set-up
-    return {"runtime": runtime, "poll": poll + (", warm" if warm and poll == "spin" else ""), "rate_hz": rate_hz, "seconds": seconds, "p50_ms": np.percentile(steady, 50),
-            "p99_ms": np.percentile(steady, 99), "max_ms": steady.max(), "compute_p50_ms": np.median(computes) * 1000,
+    return {"runtime": runtime, "poll": poll + (", warm" if warm and poll == "spin" else ""), "rate_hz": rate_hz,
+            "seconds": seconds, "p50_ms": np.percentile(steady, 50), "p99_ms": np.percentile(steady, 99),
+            "max_ms": steady.max(), "compute_p50_ms": np.median(computes) * 1000,
             "decoded": counters["decoder_samples"], "lost": counters["decoder_lost"] + counters["decoder_resyncs"],
             **outcome}
 
@@ -213,7 +215,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0, help="length of each latency run")
     parser.add_argument("--sustained-minutes", type=float, default=10.0, help="length of the sustained run (0: skip)")
-    parser.add_argument("--loaded-samples", type=int, default=600, help="samples per run on the loaded machine (0: skip)")
+    parser.add_argument("--loaded-samples", type=int, default=600,
+                        help="samples per run on the loaded machine (0: skip)")
     parser.add_argument("--model", type=Path, help="a trained target checkpoint (exported); default: untrained")
     args = parser.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
@@ -268,24 +271,28 @@ def loaded_report(load: list[dict], cores: int) -> list[str]:
             "how much that costs grows with the load beside it."]
 
 
-def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None, load: list[dict], cores: int) -> str:
+def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None, load: list[dict],
+           cores: int) -> str:
     torch_run, onnx_run, torch_spin, onnx_spin, onnx_warm = runs
     rows = "\n".join(
-        f"| {r['runtime']} | {r['poll']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | "
+        f"| {r['runtime']} | {r['poll']} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.3f} "
+        f"| {r['compute_p50_ms']:.3f} | "
         f"{r['sent']} | {r['decoded']} | {r['received']} | {r['lost']} |" for r in runs)
     lines = [
         "Latency per sample from the frame's last byte read to its prediction published (wrist MLP on every sample, "
         f"LSTM-Pos on every sample once a window is full), legacy protocol through the pseudo-terminal at 60 Hz, "
         f"{torch_run['seconds']:.0f} s per runtime, the streaming loop alone on one core:",
         "",
-        "| runtime | port read | p50 ms | p99 ms | max ms | model time p50 ms | sent | decoded | received by subscriber | lost |",
+        "| runtime | port read | p50 ms | p99 ms | max ms | model time p50 ms | sent | decoded "
+        "| received by subscriber | lost |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
         rows,
         "",
         f"ONNX Runtime / PyTorch, same run: p50 {onnx_run['p50_ms'] / torch_run['p50_ms']:.2f}, "
         f"p99 {onnx_run['p99_ms'] / torch_run['p99_ms']:.2f}; spinning / blocking reads with ONNX Runtime: p50 "
         f"{onnx_spin['p50_ms'] / onnx_run['p50_ms']:.2f}, p99 {onnx_spin['p99_ms'] / onnx_run['p99_ms']:.2f}; "
-        f"warming the models 2.5 ms before each sample is due / not: p50 {onnx_warm['p50_ms'] / onnx_spin['p50_ms']:.2f}, "
+        "warming the models 2.5 ms before each sample is due / not: "
+        f"p50 {onnx_warm['p50_ms'] / onnx_spin['p50_ms']:.2f}, "
         f"p99 {onnx_warm['p99_ms'] / onnx_spin['p99_ms']:.2f}. "
         "A blocking read lets the core sleep for most of each 16.7 ms period, and the next sample then finds "
         "caches and clocks cold: the same inference costs several times what it costs back to back.",
@@ -298,10 +305,12 @@ def report(runs: list[dict], rates: dict, fast: dict, sustained: dict | None, lo
     if not sustained:
         lines += ["", "Sustained run: not part of this run (`--sustained-minutes 10` adds it)."]
     if sustained:
-        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz (legacy, ONNX Runtime, spinning reads, warmed): "
+        lines += ["", f"Sustained: {sustained['seconds'] / 60:.0f} min at 60 Hz "
+                      "(legacy, ONNX Runtime, spinning reads, warmed): "
                       f"{sustained['sent']} samples sent, {sustained['decoded']} decoded, {sustained['received']} "
                       f"predictions received by the subscriber, {sustained['lost']} lost; latency p50 "
-                      f"{sustained['p50_ms']:.3f} ms, p99 {sustained['p99_ms']:.3f} ms, max {sustained['max_ms']:.3f} ms."]
+                      f"{sustained['p50_ms']:.3f} ms, p99 {sustained['p99_ms']:.3f} ms, "
+                      f"max {sustained['max_ms']:.3f} ms."]
     return "\n".join(lines + loaded_report(load, cores))
 
 

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import optuna
 import torch
-from _report import write_section
 from optuna.trial import TrialState
+
+from _report import write_section
 
 from imureach.cli import main as imureach
 from imureach.data.dataset import read_dataset
@@ -122,7 +123,8 @@ def write(args, study, study_two, one: list[float], two: list[float], results) -
     body += ["", f"Tuned / default: validation {val_ratio:.3f}, test {test_ratio:.3f} "
                  f"(validation per seed, tuned vs default: {per_seed} mm). The gain is small because the "
                  "landscape is flat on this campaign: the validation errors of the one-worker study's "
-                 f"{len(complete)} trials that completed the curriculum span {complete[0]:.1f} to {complete[-1]:.1f} mm "
+                 f"{len(complete)} trials that completed the curriculum span "
+                 f"{complete[0]:.1f} to {complete[-1]:.1f} mm "
                  f"(median {statistics.median(complete):.1f}), while the default's training error ends at "
                  f"{_mean(results['default'], 3):.1f} mm: the gap is that of a session the models never trained on."]
     print("\n".join(body))
