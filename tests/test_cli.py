@@ -132,7 +132,8 @@ def test_train_evaluate_and_baselines_from_the_command_line(tiny_dir: Path, tmp_
     assert_real_png(tmp_path / "eval" / "heatmap_lstm_pos_positions.png", min_size=200)
 
 
-def test_incomplete_curriculum_exits_3_with_advice(tiny_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_incomplete_curriculum_exits_3_with_advice(tiny_dir: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture) -> None:
     code = main(["train", "wrist", "--data", str(tiny_dir), "--out", str(tmp_path / "w"), "--epochs", "1",
                  "--hidden", "8", "--quiet"])
     assert code == 3

@@ -136,7 +136,8 @@ def test_unknown_key_inside_tuple_of_participants() -> None:
             "heldout_participants[0].upper_arm_m: expected a number, got 'long'",
         ),
         ({"stance": {"shoulder_distance_m": [0.2, 0.3, 0.4]}}, "stance.shoulder_distance_m: expected 2 values, got 3"),
-        ({"stance": {"shoulder_distance_m": [0.2, "far"]}}, "stance.shoulder_distance_m[1]: expected a number, got 'far'"),
+        ({"stance": {"shoulder_distance_m": [0.2, "far"]}},
+         "stance.shoulder_distance_m[1]: expected a number, got 'far'"),
         ({"board": {"columns": "7"}}, "board.columns: expected an integer, got '7'"),
     ],
 )
@@ -145,7 +146,8 @@ def test_wrong_type(data: dict, message: str) -> None:
 
 
 def test_wrong_type_located_in_file() -> None:
-    with pytest.raises(ConfigError, match=re.escape("sim.json.protocol.episode_length: expected an integer, got '120'")):
+    with pytest.raises(ConfigError,
+                       match=re.escape("sim.json.protocol.episode_length: expected an integer, got '120'")):
         from_dict(SimulatorConfig, {"protocol": {"episode_length": "120"}}, "sim.json")
 
 

@@ -19,7 +19,8 @@ LIVE_ROBOT = ("imureach.robot.live", "imureach.robot.planner", "imureach.robot.p
 
 # (modules the rule is about, imports they must not make, why)
 RULES = [
-    (("imureach.stream",), TRAINING_SIDE + ("imureach.sim",), "the real-time host path runs on checkpoints and a device"),
+    (("imureach.stream",), TRAINING_SIDE + ("imureach.sim",),
+     "the real-time host path runs on checkpoints and a device"),
     (("imureach.models",), TRAINING_SIDE, "deployment loads models without training code"),
     (("imureach.robot",), TRAINING_SIDE, "the robot side runs on checkpoints only"),
     (LIVE_ROBOT, ("imureach.sim",), "the live robot acts on the prediction stream, not on a simulation"),

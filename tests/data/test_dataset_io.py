@@ -203,7 +203,8 @@ def test_polars_reads_episodes_parquet(small_dataset_dir: Path, small_sim: Simul
     assert frame.schema["session"] == pl.Int32
     assert frame.schema["upper_arm_mag_z"] == pl.Float32
     assert frame.schema["target_cell"] == pl.String
-    per_episode = frame.group_by("episode_index").agg(pl.len().alias("n"), pl.col("target_cell").n_unique().alias("cells"))
+    cells = pl.col("target_cell").n_unique().alias("cells")
+    per_episode = frame.group_by("episode_index").agg(pl.len().alias("n"), cells)
     assert per_episode.height == 126
     assert set(per_episode["n"]) == {120} and set(per_episode["cells"]) == {1}
     np.testing.assert_array_equal(frame["timestamp"].to_numpy(), small_sim.timestamps_s.ravel())

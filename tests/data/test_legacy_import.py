@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import os
-import shutil
 import pickle
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,8 @@ def write_legacy_folder(dataset: Dataset, folder: Path, rotate: bool = True, pro
             markers = {}
             for body in ("shoulder", "elbow", "wrist"):
                 board = dataset.frames(tuple(f"{body}_{a}" for a in "xyz"), split)[e].astype(np.float64)
-                markers[f"{body}_position"] = [tuple(p) for p in (to_mocap(board) if rotate else board + BOARD_IN_MOCAP)]
+                positions = to_mocap(board) if rotate else board + BOARD_IN_MOCAP
+                markers[f"{body}_position"] = [tuple(p) for p in positions]
                 markers[f"{body}_rotation"] = [(0.0, 0.0, 0.0)] * len(board)
             markers["matrix_position"] = [tuple(BOARD_IN_MOCAP)] * imu.shape[1]
             markers["matrix_rotation"] = [(0.0, 0.0, 0.0)] * imu.shape[1]
@@ -136,7 +137,8 @@ def test_bad_files_name_the_problem(legacy_folder: Path, tmp_path: Path) -> None
     (bad / "TRAIN" / "episode.pkl").unlink()
     good = next((legacy_folder / "TRAIN").iterdir())
     (bad / "TRAIN" / "episode.pkl").write_bytes(good.read_bytes())
-    with pytest.raises(DatasetError, match=r"episode.pkl: no target cell in the file name; expected e.g. \"\('A', 0\)\""):
+    with pytest.raises(DatasetError,
+                       match=r"episode.pkl: no target cell in the file name; expected e.g. \"\('A', 0\)\""):
         import_legacy(bad)
 
 

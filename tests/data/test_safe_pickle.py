@@ -104,7 +104,8 @@ def test_shared_parts_cannot_expand_into_gigabytes(tmp_path: Path) -> None:
     _refused(path, "refusing data of more than 1,0")
     nested: list = []
     nested.append(nested)
-    _refused(_write(tmp_path, pickle.dumps(nested)), "refusing data nested deeper than 64 levels (or that holds itself)")
+    _refused(_write(tmp_path, pickle.dumps(nested)),
+             "refusing data nested deeper than 64 levels (or that holds itself)")
 
 
 @pytest.mark.parametrize("data", [

@@ -133,7 +133,8 @@ def test_path_is_a_file(tmp_path: Path) -> None:
 def test_missing_dataset_json(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     (folder / META_FILE).unlink()
-    assert_error(folder, f"{folder / META_FILE}: missing; a dataset folder holds both dataset.json and episodes.parquet")
+    assert_error(folder,
+                 f"{folder / META_FILE}: missing; a dataset folder holds both dataset.json and episodes.parquet")
 
 
 @pytest.mark.hostile("damaged dataset")
@@ -248,7 +249,8 @@ def test_implausible_sample_rate(good_table, meta, tmp_path, rate, shown) -> Non
 def test_unknown_key_in_json(good_table, meta, tmp_path) -> None:
     meta["sample_rate"] = 60
     folder = write_folder(tmp_path / "ds", good_table, meta)
-    with pytest.raises(DatasetError, match=re.escape(f"{folder / META_FILE}: unknown key(s) ['sample_rate']; known keys are [")):
+    expected = f"{folder / META_FILE}: unknown key(s) ['sample_rate']; known keys are ["
+    with pytest.raises(DatasetError, match=re.escape(expected)):
         read_dataset(folder)
 
 

@@ -22,8 +22,9 @@ pytestmark = pytest.mark.skipif(COMPILER is None, reason="no C compiler on this 
 @pytest.fixture(scope="module")
 def encoder(tmp_path_factory: pytest.TempPathFactory) -> Path:
     binary = tmp_path_factory.mktemp("firmware") / "encode_vectors"
+    sources = [FIRMWARE / "imureach_band" / "frame_encoder.c", FIRMWARE / "host" / "encode_vectors.c"]
     subprocess.run([COMPILER, "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-o", str(binary),
-                    str(FIRMWARE / "imureach_band" / "frame_encoder.c"), str(FIRMWARE / "host" / "encode_vectors.c")], check=True)
+                    *map(str, sources)], check=True)
     return binary
 
 

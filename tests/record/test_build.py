@@ -64,8 +64,8 @@ def test_a_take_of_another_session_is_refused_by_its_start_time(recorded: Path, 
     err = capsys.readouterr().err
     assert err.startswith("imureach: error: other.csv: its Capture Start Time is 2027-01-15 ")
     assert "and the recording started at 2027-01-15 " in err
-    assert "but the take's motion lines up best 2" in err and " s earlier than its start time says, with a correlation " \
-        "of only 0." in err
+    assert "but the take's motion lines up best 2" in err and " s earlier than its start time says, with a " \
+        "correlation of only 0." in err
     assert "(that far off it needs 0.98; within 5 s of its start time: no overlap with the recording): most likely a " \
         "take of another session" in err
     assert "give the offset with --clock-offset SECONDS (Unix minus mocap time; 18000049" in err

@@ -60,7 +60,8 @@ def test_record_import_and_train_end_to_end(tmp_path: Path, capsys: pytest.Captu
     assert "take.csv: clock aligned on" in out and "episodes: 6 (train 6)" in out
     dataset = read_dataset(tmp_path / "ds")
     reaches = [json.loads(line) for line in truth.read_text().splitlines()]
-    assert list(dataset.episodes().target_cell) == [p.cell for p in read_plan(plan)] == [r["target_cell"] for r in reaches]
+    cells = list(dataset.episodes().target_cell)
+    assert cells == [p.cell for p in read_plan(plan)] == [r["target_cell"] for r in reaches]
     targets = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
     np.testing.assert_allclose(targets, [r["final_wrist_m"] for r in reaches], atol=3e-3)
     assert list(dataset.episodes().session) == [0] * 3 + [1] * 3  # the blocks, re-donned in between

@@ -117,7 +117,8 @@ def test_a_slower_robot_takes_longer(panda: Panda) -> None:
 
 
 def test_config_errors_name_the_fix() -> None:
-    with pytest.raises(ValueError, match=r"speed_scale must be in \(0, 1\] \(a fraction of the Panda's limits\), got 1.5"):
+    with pytest.raises(ValueError,
+                       match=r"speed_scale must be in \(0, 1\] \(a fraction of the Panda's limits\), got 1.5"):
         PlannerConfig(speed_scale=1.5)
     with pytest.raises(ValueError, match=r"robot base y = -0.2 m: the robot stands across the board from the person"):
         PandaMount(base_m=(0.0, -0.2, 0.0))

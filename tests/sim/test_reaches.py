@@ -18,7 +18,8 @@ def reaches():
 def test_unseen_participants_have_their_arms_and_stances(reaches) -> None:
     arm = np.linalg.norm(reaches.wrist - reaches.elbow, axis=-1)
     assert np.median(arm) == pytest.approx(PAPER_PARTICIPANTS["p2"].forearm_m, abs=0.01)
-    assert stance_of("p3").shoulder_distance_m[1] < stance_of("p1").shoulder_distance_m[1] < stance_of("p2").shoulder_distance_m[1]
+    distance = {name: stance_of(name).shoulder_distance_m[1] for name in ("p1", "p2", "p3")}
+    assert distance["p3"] < distance["p1"] < distance["p2"]
     other = study_reaches("p3", 4, seed=2000)
     assert not np.allclose(other.wrist[:, -1], reaches.wrist[:, -1])  # each person their own reaches
 

@@ -125,7 +125,8 @@ def test_sink_specs() -> None:
         make_sink("udp:1")
     first = make_sink("zmq:tcp://127.0.0.1:56793")
     try:
-        with pytest.raises(ValueError, match=r"cannot publish on tcp://127.0.0.1:56793: .*; choose another with --sink zmq:ADDRESS"):
+        with pytest.raises(ValueError, match=r"cannot publish on tcp://127.0.0.1:56793: .*; "
+                                             r"choose another with --sink zmq:ADDRESS"):
             make_sink("zmq:tcp://127.0.0.1:56793")
     finally:
         first.close()
@@ -162,9 +163,9 @@ def test_the_listener_skips_what_it_cannot_decode_and_reads_on() -> None:
     listener = Listener(address)
     time.sleep(0.2)  # the subscription is in place
     try:
-        for parts in ([PREDICTION_TOPIC, b"{not json"], [PREDICTION_TOPIC, b"[1, 2]"], [PREDICTION_TOPIC + b".msgpack", b"\xc1"],
-                      [PREDICTION_TOPIC, b"\xff\xfe"], [PREDICTION_TOPIC, b"{}", b"extra"],
-                      [PREDICTION_TOPIC, json.dumps({"seq": 7}).encode()]):
+        for parts in ([PREDICTION_TOPIC, b"{not json"], [PREDICTION_TOPIC, b"[1, 2]"],
+                      [PREDICTION_TOPIC + b".msgpack", b"\xc1"], [PREDICTION_TOPIC, b"\xff\xfe"],
+                      [PREDICTION_TOPIC, b"{}", b"extra"], [PREDICTION_TOPIC, json.dumps({"seq": 7}).encode()]):
             publisher.send_multipart(parts)
         received = list(listener.messages(timeout_s=1.0))
     finally:

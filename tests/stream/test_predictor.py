@@ -113,8 +113,9 @@ def test_refuses_a_stream_without_the_models_channels(tiny_target: Checkpoint) -
     assert missing
     with pytest.raises(StreamError) as error:
         predictor.check_stream(wrist_only, 60.0, "serial:/dev/ttyACM0")
-    assert str(error.value) == (f"the model reads channels {missing} that serial:/dev/ttyACM0 does not send; use a model "
-                                "trained on a feature set the device provides (`imureach train ... --feature-set`)")
+    assert str(error.value) == (f"the model reads channels {missing} that serial:/dev/ttyACM0 does not send; "
+                                "use a model trained on a feature set the device provides "
+                                "(`imureach train ... --feature-set`)")
     with pytest.raises(StreamError, match="the model was trained at 60 Hz, the stream runs at 100 Hz"):
         predictor.check_stream(IMU_CHANNELS, 100.0)
 

@@ -105,7 +105,8 @@ def test_an_address_in_use_names_what_is_published_and_the_option() -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
     first = Publisher(address)
     try:
-        with pytest.raises(ValueError, match=rf"cannot publish on {address}: .*; choose another with --sink zmq:ADDRESS"):
+        with pytest.raises(ValueError,
+                           match=rf"cannot publish on {address}: .*; choose another with --sink zmq:ADDRESS"):
             Publisher(address)
         with pytest.raises(ValueError, match=rf"cannot publish the robot's state on {address}: .*; choose another "
                                              r"with --pub$"):

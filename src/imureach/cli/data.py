@@ -104,7 +104,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
 
 
 def _add_data(commands) -> None:
-    data = commands.add_parser("data", help="inspect a dataset").add_subparsers(title="data commands", metavar="COMMAND")
+    parser = commands.add_parser("data", help="inspect a dataset")
+    data = parser.add_subparsers(title="data commands", metavar="COMMAND")
     info = data.add_parser("info", help="print a summary of a dataset")
     info.add_argument("path", type=Path)
     info.set_defaults(run=_run_info)
@@ -144,7 +145,8 @@ def _add_import(commands) -> None:
     p = imports.add_parser("legacy", help="the original lab's TRAIN/ and TEST/ folders of per-episode pickles")
     p.add_argument("folder", type=Path)
     p.add_argument("--out", type=Path, required=True, help="dataset folder to write")
-    p.add_argument("--units", default="deg/s,g,mG", help="units of imu_data's gyro, accel, mag rows (default deg/s,g,mG)")
+    p.add_argument("--units", default="deg/s,g,mG",
+                   help="units of imu_data's gyro, accel, mag rows (default deg/s,g,mG)")
     p.add_argument("--participant", default="p1", help="participant name (default p1)")
     p.add_argument("--upper-arm", type=float, default=0.29, help="upper-arm length, m (default 0.29)")
     p.add_argument("--forearm", type=float, default=0.285, help="forearm length, m (default 0.285)")

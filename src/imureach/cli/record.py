@@ -13,7 +13,8 @@ from imureach.errors import InputError
 def add_commands(commands) -> None:
     p = commands.add_parser("record", help="a guided recording session with the band (and its motion capture)")
     p.add_argument("--source", help="serial:PORT, the band (e.g. serial:/dev/ttyACM0)")
-    p.add_argument("--protocol", default="framed", choices=("legacy", "framed"), help="serial protocol (default framed)")
+    p.add_argument("--protocol", default="framed", choices=("legacy", "framed"),
+                   help="serial protocol (default framed)")
     p.add_argument("--baud", type=int, default=115200)
     p.add_argument("--rate", type=float, default=60.0, help="the band's sample rate, Hz (default 60)")
     p.add_argument("--legacy-units", default="deg/s,g,mG", help="units of a legacy stream (default deg/s,g,mG)")
@@ -122,8 +123,9 @@ def _header_and_plan(args: argparse.Namespace):
     cells = tuple(args.cells.split(",")) if args.cells else None
     prompts = read_plan(args.plan) if args.plan else make_plan(board, PlanConfig(args.repeats, args.blocks, args.seed,
                                                                                     cells))
-    header = RecordingHeader(participant=Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm),
-                             protocol=args.protocol, sample_rate_hz=args.rate, plan=tuple(prompts), board=board,
+    participant = Participant(args.participant, args.upper_arm, args.forearm, args.height, args.arm)
+    header = RecordingHeader(participant=participant, protocol=args.protocol, sample_rate_hz=args.rate,
+                             plan=tuple(prompts), board=board,
                              window=EpisodeWindow(length=round(2.0 * args.rate)),  # 2 s, the paper's episodes
                              split=args.split, created_unix_s=time.time())
     return header, prompts

@@ -44,9 +44,9 @@ def _add_rendezvous(commands) -> None:
 def _run_rendezvous(args: argparse.Namespace) -> int:
     from imureach.models.checkpoint import load_checkpoint
     from imureach.outputs import RENDEZVOUS, check_into
-    from imureach.train.default_models import default_model
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
+    from imureach.train.default_models import default_model
 
     check_into(args.out, RENDEZVOUS, command="rendezvous")  # never into a dataset, a checkpoint or a report
     config = StudyConfig(reaches=args.reaches, participants=tuple(args.participants.split(",")), seed=args.seed,

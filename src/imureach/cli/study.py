@@ -8,7 +8,8 @@ from pathlib import Path
 
 def _add_reproduce(commands) -> None:
     p = commands.add_parser("reproduce", help="the paper's whole study, as a report (tables, figures, paper values)")
-    p.add_argument("--profile", default="quick", help="tiny (about a minute, a smoke run), quick (minutes) or full (the paper's protocol)")
+    p.add_argument("--profile", default="quick",
+                   help="tiny (about a minute, a smoke run), quick (minutes) or full (the paper's protocol)")
     p.add_argument("--out", type=Path, default=Path("report"), help="report folder (default report)")
     p.add_argument("--data", type=Path, help="dataset folder (default: simulate the profile's dataset)")
     p.add_argument("--seeds", type=int, default=1, help="repeat every run with this many seeds")

@@ -44,7 +44,8 @@ def add_commands(commands) -> None:
 def _study_options(p) -> None:
     p.add_argument("--model", help="wrist or target")
     p.add_argument("--trials", type=int, default=20, help="trials that finish, over all workers (default 20)")
-    p.add_argument("--data", type=Path, help="dataset folder (default: simulate the quick profile's campaign into --out)")
+    p.add_argument("--data", type=Path,
+                   help="dataset folder (default: simulate the quick profile's campaign into --out)")
     p.add_argument("--wrist", type=Path, help="target model: the wrist checkpoint (default: train one into --out)")
     p.add_argument("--study", help="study name (default: the model's name)")
     p.add_argument("--storage", help=f"journal file, sqlite:///FILE or postgresql://... (default OUT/{JOURNAL})")
@@ -123,7 +124,6 @@ def _quiet_optuna() -> None:
 
 def _run_tune(args: argparse.Namespace) -> int:
     from imureach.tune.run import tune
-
     from imureach.tune.storage import open_storage
 
     _quiet_optuna()
@@ -160,7 +160,8 @@ def _study_name(args: argparse.Namespace, storage) -> str:
         return args.study
     names = study_names(storage)
     if len(names) != 1:
-        raise InputError(f"the storage holds {len(names)} studies ({', '.join(names) or 'none'}); name one with --study")
+        raise InputError(f"the storage holds {len(names)} studies ({', '.join(names) or 'none'}); "
+                         "name one with --study")
     return names[0]
 
 

@@ -23,8 +23,8 @@ from imureach.data.meta import DatasetMeta
 from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
 from imureach.data.validate import validate_table
 from imureach.errors import InputError
-from imureach.textfile import read_text
 from imureach.outputs import DATASET, check_replace
+from imureach.textfile import read_text
 
 __all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
 

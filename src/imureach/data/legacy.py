@@ -113,7 +113,8 @@ def _numbers(values, path: Path, key: str) -> np.ndarray:
 def _positions(values, frames: int, path: Path, key: str) -> np.ndarray:
     array = _numbers(values, path, f"marker_data[{key!r}]")
     if array.shape != (frames, 3):
-        raise DatasetError(f"{path}: marker_data[{key!r}] has shape {array.shape}, expected ({frames}, 3) like imu_data")
+        raise DatasetError(f"{path}: marker_data[{key!r}] has shape {array.shape}, "
+                           f"expected ({frames}, 3) like imu_data")
     _finite(array, path, f"marker_data[{key!r}]", lambda frame, axis: f"frame {frame}, {AXES[axis]}")
     return array
 

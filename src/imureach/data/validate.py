@@ -73,7 +73,8 @@ def _cast(table: pa.Table, where: str) -> pa.Table:
         column = table.column(name)
         spec = COLUMNS_BY_NAME.get(name)
         if spec is not None and column.type != spec.type:
-            if pa.types.is_string(spec.type) != (pa.types.is_string(column.type) or pa.types.is_large_string(column.type)):
+            is_string = pa.types.is_string(column.type) or pa.types.is_large_string(column.type)
+            if pa.types.is_string(spec.type) != is_string:
                 raise DatasetError(f"{where}: column {name!r} has type {column.type}, expected {spec.type}")
             try:
                 column = column.cast(spec.type)

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from scipy.spatial.transform import Rotation
 
 from imureach.data.schema import MARKERS

@@ -77,7 +77,8 @@ def read_plan(path: Path) -> list[Prompt]:
     try:
         data = read_json(path, "write one with `imureach record --out DIR --write-plan`")
     except FileNotFoundError:
-        raise FileNotFoundError(f"plan file {path} not found (write one with `imureach record --out DIR --write-plan`)") from None
+        raise FileNotFoundError(f"plan file {path} not found "
+                                "(write one with `imureach record --out DIR --write-plan`)") from None
     items = data.get("plan") if isinstance(data, dict) else None
     if not isinstance(items, list) or not items:
         raise InputError(f'{path}: expected {{"plan": [{{"number": 0, "block": 0, "cell": "C3"}}, ...]}}')

@@ -92,7 +92,8 @@ class RecordingHeader:
             raise InputError(f"{where}: channels differ from imureach's 18 IMU channels")
         try:
             return cls(participant=Participant(**data["participant"]), protocol=str(data["protocol"]),
-                       sample_rate_hz=float(data["sample_rate_hz"]), plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
+                       sample_rate_hz=float(data["sample_rate_hz"]),
+                       plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
                        window=EpisodeWindow(**data["window"]), board=Board(**data["board"]),
                        split=str(data["split"]), created_unix_s=float(data["created_unix_s"]))
         except (KeyError, TypeError, ValueError) as error:

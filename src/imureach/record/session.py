@@ -69,7 +69,8 @@ class Levels:
         if self.values is None:
             return f"link: {self.link}"
         rate = (len(self.arrivals) - 1) / (self.arrivals[-1] - self.arrivals[0]) if len(self.arrivals) > 1 else 0.0
-        bands = [_band_levels(name, self.values[o:o + 9].astype(np.float64)) for name, o in (("wrist", 0), ("upper arm", 9))]
+        bands = [_band_levels(name, self.values[o:o + 9].astype(np.float64))
+                 for name, o in (("wrist", 0), ("upper arm", 9))]
         return f"{' | '.join(bands)} | {rate:4.1f} Hz | lost {self.lost} | link {self.link}"
 
 

@@ -34,7 +34,8 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.speed_scale <= 1:
-            raise InputError(f"speed_scale must be in (0, 1] (a fraction of the Panda's limits), got {self.speed_scale}")
+            raise InputError(f"speed_scale must be in (0, 1] (a fraction of the Panda's limits), "
+                             f"got {self.speed_scale}")
         if self.rate_hz <= 0:
             raise InputError(f"rate_hz must be positive, got {self.rate_hz}")
         if not 0 <= self.handover_offset_m <= 0.1:

@@ -67,9 +67,11 @@ def run_simulation(config: SimulatorConfig) -> Simulation:
     bodies = sample_bodies(height, side, config.board, config.stance, rng["bodies"])
     rest = sample_rest(bodies, upper_arm + forearm, rng["rest"])
     bodies, rest = step_back_from_board(bodies, rest)
-    plan = sample_plan(bodies, rest, target, upper_arm, forearm, side, protocol.duration_s, config.motion, rng["motion"])
+    plan = sample_plan(bodies, rest, target, upper_arm, forearm, side, protocol.duration_s, config.motion,
+                       rng["motion"])
 
-    timestamps = sample_times(len(episodes), protocol.episode_length, protocol.sample_rate_hz, protocol.timing_jitter_s, rng["timing"])
+    timestamps = sample_times(len(episodes), protocol.episode_length, protocol.sample_rate_hz,
+                              protocol.timing_jitter_s, rng["timing"])
     h = DIFFERENCE_STEP_S
     states = [arm_state(plan, timestamps + offset) for offset in (-h, 0.0, h)]
     mounts = {
@@ -160,7 +162,8 @@ def to_dataset(sim: Simulation) -> Dataset:
         board=config.board,
         gravity_m_s2=(0.0, 0.0, -config.gravity_m_s2),
         magnetic_field_uT=tuple(float(v) for v in earth_field_uT(config.magnetic_field)),
-        splits={split: int((episodes.split == split).sum()) for split in ("train", "test") if (episodes.split == split).any()},
+        splits={split: int((episodes.split == split).sum())
+                for split in ("train", "test") if (episodes.split == split).any()},
         source={
             "kind": "simulator",
             "imureach_version": imureach.__version__,

@@ -87,7 +87,8 @@ def run_job(job: Job, data_path: str, cache: str, profile: StudyProfile) -> dict
         profile = profile.with_seed(job.seed)
         wrist = None
         if job.wrist_dependency is not None:
-            wrist = load_checkpoint(Path(cache) / job.wrist_dependency.key(dataset.meta.content_hash, profile) / "model")
+            key = job.wrist_dependency.key(dataset.meta.content_hash, profile)
+            wrist = load_checkpoint(Path(cache) / key / "model")
         if job.kind == "wrist":
             config = profile.training.wrist if job.curriculum else profile.training.wrist.without_curriculum()
             checkpoint = train_wrist(dataset, WristModelConfig(feature_set=job.feature_set), config, progress=False)

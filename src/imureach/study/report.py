@@ -76,7 +76,8 @@ def wrist_table(results: Results, profile: StudyProfile) -> list[list[str]]:
         rows.append([FEATURE_SET_LABELS[fs], _cell(results.evaluations(kind="wrist", feature_set=fs, curriculum=False)),
                      _cell(results.evaluations(kind="wrist", feature_set=fs)),
                      _paper(paper.WRIST_TABLE[fs]["direct"]), _paper(paper.WRIST_TABLE[fs]["curriculum"])])
-    rows.append(["filter_fk (AHRS + eq. 1-3), reference", _cell(results.baselines().get("filter_fk", [])), "", "-", "-"])
+    reference = _cell(results.baselines().get("filter_fk", []))
+    rows.append(["filter_fk (AHRS + eq. 1-3), reference", reference, "", "-", "-"])
     return rows
 
 
@@ -85,7 +86,8 @@ def target_table(results: Results, profile: StudyProfile) -> list[list[str]]:
     for fs in profile.feature_sets:
         rows.append([FEATURE_SET_LABELS[fs],
                      _cell(results.evaluations(kind="target", feature_set=fs, input="raw", window=profile.window)),
-                     _cell(results.evaluations(kind="target", feature_set=fs, input="raw+positions", window=profile.window)),
+                     _cell(results.evaluations(kind="target", feature_set=fs, input="raw+positions",
+                                               window=profile.window)),
                      _paper(paper.TARGET_TABLE[fs]["lstm"]), _paper(paper.TARGET_TABLE[fs]["lstm_pos"])])
     rows.append(["Approx. wrist position only", "-", _cell(results.evaluations(kind="target", window=profile.window)),
                  "-", _paper(paper.TARGET_TABLE["positions"]["lstm_pos"])])
@@ -127,17 +129,21 @@ def make_figures(results: Results, profile: StudyProfile, board: Board, folder: 
                                 results.evaluations(kind="target", input="raw", window=profile.window)) if e]
     over_time += [v[0] for v in results.baselines().values() if v[0].kind == "target"]
     if over_time:
-        figures["Fig. 8: target error over time"] = plot_error_over_time(over_time, rate, folder / "fig8_error_over_time.png")
+        path = folder / "fig8_error_over_time.png"
+        figures["Fig. 8: target error over time"] = plot_error_over_time(over_time, rate, path)
     by_window = [e[0] for w in sorted(set(profile.windows) | {profile.window})
                  if (e := results.evaluations(kind="target", window=w))]
     if len(by_window) > 1:
-        figures["Fig. 7: target error against window length"] = plot_error_vs_window(by_window, folder / "fig7_error_vs_window.png")
+        path = folder / "fig7_error_vs_window.png"
+        figures["Fig. 7: target error against window length"] = plot_error_vs_window(by_window, path)
     pos_all = results.evaluations(kind="target", input="raw+positions", window=profile.window)
     if pos_all:
-        figures["Fig. 10: LSTM-Pos (all sensors) error over the board"] = plot_heatmaps(pos_all[0], board, folder / "fig10_heatmaps_lstm_pos.png")
+        path = folder / "fig10_heatmaps_lstm_pos.png"
+        figures["Fig. 10: LSTM-Pos (all sensors) error over the board"] = plot_heatmaps(pos_all[0], board, path)
     lstm = results.evaluations(kind="target", input="raw", window=profile.window)
     if lstm:
-        figures["Fig. 9: plain LSTM error over the board"] = plot_heatmaps(lstm[0], board, folder / "fig9_heatmaps_lstm.png")
+        path = folder / "fig9_heatmaps_lstm.png"
+        figures["Fig. 9: plain LSTM error over the board"] = plot_heatmaps(lstm[0], board, path)
     return figures
 
 
@@ -229,9 +235,11 @@ def _html(header, tables, figures, notes, failures) -> str:
         parts += [f"<h2>{html.escape(title)}</h2>", table(rows)]
     for title, path in figures.items():
         data = base64.b64encode(path.read_bytes()).decode()
-        parts += [f"<h2>{html.escape(title)}</h2>", f"<img alt='{html.escape(title)}' src='data:image/png;base64,{data}'>"]
+        image = f"<img alt='{html.escape(title)}' src='data:image/png;base64,{data}'>"
+        parts += [f"<h2>{html.escape(title)}</h2>", image]
     parts += ["<h2>What agrees and what does not</h2><ul>", *(f"<li>{html.escape(n)}</li>" for n in notes), "</ul>"]
     if failures:
-        parts += ["<h2 class='fail'>Failed runs</h2><ul>", *(f"<li class='fail'>{html.escape(f)}</li>" for f in failures), "</ul>"]
+        items = [f"<li class='fail'>{html.escape(f)}</li>" for f in failures]
+        parts += ["<h2 class='fail'>Failed runs</h2><ul>", *items, "</ul>"]
     parts.append("</body></html>")
     return "\n".join(parts)

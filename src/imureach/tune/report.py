@@ -25,7 +25,8 @@ TOP = 5  # trials in the table
 
 
 def best_trials(study: optuna.Study, top: int = TOP) -> list[dict[str, Any]]:
-    complete = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: (t.value, t.number))
+    trials = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    complete = sorted(trials, key=lambda t: (t.value, t.number))
     return [_row(t) for t in complete[:top]]
 
 

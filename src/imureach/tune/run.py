@@ -12,10 +12,10 @@ from tqdm import tqdm
 
 from imureach.errors import InputError
 from imureach.tune.export import Exported, export_best
+from imureach.tune.processes import clean_up, failure, spawn_workers
 from imureach.tune.queue import FINISHED, count, create_or_resume, load
 from imureach.tune.spec import TuneSpec, spec_of
 from imureach.tune.storage import open_storage, redact
-from imureach.tune.processes import clean_up, failure, spawn_workers
 from imureach.tune.worker import interrupt, load_setup
 
 

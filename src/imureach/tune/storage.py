@@ -40,7 +40,8 @@ def open_storage(url: str, create: bool = True) -> BaseStorage:
 
 def _journal(path: Path, create: bool) -> JournalStorage:
     if path.is_dir():
-        raise InputError(f"storage {str(path)!r} is a folder; give the journal file in it, e.g. {path / 'study.journal'}")
+        raise InputError(f"storage {str(path)!r} is a folder; "
+                         f"give the journal file in it, e.g. {path / 'study.journal'}")
     if not create and not path.exists():
         raise FileNotFoundError(f"{path}: no study file here; create a study with `imureach tune` (or "
                                 "`imureach tune create`), or pass its --storage")
