@@ -16,10 +16,12 @@ from imureach.eval.evaluate import (
     results_table,
     write_results,
 )
-from imureach.models.checkpoint import load_checkpoint
+from imureach.models.armvec import ArmVecModelConfig
+from imureach.models.checkpoint import load_checkpoint, save_checkpoint
 from imureach.outputs import DEMO, check_into
 from imureach.sim.config import SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
+from imureach.train.armvec import train_armvec
 from imureach.train.default_models import train_pair
 from imureach.train.profiles import training_profile
 from imureach.viz.dataset import plot_coverage, plot_episode
@@ -52,16 +54,24 @@ def _figures(ctx: DemoContext) -> None:
 
 def _train(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    wrist, target = train_pair(dataset, training_profile("quick").with_seed(ctx.seed), ctx.out / "models")
+    profile = training_profile("quick").with_seed(ctx.seed)
+    wrist, target = train_pair(dataset, profile, ctx.out / "models")
     print(f"    wrist MLP: {wrist.parameter_count} parameters, validation error {wrist.metrics['val_mm']:.1f} mm")
     print(f"    LSTM-Pos: {target.parameter_count} parameters, validation error {target.metrics['val_mm']:.1f} mm")
-    ctx.results.append(f"models: {ctx.out / 'models' / 'wrist'}, {ctx.out / 'models' / 'lstm_pos'}")
+    # the arm vector and the shoulder's prior kept apart (LSTM-Pos stays on the paper's MLP)
+    armvec = train_armvec(dataset, ArmVecModelConfig(), profile.wrist)
+    save_checkpoint(armvec, ctx.out / "models" / "armvec")
+    print(f"    armvec: {armvec.parameter_count} parameters, validation arm-vector error "
+          f"{armvec.metrics['val_mm']:.1f} mm")
+    ctx.results.append(f"models: {ctx.out / 'models' / 'wrist'}, {ctx.out / 'models' / 'armvec'}, "
+                       f"{ctx.out / 'models' / 'lstm_pos'}")
 
 
 def _evaluate(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    wrist, target = (load_checkpoint(ctx.out / "models" / name) for name in ("wrist", "lstm_pos"))
-    results = [evaluate_checkpoint(wrist, dataset), evaluate_checkpoint(target, dataset)]
+    wrist, armvec, target = (load_checkpoint(ctx.out / "models" / name)
+                             for name in ("wrist", "armvec", "lstm_pos"))
+    results = [evaluate_checkpoint(model, dataset) for model in (wrist, armvec, target)]
     results += evaluate_baselines(dataset, wrist)
     table = results_table(results)
     print("\n".join("    " + line for line in table))
@@ -69,7 +79,7 @@ def _evaluate(ctx: DemoContext) -> None:
     write_results(results, out / "results.json")
     plot_error_over_time([r for r in results if r.kind == "target"], dataset.meta.sample_rate_hz,
                          out / "error_over_time.png")
-    plot_heatmaps(results[1], dataset.meta.board, out / "heatmap_lstm_pos.png")
+    plot_heatmaps(results[2], dataset.meta.board, out / "heatmap_lstm_pos.png")
     ctx.results += ["test errors (mm):", *table, f"evaluation: {out}"]
 
 
@@ -147,7 +157,7 @@ def _rendezvous(ctx: DemoContext, reaches: int = 4) -> None:
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches)", _simulate),
     ("draw the dataset's figures", _figures),
-    ("train the wrist MLP and LSTM-Pos (quick profile)", _train),
+    ("train the wrist MLP, LSTM-Pos and the armvec wrist model (quick profile)", _train),
     ("evaluate them against the baselines on the test split", _evaluate),
     ("stream simulated reaches through the simulated serial device and the predictor", _stream),
     ("the robot: a Panda meets the hand of three participants (two unseen), predictive vs reactive", _rendezvous),

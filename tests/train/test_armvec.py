@@ -50,10 +50,11 @@ def test_evaluation_reports_the_wrist_with_the_prior_the_arm_vector_and_the_true
     # with the true shoulder the wrist's error is the arm vector's, by construction
     assert result.info["wrist_true_shoulder_mm"] == pytest.approx(arm_mm, rel=1e-5)
     assert result.to_dict()["arm_vector_mm"] == result.info["arm_vector_mm"]
-    row = results_table([result])[3]
+    (row,) = results_table([result])[2:]  # one row: the wrist with the prior, then the other two
     true_mm = result.info["wrist_true_shoulder_mm"]
-    assert row.split() == ["arm", "vector", f"{arm_mm:.1f}", "mm;", "wrist", "with", "the", "true",
-                           "shoulder", f"{true_mm:.1f}", "mm"]
+    assert row.split()[:3] == ["armvec[all]", "wrist", f"{result.summary.mean_mm:.1f}"]
+    assert row.split()[-9:] == ["arm", "vector", f"{arm_mm:.1f},", "wrist", "with", "the", "true",
+                                "shoulder", f"{true_mm:.1f}"]
 
 
 @pytest.fixture(scope="module")

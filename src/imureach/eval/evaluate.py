@@ -97,10 +97,10 @@ def results_table(results: list[Evaluation], times: tuple[str, ...] = ("1", "1.3
         row = f"{r.name:34s} {r.kind:6s} {r.summary.mean_mm:8.1f} +/- {r.summary.std_mm:5.1f}"
         if r.kind == "target":
             row += "".join(f" {r.summary.at_times_mm[t]:8.1f}" for t in times)
+        if "arm_vector_mm" in r.info:  # the mean is with the prior shoulder
+            row += (f"  arm vector {r.info['arm_vector_mm']:.1f}, wrist with the true shoulder "
+                    f"{r.info['wrist_true_shoulder_mm']:.1f}")
         lines.append(row)
-        if "arm_vector_mm" in r.info:
-            lines.append(f"{'':34s}   arm vector {r.info['arm_vector_mm']:.1f} mm; wrist with the true "
-                         f"shoulder {r.info['wrist_true_shoulder_mm']:.1f} mm")
     return lines
 
 
