@@ -20,14 +20,15 @@ TRAIN = ["--hidden", "8", "--epochs", "1", "--no-curriculum", "--quiet"]
 def test_train_evaluate_and_stream_an_armvec_model_with_a_given_shoulder(
         small_dataset_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     model = tmp_path / "armvec"
-    train = ["train", "wrist", "--kind", "armvec", "--data", str(small_dataset_dir), "--out", str(model), *TRAIN]
+    data = str(small_dataset_dir)
+    train = ["train", "wrist", "--kind", "armvec", "--data", data, "--out", str(model), *TRAIN]
     assert main(train) == 0
     assert load_checkpoint(model).kind == "armvec"
     capsys.readouterr()
     assert main(train) == 2
     assert "already exists (an armvec wrist checkpoint); choose another folder" in capsys.readouterr().err
 
-    evaluation = ["evaluate", "--data", str(small_dataset_dir), "--model", str(model), "--out", str(tmp_path / "e")]
+    evaluation = ["evaluate", "--data", data, "--model", str(model), "--out", str(tmp_path / "e")]
     assert main(evaluation) == 0
     assert "arm vector" in capsys.readouterr().out
     (result,) = json.loads((tmp_path / "e" / "results.json").read_text())
@@ -35,7 +36,7 @@ def test_train_evaluate_and_stream_an_armvec_model_with_a_given_shoulder(
     assert result["wrist_true_shoulder_mm"] == pytest.approx(result["arm_vector_mm"], rel=1e-5)
 
     out = tmp_path / "predictions.jsonl"
-    assert main(["stream", "--source", f"replay:{small_dataset_dir}", "--model", str(model), "--onset", "none",
+    assert main(["stream", "--source", f"replay:{data}", "--model", str(model), "--onset", "none",
                  "--shoulder", "0.05,-0.5,0.42", "--sink", f"jsonl:{out}"]) == 0
     assert "shoulder at 0.050, -0.500, 0.420 m (given)" in capsys.readouterr().err
     imu = episode_arrays(read_dataset(small_dataset_dir), "test").imu
