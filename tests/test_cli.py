@@ -100,9 +100,12 @@ def test_print_config_round_trips(capsys: pytest.CaptureFixture, tmp_path: Path)
 
 @pytest.mark.slow
 def test_demo_runs_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert main(["demo", "--out", str(tmp_path)]) == 0
+    # every stage as the README's demo runs it, on the tiny training profile (the default, quick,
+    # is the README's own command: benchmarks time it)
+    assert main(["demo", "--out", str(tmp_path), "--profile", "tiny"]) == 0
     out = capsys.readouterr().out
-    assert "[1/" in out and "imureach demo finished" in out
+    assert "[1/" in out and "[6/6]" in out and "imureach demo finished" in out
+    assert json.loads((tmp_path / "demo.json").read_text()) == {"seed": 0, "profile": "tiny"}
     dataset = read_dataset(tmp_path / "dataset")
     assert dataset.meta.splits == {"train": 840, "test": 336}
     for name in ("coverage", "episode_0", "episode_1", "episode_2"):

@@ -32,6 +32,7 @@ from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 class DemoContext:
     out: Path
     seed: int
+    profile: str = "quick"  # the training profile (train/profiles.py); "tiny" for a smoke run
     results: list[str] = dataclasses.field(default_factory=list)  # lines for the final summary
 
 
@@ -54,7 +55,7 @@ def _figures(ctx: DemoContext) -> None:
 
 def _train(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    profile = training_profile("quick").with_seed(ctx.seed)
+    profile = training_profile(ctx.profile).with_seed(ctx.seed)
     wrist, target = train_pair(dataset, profile, ctx.out / "models")
     print(f"    wrist MLP: {wrist.parameter_count} parameters, validation error {wrist.metrics['val_mm']:.1f} mm")
     print(f"    LSTM-Pos: {target.parameter_count} parameters, validation error {target.metrics['val_mm']:.1f} mm")
@@ -135,8 +136,9 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
             cells.append("    --" if error is None else f"{error:6.0f}")
         print(f"      reach {reach} to {truth['target_cell']}: " + "  ".join(cells))
     warm = np.array(latencies[60:]) * 1000
+    p50, p99 = np.percentile(warm, 50), np.percentile(warm, 99)
     line = (f"streaming: {counters['predictions']} predictions, {counters['decoder_lost']} samples lost, latency "
-            f"(last byte read to prediction) p50 {np.percentile(warm, 50):.2f} ms, p99 {np.percentile(warm, 99):.2f} ms")
+            f"(last byte read to prediction) p50 {p50:.2f} ms, p99 {p99:.2f} ms")
     print("    " + line)
     ctx.results.append(line)
 
@@ -157,18 +159,19 @@ def _rendezvous(ctx: DemoContext, reaches: int = 4) -> None:
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches)", _simulate),
     ("draw the dataset's figures", _figures),
-    ("train the wrist MLP, LSTM-Pos and the armvec wrist model (quick profile)", _train),
+    ("train the wrist MLP, LSTM-Pos and the armvec wrist model", _train),
     ("evaluate them against the baselines on the test split", _evaluate),
     ("stream simulated reaches through the simulated serial device and the predictor", _stream),
     ("the robot: a Panda meets the hand of three participants (two unseen), predictive vs reactive", _rendezvous),
 ]
 
 
-def run_demo(out: Path, seed: int = 0) -> int:
-    ctx = DemoContext(out=Path(out), seed=seed)
+def run_demo(out: Path, seed: int = 0, profile: str = "quick") -> int:
+    ctx = DemoContext(out=Path(out), seed=seed, profile=profile)
+    training_profile(profile)  # an unknown name is refused before anything is written
     # the demo replaces its own dataset/ and models/: only in a new or empty folder, or an earlier demo's
     check_into(ctx.out, DEMO, command="demo", strict=True)
-    write_json(ctx.out / DEMO.markers[0], {"seed": seed})
+    write_json(ctx.out / DEMO.markers[0], {"seed": seed, "profile": profile})
     started = time.perf_counter()
     for number, (title, stage) in enumerate(STAGES, start=1):
         print(f"[{number}/{len(STAGES)}] {title} ...", flush=True)

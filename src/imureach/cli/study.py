@@ -28,13 +28,15 @@ def _add_demo(commands) -> None:
     p = commands.add_parser("demo", help="run every stage end to end on simulated data")
     p.add_argument("--out", type=Path, default=Path("imureach-demo"), help="output folder (default imureach-demo)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--profile", default="quick",
+                   help="training profile: quick (default) or tiny (a smoke run in well under a minute of training)")
     p.set_defaults(run=_run_demo)
 
 
 def _run_demo(args: argparse.Namespace) -> int:
     from imureach.demo import run_demo
 
-    return run_demo(args.out, seed=args.seed)
+    return run_demo(args.out, seed=args.seed, profile=args.profile)
 
 
 def add_commands(commands) -> None:
