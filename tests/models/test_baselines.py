@@ -33,7 +33,8 @@ def minimum_jerk_reaches(model: MinimumJerk, onset_index: int, duration_index: i
 
 
 def test_registries() -> None:
-    assert TARGET_BASELINES == {"mean_target": MeanTarget, "min_jerk": MinimumJerk, "nearest_neighbour": NearestNeighbour}
+    assert TARGET_BASELINES == {"mean_target": MeanTarget, "min_jerk": MinimumJerk,
+                                "nearest_neighbour": NearestNeighbour}
     assert WRIST_BASELINES == {"filter_fk": FilterForwardKinematics}
 
 

@@ -229,7 +229,8 @@ def test_other_units_are_refused(saved_wrist_dir: Path, written_dataset: Dataset
     meta = written_dataset.meta.replace(units={**written_dataset.meta.units, quantity: unit})
     with pytest.raises(CheckpointError) as error:
         check_compatible(loaded, meta, where="dataset split 'test'")
-    assert message(error) == f"{saved_wrist_dir} expects {quantity} in {UNITS[quantity]}, dataset split 'test' has {unit}"
+    expected = f"{saved_wrist_dir} expects {quantity} in {UNITS[quantity]}, dataset split 'test' has {unit}"
+    assert message(error) == expected
 
 
 def test_episodes_shorter_than_the_window_are_refused(saved_target_dir: Path, written_dataset: Dataset) -> None:

@@ -80,7 +80,8 @@ def test_a_changed_wrist_config_is_refused_through_the_target(target_copy: Path)
     meta["sample_rate_hz"] = 59.0  # the wrist folder rehashed on its own: a valid checkpoint
     write_meta(target_copy / "wrist", meta, rehash=True)
     assert load_checkpoint(target_copy / "wrist").sample_rate_hz == 59.0
-    assert refused(target_copy) == f"{target_copy / 'wrist'}: wrist model is not the one this target model was trained on"
+    expected = f"{target_copy / 'wrist'}: wrist model is not the one this target model was trained on"
+    assert refused(target_copy) == expected
 
 
 @pytest.mark.parametrize(("key", "value", "bound"), [

@@ -90,7 +90,8 @@ def test_target_config_names_and_inputs() -> None:
 @pytest.mark.parametrize(
     ("build", "message"),
     [
-        (lambda: TargetModelConfig(input="imu"), "target model: input must be one of ('positions', 'raw+positions', 'raw'), got 'imu'"),
+        (lambda: TargetModelConfig(input="imu"),
+         "target model: input must be one of ('positions', 'raw+positions', 'raw'), got 'imu'"),
         (lambda: TargetModelConfig(window=0), "target model: window must be a whole number from 1 to 600, got 0"),
         (lambda: TargetModelConfig(feature_set="x"), "target model: unknown feature_set 'x'; choose from"),
         (lambda: WristModelConfig(feature_set="x"), "wrist model: unknown feature_set 'x'; choose from"),

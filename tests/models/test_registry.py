@@ -26,7 +26,7 @@ from imureach.models.stepper import StateStepper, WindowStepper
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 from imureach.train.data import episode_arrays
-from tests.models.toy_kinds import LINEAR_WRIST, RECURRENT_TARGET, toy_kinds  # noqa: F401 (a fixture)
+from tests.models.toy_kinds import LINEAR_WRIST, RECURRENT_TARGET
 
 BUILT_IN = tuple(MODEL_KINDS)  # at collection: the package's own kinds
 REPLAY = PredictorConfig(onset="none")

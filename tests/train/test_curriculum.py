@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from imureach.train.curriculum import CurriculumConfig, Event, ReverseCurriculum, State
 
 
-def curriculum(n_steps: int = 35, block: int = 10, threshold_mm: float = 50.0, max_epochs: int = 3) -> ReverseCurriculum:
+def curriculum(n_steps: int = 35, block: int = 10, threshold_mm: float = 50.0,
+               max_epochs: int = 3) -> ReverseCurriculum:
     return ReverseCurriculum(CurriculumConfig(block=block, threshold_mm=threshold_mm, max_epochs_per_stage=max_epochs),
                              n_steps)
 

@@ -73,7 +73,8 @@ def _fit_and_save(args: argparse.Namespace, train) -> int:
     shutil.rmtree(state_dir, ignore_errors=True)
     metrics = checkpoint.metrics
     print(f"wrote {args.out}: {checkpoint.parameter_count} parameters, curriculum {metrics['status']} "
-          f"({metrics['fraction_reached']:.0%} of time steps admitted), best validation error {metrics['val_mm']:.1f} mm")
+          f"({metrics['fraction_reached']:.0%} of time steps admitted), "
+          f"best validation error {metrics['val_mm']:.1f} mm")
     if metrics["status"] != "complete":
         print(f"imureach: warning: the curriculum is {metrics['status']}: the run "
               + ("never reached the threshold within a stage's epoch budget (disqualified)" if metrics["status"] ==
@@ -169,7 +170,8 @@ def _slug(name: str) -> str:
 
 
 def _add_baselines(commands) -> None:
-    p = commands.add_parser("baselines", help="evaluate the baselines (mean_target, min_jerk, nearest_neighbour, filter_fk)")
+    p = commands.add_parser("baselines",
+                            help="evaluate the baselines (mean_target, min_jerk, nearest_neighbour, filter_fk)")
     p.add_argument("--data", type=Path, required=True)
     p.add_argument("--wrist", type=Path, required=True, help="wrist model whose estimates the target baselines use")
     p.add_argument("--model", type=Path, nargs="*", default=[], help="trained checkpoints to show alongside")

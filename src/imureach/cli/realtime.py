@@ -85,7 +85,8 @@ def _run_device_simulate(args: argparse.Namespace) -> int:
 def _add_stream(commands) -> None:
     p = commands.add_parser("stream", help="device or recording -> streaming predictor -> ZeroMQ / JSON lines / LSL")
     p.add_argument("--source", required=True, help="serial:PORT (a device) or replay:DATASET (its test episodes)")
-    p.add_argument("--protocol", default="legacy", choices=("legacy", "framed"), help="serial protocol (default legacy)")
+    p.add_argument("--protocol", default="legacy", choices=("legacy", "framed"),
+                   help="serial protocol (default legacy)")
     p.add_argument("--baud", type=int, default=57600)
     p.add_argument("--legacy-units", default="deg/s,g,mG",
                    help="units of the legacy stream's gyro, accel, mag values (default deg/s,g,mG)")
@@ -96,7 +97,8 @@ def _add_stream(commands) -> None:
                                                    "(default zmq)")
     p.add_argument("--onset", default="detect", choices=("detect", "none"),
                    help="start each reach at motion onset (default) or at the stream's start")
-    p.add_argument("--realtime", action="store_true", help="replay at the recording's rate (default: as fast as possible)")
+    p.add_argument("--realtime", action="store_true",
+                   help="replay at the recording's rate (default: as fast as possible)")
     p.add_argument("--poll", default="block", choices=("block", "spin"),
                    help="serial reads: block (default) or spin, which spends a core to cut latency by a third")
     p.add_argument("--cpu", type=int, help="run the loop on this CPU only")

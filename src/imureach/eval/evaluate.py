@@ -40,7 +40,8 @@ def _summarize(errors: np.ndarray, arrays: EpisodeArrays, dataset: Dataset) -> E
     return summarize(errors, arrays.target_cell, dataset.meta.board, dataset.meta.sample_rate_hz)
 
 
-def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "test", name: str | None = None) -> Evaluation:
+def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "test",
+                        name: str | None = None) -> Evaluation:
     """Any checkpoint, through its kind's batch predictions: a wrist estimator against the wrist at
     every frame, a target predictor against the final wrist position."""
     check_compatible(checkpoint, dataset.meta, where=f"dataset split {split!r}")

@@ -332,10 +332,12 @@ def check_compatible(checkpoint: Checkpoint, meta: DatasetMeta, where: str = "da
         raise CheckpointError(f"{name} reads channels {missing} that {where} does not have")
     for quantity in QUANTITIES:
         if meta.units.get(quantity) != UNITS[quantity]:
-            raise CheckpointError(f"{name} expects {quantity} in {UNITS[quantity]}, {where} has {meta.units.get(quantity)}")
+            raise CheckpointError(f"{name} expects {quantity} in {UNITS[quantity]}, "
+                                  f"{where} has {meta.units.get(quantity)}")
     if abs(meta.sample_rate_hz - checkpoint.sample_rate_hz) > 1e-6:
         raise CheckpointError(
-            f"{name} was trained at {checkpoint.sample_rate_hz:g} Hz, {where} is sampled at {meta.sample_rate_hz:g} Hz; "
+            f"{name} was trained at {checkpoint.sample_rate_hz:g} Hz, "
+            f"{where} is sampled at {meta.sample_rate_hz:g} Hz; "
             "resample the data or train on data at this rate"
         )
     window = model_kind(checkpoint.kind).history(checkpoint.model.config)

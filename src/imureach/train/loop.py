@@ -70,7 +70,9 @@ class Task(Protocol):
 
     n_steps: int
 
-    def batches(self, admitted: int, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]: ...
+    def batches(
+        self, admitted: int, batch_size: int, rng: np.random.Generator
+    ) -> Iterator[dict[str, torch.Tensor]]: ...
 
     def validation_error_mm(self, model: torch.nn.Module) -> float: ...
 

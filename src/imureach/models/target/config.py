@@ -36,7 +36,8 @@ class TargetModelConfig:
         if self.input not in TARGET_INPUTS:
             raise InputError(f"target model: input must be one of {TARGET_INPUTS}, got {self.input!r}")
         if self.feature_set not in FEATURE_SETS:
-            raise InputError(f"target model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
+            raise InputError(f"target model: unknown feature_set {self.feature_set!r}; "
+                             f"choose from {sorted(FEATURE_SETS)}")
         for name, bound in SIZE_BOUNDS.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= bound:

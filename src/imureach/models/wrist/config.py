@@ -27,7 +27,8 @@ class WristModelConfig:
 
     def __post_init__(self) -> None:
         if self.feature_set not in FEATURE_SETS:
-            raise InputError(f"wrist model: unknown feature_set {self.feature_set!r}; choose from {sorted(FEATURE_SETS)}")
+            raise InputError(f"wrist model: unknown feature_set {self.feature_set!r}; "
+                             f"choose from {sorted(FEATURE_SETS)}")
         if not 1 <= len(self.hidden_sizes) <= MAX_LAYERS:
             raise InputError(f"wrist model: hidden_sizes must hold 1 to {MAX_LAYERS} layer widths, "
                              f"got {len(self.hidden_sizes)}")
