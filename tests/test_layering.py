@@ -27,6 +27,8 @@ RULES = [
     (("imureach.sim", "imureach.data"), ("imureach.models", "imureach.train", "torch"),
      "data sources and the dataset know nothing of models"),
     (("imureach",), ("imureach.cli",), "no library module depends on the command line"),
+    (("imureach.tune",), ("imureach.study", "imureach.demo"),
+     "tuning shares the named campaigns and profiles, not the study"),
 ]
 
 

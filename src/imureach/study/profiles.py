@@ -6,7 +6,8 @@ import dataclasses
 from dataclasses import dataclass
 
 from imureach.features.sets import FEATURE_SETS
-from imureach.sim.config import ProtocolConfig, SimulatorConfig
+from imureach.sim.campaigns import campaign
+from imureach.sim.config import SimulatorConfig
 from imureach.train.profiles import TrainingProfile, training_profile
 
 
@@ -27,8 +28,7 @@ def quick() -> StudyProfile:
     """Every table row and figure, on a small dataset with the quick training: minutes on 2 cores."""
     return StudyProfile(
         name="quick",
-        simulator=SimulatorConfig(protocol=ProtocolConfig(train_per_cell=6, test_per_cell=2, train_sessions=3,
-                                                          test_sessions=1)),
+        simulator=campaign("quick"),
         training=training_profile("quick"),
         windows=(10, 30, 60),
     )
@@ -39,8 +39,7 @@ def tiny() -> StudyProfile:
     on 2 cores, for the test suite and a first look (its numbers mean little)."""
     return StudyProfile(
         name="tiny",
-        simulator=SimulatorConfig(protocol=ProtocolConfig(train_per_cell=2, test_per_cell=1, train_sessions=2,
-                                                          test_sessions=1)),
+        simulator=campaign("tiny"),
         training=training_profile("tiny"),
         windows=(10, 30),
     )
@@ -48,7 +47,7 @@ def tiny() -> StudyProfile:
 
 def full() -> StudyProfile:
     """The paper's protocol: the default dataset (840 / 336 reaches) and the default training."""
-    return StudyProfile(name="full", simulator=SimulatorConfig(), training=training_profile("full"))
+    return StudyProfile(name="full", simulator=campaign("full"), training=training_profile("full"))
 
 
 PROFILES = {"tiny": tiny, "quick": quick, "full": full}

@@ -1,4 +1,4 @@
-"""What a study trains on when no dataset is given: the quick study's campaign (so that tuned
+"""What a study trains on when no dataset is given: the quick campaign, as the quick study's (so that tuned
 errors compare with the quick report's), simulated into the output folder, and, for the target
 model, a wrist model trained on it with the quick training profile."""
 
@@ -14,8 +14,8 @@ from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from imureach.models.wrist import WristModelConfig
 from imureach.outputs import WRIST, check_replace
+from imureach.sim.campaigns import campaign
 from imureach.sim.simulator import simulate_dataset
-from imureach.study.profiles import quick
 from imureach.train.profiles import training_profile
 from imureach.train.wrist import train_wrist
 
@@ -29,8 +29,8 @@ def default_dataset(out: Path, seed: int) -> Path:
             raise InputError(f"{path} was simulated with seed {made}, not --seed {seed}; choose another --out for "
                              f"this seed, or pass --data {path} to tune on that dataset")
     else:
-        config = dataclasses.replace(quick().simulator, seed=seed)
-        print(f"simulating the quick profile's campaign into {path} (seed {seed}) ...")
+        config = campaign("quick", seed=seed)
+        print(f"simulating the quick campaign into {path} (seed {seed}) ...")
         write_dataset(simulate_dataset(config), path)
         print("\n".join("    " + line for line in summarize(read_dataset(path), str(path))))
     return path
