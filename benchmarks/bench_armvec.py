@@ -1,0 +1,232 @@
+"""The armvec wrist model beside the paper's wrist MLP on the default campaign.
+
+Both are trained the same way (default model sizes, WristTrainConfig with the reverse curriculum,
+the same validation session; each selects its epoch on its own label's validation error) from the
+same training seeds on one simulated campaign (SimulatorConfig(), 840 / 336 reaches). Reports, on
+the test split: the MLP's wrist error; the armvec model's wrist error with its training prior for
+the shoulder, its arm-vector error and its wrist error with the true shoulder given (standing in
+for calibration); the differences paired by seed; the arm's kinematics with the bands' true
+orientations and the true shoulder (no training: what perfect orientation estimates through the
+nominal mount would give), and the issue's goals checked against the numbers.
+
+    python benchmarks/bench_armvec.py [--seeds 3] [--epochs N] [--threads 1] [--print-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import write_section  # noqa: E402
+from bench_wrist_budget import interval, oracles  # noqa: E402
+
+from imureach.eval.evaluate import evaluate_checkpoint  # noqa: E402
+from imureach.models.armvec import ArmVecModelConfig  # noqa: E402
+from imureach.models.wrist import WristModelConfig  # noqa: E402
+from imureach.sim.config import SimulatorConfig  # noqa: E402
+from imureach.sim.simulator import run_simulation, to_dataset  # noqa: E402
+from imureach.train.armvec import train_armvec  # noqa: E402
+from imureach.train.wrist import WristTrainConfig, train_wrist  # noqa: E402
+
+GOAL_ARM_MM, GOAL_TRUE_SHOULDER_MM = 30.0, 35.0  # issue 13's acceptance
+
+
+def _fit(train, config, dataset, seed: int, epochs: int) -> dict:
+    started = time.perf_counter()
+    checkpoint = train(dataset, config, WristTrainConfig(seed=seed, epochs=epochs), progress=False)
+    seconds = time.perf_counter() - started
+    result = evaluate_checkpoint(checkpoint, dataset)
+    best = min(
+        (h for h in checkpoint.history if h["val_mm"] == checkpoint.metrics["val_mm"]),
+        key=lambda h: h["epoch"],
+        default=None,
+    )
+    return {
+        "seed": seed,
+        "test_mm": result.summary.mean_mm,
+        "status": checkpoint.metrics["status"],
+        "val_mm": checkpoint.metrics["val_mm"],
+        "best_epoch": best and best["epoch"],
+        "train_mm_at_best": best and best["train_mm"],
+        "train_seconds": seconds,
+        **{k: result.info[k] for k in ("arm_vector_mm", "wrist_true_shoulder_mm") if k in result.info},
+    }
+
+
+def measure(seeds: list[int], epochs: int, threads: int) -> dict:
+    started = time.perf_counter()
+    config = SimulatorConfig()
+    dataset = to_dataset(run_simulation(config))
+    mlp, armvec = [], []
+    for seed in seeds:
+        mlp.append(_fit(train_wrist, WristModelConfig(), dataset, seed, epochs))
+        armvec.append(_fit(train_armvec, ArmVecModelConfig(), dataset, seed, epochs))
+        print(
+            f"seed {seed}: MLP {mlp[-1]['test_mm']:.1f} mm; armvec: prior {armvec[-1]['test_mm']:.1f}, arm "
+            f"{armvec[-1]['arm_vector_mm']:.1f}, true shoulder {armvec[-1]['wrist_true_shoulder_mm']:.1f} mm "
+            f"({mlp[-1]['train_seconds']:.0f} + {armvec[-1]['train_seconds']:.0f} s)",
+            flush=True,
+        )
+    column = lambda runs, key: interval([r[key] for r in runs])  # noqa: E731
+    return {
+        "seeds": seeds,
+        "epochs": epochs,
+        "threads": threads,
+        "simulator_seed": config.seed,
+        "episodes": {split: int(n) for split, n in dataset.meta.splits.items()},
+        "mlp": {"runs": mlp, "wrist_mm": column(mlp, "test_mm")},
+        "armvec": {
+            "runs": armvec,
+            "wrist_prior_mm": column(armvec, "test_mm"),
+            "arm_vector_mm": column(armvec, "arm_vector_mm"),
+            "wrist_true_shoulder_mm": column(armvec, "wrist_true_shoulder_mm"),
+            "train_mm_at_best": column(armvec, "train_mm_at_best"),
+        },
+        "prior_minus_mlp_mm": interval([a["test_mm"] - m["test_mm"] for a, m in zip(armvec, mlp)]),
+        "oracles_mm": oracles(dataset),
+        "total_seconds": time.perf_counter() - started,
+    }
+
+
+# --- the report ---------------------------------------------------------------------------------
+
+
+def fmt(entry: dict) -> str:
+    if entry["low"] is None:
+        return f"{entry['mean']:.1f}"
+    return f"{entry['mean']:.1f} [{entry['low']:.1f}, {entry['high']:.1f}]"
+
+
+def _goal(entry: dict, goal: float, what: str) -> str:
+    if entry["high"] is not None and entry["high"] <= goal:
+        verdict = "met (the whole interval is at or below it)"
+    elif entry["mean"] <= goal:
+        verdict = "met on the mean, not by the whole interval"
+    else:
+        verdict = f"not met: {entry['mean'] - goal:.1f} mm above it"
+    return f"- {what} at most {goal:g} mm: {fmt(entry)} mm, {verdict}."
+
+
+def _prior_sentence(difference: dict, mlp: float) -> str:
+    if difference["low"] is not None and difference["high"] < 0:
+        verdict = "better than"
+    elif difference["low"] is not None and difference["low"] > 0:
+        verdict = "worse than"
+    else:
+        verdict = "not distinguishable from (the interval includes 0)"
+    return (
+        "- With the training prior alone, wrist error no worse than the paper's MLP: the difference, "
+        f"paired by seed, is {fmt(difference)} mm on the MLP's {mlp:.1f} mm, so the armvec model is "
+        f"{verdict} it." + (_why_worse() if verdict == "worse than" else "")
+    )
+
+
+def _why_worse() -> str:
+    return (" The paper's MLP, trained on the wrist, takes part of the shoulder's place from the arm's "
+            "signals (the stance shows in the arm's posture and heading); a constant prior cannot, so "
+            "the armvec model's wrist needs a better shoulder than the prior: one estimated from the "
+            "bands (per stance), a calibration or a torso band, through its shoulder input.")
+
+
+def _limits(results: dict) -> str:
+    arm, oracle = results["armvec"], results["oracles_mm"]["bands_true_shoulder"]
+    train_mm, arm_mm = arm["train_mm_at_best"]["mean"], arm["arm_vector_mm"]["mean"]
+    if arm_mm <= GOAL_ARM_MM:
+        return f"The arm vector reaches the goal ({arm_mm:.1f} mm against {GOAL_ARM_MM:g} mm)."
+    return (
+        f"What limits the arm vector: at its selected epoch the model errs by {train_mm:.1f} mm on its "
+        f"training sessions against {arm_mm:.1f} mm on the test sessions, so it fits sessions it has seen "
+        f"{arm_mm / train_mm:.1f} times better than new ones (each session puts the bands on differently); "
+        "and the arm's kinematics from the bands' true orientations through the nominal mount, with the true "
+        f"shoulder and the true arm lengths, already err by {oracle:.1f} mm with no training, "
+        f"{_relation(oracle - GOAL_ARM_MM)} the goal: what the donning tilt costs where the mount is "
+        "assumed. Reaching the goal takes inputs that do not depend on how the band was put on (issue 13, "
+        "item 4), not the separation of the shoulder alone."
+    )
+
+
+def _relation(difference: float) -> str:
+    return f"{abs(difference):.1f} mm {'above' if difference > 0 else 'below'}"
+
+
+def report(results: dict) -> str:
+    mlp, arm = results["mlp"], results["armvec"]
+    rows = [
+        ("paper's wrist MLP: wrist", mlp["wrist_mm"]),
+        ("armvec: wrist, shoulder = training prior", arm["wrist_prior_mm"]),
+        ("armvec: arm vector (wrist - shoulder)", arm["arm_vector_mm"]),
+        ("armvec: wrist, true shoulder given (calibration's stand-in)", arm["wrist_true_shoulder_mm"]),
+    ]
+    incomplete = sum(r["status"] != "complete" for r in mlp["runs"] + arm["runs"])
+    runs = len(mlp["runs"]) + len(arm["runs"])
+    return "\n".join(
+        [
+            "Both models: all 18 channels, 3 x 512, WristTrainConfig with the reverse curriculum, "
+            f"{results['epochs']} epochs, {len(results['seeds'])} training seeds "
+            f"({', '.join(map(str, results['seeds']))}), one campaign (SimulatorConfig(), simulator seed "
+            f"{results['simulator_seed']}, {results['episodes']['train']} train / "
+            f"{results['episodes']['test']} test reaches); each keeps its best validation epoch on its own "
+            "label (the wrist, or the arm vector). Test errors: mean over all frames, mm [95 % t-interval "
+            "across seeds]. "
+            + (
+                "All runs completed the curriculum."
+                if not incomplete
+                else f"{incomplete} of {runs} runs did not complete the curriculum."
+            ),
+            "",
+            "| estimate | test error (mm) |",
+            "|---|---:|",
+            *[f"| {label} | {fmt(entry)} |" for label, entry in rows],
+            f"| kinematics: band orientations + true shoulder (no training) | "
+            f"{results['oracles_mm']['bands_true_shoulder']:.1f} |",
+            "",
+            "Against issue 13's goals:",
+            _goal(arm["arm_vector_mm"], GOAL_ARM_MM, "Arm-vector error"),
+            _goal(arm["wrist_true_shoulder_mm"], GOAL_TRUE_SHOULDER_MM, "Wrist error with the true shoulder"),
+            _prior_sentence(results["prior_minus_mlp_mm"], mlp["wrist_mm"]["mean"]),
+            "",
+            _limits(results),
+            "",
+            f"Total time {results['total_seconds'] / 60:.0f} min.",
+        ]
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3, help="training seeds (0 .. N-1)")
+    parser.add_argument(
+        "--epochs", type=int, default=WristTrainConfig().epochs, help="training epochs per run"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="PyTorch threads (default 1)")
+    parser.add_argument("--raw", type=Path, help="also save the figures to this JSON file before the report")
+    parser.add_argument("--from-raw", type=Path, help="write the report from figures saved with --raw")
+    parser.add_argument("--print-only", action="store_true", help="print the section; write nothing")
+    args = parser.parse_args()
+    if args.from_raw:
+        results = json.loads(args.from_raw.read_text())
+    else:
+        torch.set_num_threads(args.threads)
+        results = measure(list(range(args.seeds)), args.epochs, args.threads)
+        if args.raw:
+            args.raw.write_text(json.dumps(results, indent=1, allow_nan=False))
+    body = report(results)
+    print(body)
+    if not args.print_only:
+        command = (
+            f"python benchmarks/bench_armvec.py --seeds {len(results['seeds'])} --epochs {results['epochs']}"
+        )
+        if results["threads"] != 1:
+            command += f" --threads {results['threads']}"
+        write_section("wrist-armvec", command, body, results)
+
+
+if __name__ == "__main__":
+    main()
