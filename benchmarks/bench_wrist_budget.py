@@ -374,13 +374,18 @@ def sweep_lines(sweep: dict) -> list[str]:
     return lines
 
 
+def _epochs_note(epochs: int) -> str:
+    default = WristTrainConfig().epochs
+    return "" if epochs == default else f" in place of the default {default}, to fit the run's time"
+
+
 def report(results: dict) -> str:
     budget, shares, arm, sweep = results["budget"], results["shares"], results["arm_vector"], results["sweep"]
     d = budget["default"]
     fixed = budget["shoulder_fixed"]["stance"]
     body = [
         f"The paper's wrist MLP (all 18 channels, default model and training config with the reverse curriculum, "
-        f"{results['epochs']} epochs; the checkpoint keeps the best validation epoch once every frame is admitted), "
+        f"{results['epochs']} epochs{_epochs_note(results['epochs'])}; the checkpoint keeps the best validation epoch once every frame is admitted), "
         f"{len(results['seeds'])} training seeds ({', '.join(map(str, results['seeds']))}) per condition, simulator "
         f"seed {results['simulator_seed']} in every condition ({d['episodes']['train']} train / "
         f"{d['episodes']['test']} test reaches each). Errors: mean over all test frames, mm; "
