@@ -233,7 +233,8 @@ def run_arm_vector(config: SimulatorConfig, seeds: list[int], epochs: int) -> di
         run["wrist_with_mean_shoulder_mm"] = float(errors_mm(estimate, test.wrist).mean())
         runs.append(run)
         print(f"arm vector seed {seed}: {run['test_mm']:.1f} mm; + mean shoulder "
-              f"{run['wrist_with_mean_shoulder_mm']:.1f} mm ({run['status']}, {run['train_seconds']:.0f} s)", flush=True)
+              f"{run['wrist_with_mean_shoulder_mm']:.1f} mm ({run['status']}, {run['train_seconds']:.0f} s)",
+              flush=True)
     return {"runs": runs, "arm_vector_mm": interval([r["test_mm"] for r in runs]),
             "wrist_with_mean_shoulder_mm": interval([r["wrist_with_mean_shoulder_mm"] for r in runs])}
 
@@ -292,8 +293,9 @@ def budget_table(budget: dict, shares: dict) -> list[str]:
     for key, entry in budget.items():
         o = entry["oracles_mm"]
         cell = "-" if key == "default" else fmt(shares[key])
-        lines.append(f"| {entry['label']} | {fmt(entry['wrist_mm'])}{incomplete(entry)} | {cell} | {o['markers_mean_shoulder']:.1f} | "
-                     f"{o['bands_mean_shoulder']:.1f} | {o['bands_true_shoulder']:.1f} |")
+        lines.append(f"| {entry['label']} | {fmt(entry['wrist_mm'])}{incomplete(entry)} | {cell} | "
+                     f"{o['markers_mean_shoulder']:.1f} | {o['bands_mean_shoulder']:.1f} | "
+                     f"{o['bands_true_shoulder']:.1f} |")
     return lines
 
 
@@ -332,7 +334,8 @@ def oracle_sentences(budget: dict, arm: dict) -> list[str]:
     return [
         f"- The shoulder's place alone (perfect segment directions, the training mean shoulder) costs "
         f"{o['markers_mean_shoulder']:.1f} mm against the MLP's {mlp:.1f} mm (ratio "
-        f"{o['markers_mean_shoulder'] / mlp:.2f}); the bands' true orientations through the nominal mount with the true shoulder (the "
+        f"{o['markers_mean_shoulder'] / mlp:.2f}); the bands' true orientations through the nominal mount "
+        f"with the true shoulder (the "
         f"donning tilt left) cost {o['bands_true_shoulder']:.1f} mm; both together {o['bands_mean_shoulder']:.1f} mm, "
         f"{_relation(o['bands_mean_shoulder'] - mlp)} the MLP.",
         f"- The same MLP trained on the arm vector predicts it to {fmt(arm['arm_vector_mm'])} mm, "
@@ -385,14 +388,16 @@ def report(results: dict) -> str:
     fixed = budget["shoulder_fixed"]["stance"]
     body = [
         f"The paper's wrist MLP (all 18 channels, default model and training config with the reverse curriculum, "
-        f"{results['epochs']} epochs{_epochs_note(results['epochs'])}; the checkpoint keeps the best validation epoch once every frame is admitted), "
+        f"{results['epochs']} epochs{_epochs_note(results['epochs'])}; the checkpoint keeps the best validation "
+        f"epoch once every frame is admitted), "
         f"{len(results['seeds'])} training seeds ({', '.join(map(str, results['seeds']))}) per condition, simulator "
         f"seed {results['simulator_seed']} in every condition ({d['episodes']['train']} train / "
         f"{d['episodes']['test']} test reaches each). Errors: mean over all test frames, mm; "
         "[95 % t-interval across seeds]. A factor's share is the default's error minus the error with that factor "
         "removed, paired by seed. Kinematics columns (no training): wrist = shoulder + l_u u + l_f f with u, f from "
         "the motion-capture markers or from the bands' true orientations through the nominal mount (donning "
-        "errors remain), and the true or the training split's mean shoulder. " + _status_note(all_runs(results), results["epochs"]),
+        "errors remain), and the true or the training split's mean shoulder. "
+        + _status_note(all_runs(results), results["epochs"]),
         "",
         "### Error budget",
         "",
@@ -476,7 +481,8 @@ def main() -> None:
     body = report(results)
     print(body)
     if not args.print_only:
-        command = f"python benchmarks/bench_wrist_budget.py --seeds {len(results['seeds'])} --epochs {results['epochs']}"
+        command = (f"python benchmarks/bench_wrist_budget.py --seeds {len(results['seeds'])} "
+                   f"--epochs {results['epochs']}")
         if results["threads"] != 1:
             command += f" --threads {results['threads']}"
         write_section("wrist-budget", command, body, results)
