@@ -85,7 +85,9 @@ def main() -> None:
     if ratios:
         lines.append(f"- waiting time below the reactive robot's: predictive / reactive "
                      f"{', '.join(f'{r:.2f}' for r in ratios)} (p1, p2, p3).")
-    write_section("rendezvous", "python benchmarks/bench_rendezvous.py", "\n".join(lines))
+    figures = {"reaches": REACHES, "seed": config.seed, "by_profile": {p: r.summary for p, r in results.items()},
+               "seconds": {p: {"training": t, "study": s} for p, (t, s) in times.items()}}
+    write_section("rendezvous", "python benchmarks/bench_rendezvous.py", "\n".join(lines), figures)
 
 
 if __name__ == "__main__":
