@@ -86,6 +86,17 @@ def test_record_refuses_what_it_cannot_do(tmp_path: Path, capsys: pytest.Capture
     assert "motion-capture file" in capsys.readouterr().err
 
 
+@pytest.mark.hostile("output over existing files", data=True)
+def test_record_never_writes_into_a_dataset(small_dataset_dir: Path, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture) -> None:
+    before = {f.name: f.read_bytes() for f in small_dataset_dir.iterdir()}
+    assert main(["record", "--out", str(small_dataset_dir), "--source", "serial:/dev/null"]) == 2
+    assert capsys.readouterr().err == (f"imureach: error: {small_dataset_dir}: holds a dataset (dataset.json), not a "
+                                       "recording; record would write into it: choose another --out (a new or empty "
+                                       "folder, or a recording)\n")
+    assert {f.name: f.read_bytes() for f in small_dataset_dir.iterdir()} == before
+
+
 def test_a_band_that_never_answers_leaves_no_recording(tmp_path: Path) -> None:
     # a port that never sends a sample: the recorder waits, is stopped, and writes nothing
     recorder = imureach("record", "--source", f"serial:{tmp_path / 'no-band'}", "--out", str(tmp_path / "rec"))

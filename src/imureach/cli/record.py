@@ -103,6 +103,7 @@ def _run_record(args: argparse.Namespace) -> int:
 
 def _header_and_plan(args: argparse.Namespace):
     from imureach.data.meta import Participant, check_sample_rate
+    from imureach.outputs import RECORDING, check_into
     from imureach.record.plan import PlanConfig, make_plan, read_plan
     from imureach.record.recording import HEADER_FILE, EpisodeWindow, RecordingHeader, read_recording
 
@@ -114,6 +115,8 @@ def _header_and_plan(args: argparse.Namespace):
             raise InputError(f"nothing left to record: all {len(done)} prompts of {args.out} are done; label it with "
                              f"`imureach import mocap {args.out} --mocap TAKE.csv --out DATASET`")
         return recording.header, left
+    if not args.write_plan:
+        check_into(args.out, RECORDING, command="record")  # never into a dataset, a checkpoint or a file
     if (args.out / HEADER_FILE).exists() and not args.write_plan:
         raise InputError(f"{args.out} already holds a recording; continue it with --resume or choose another --out")
     from imureach.data.board import Board
