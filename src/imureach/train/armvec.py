@@ -12,13 +12,12 @@ import torch
 
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
-from imureach.features.normalizer import Normalizer
-from imureach.features.sets import feature_channels, select_channels
+from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
 from imureach.models.checkpoint import Checkpoint
 from imureach.train.data import episode_arrays, split_by_session
-from imureach.train.loop import EpochHook, fit
-from imureach.train.wrist import WristTask, WristTrainConfig
+from imureach.train.loop import EpochHook
+from imureach.train.wrist import WristTask, WristTrainConfig, fit_per_frame
 
 SHOULDER = ("shoulder_x", "shoulder_y", "shoulder_z")
 
@@ -51,16 +50,15 @@ def train_armvec(
     shoulder = dataset.frames(SHOULDER, "train").astype(np.float32)
     train, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder),
                                   train_config.val_sessions)
-    features = select_channels(train.imu, model_config.feature_set)
-    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
-    model = ArmVecMLP(model_config, features.shape[-1])
-    inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
-    model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
     prior = shoulder.reshape(-1, 3).astype(np.float64)
-    model.set_shoulder_prior(prior.mean(axis=0), prior.std(axis=0))
-    task = ArmVecTask(features, train.wrist, select_channels(val.imu, model_config.feature_set), val.wrist)
-    result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
-                 on_epoch_end=on_epoch_end, label=f"armvec[{model_config.feature_set}]")
+
+    def build(n_inputs: int) -> ArmVecMLP:
+        model = ArmVecMLP(model_config, n_inputs)
+        model.set_shoulder_prior(prior.mean(axis=0), prior.std(axis=0))
+        return model
+
+    model, result = fit_per_frame(build, ArmVecTask, train, val, model_config.feature_set, train_config, state_dir,
+                                  progress, on_epoch_end, f"armvec[{model_config.feature_set}]")
     return Checkpoint(
         model=model, kind="armvec", channels=feature_channels(model_config.feature_set),
         sample_rate_hz=dataset.meta.sample_rate_hz, data_hash=dataset.meta.content_hash,

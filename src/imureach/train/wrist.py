@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,7 +16,7 @@ from imureach.features.sets import feature_channels, select_channels
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.wrist import WristMLP, WristModelConfig
 from imureach.train.curriculum import CurriculumConfig
-from imureach.train.data import episode_arrays, split_by_session
+from imureach.train.data import EpisodeArrays, episode_arrays, split_by_session
 from imureach.train.loop import EpochHook, TrainConfig, fit
 
 
@@ -50,6 +50,22 @@ class WristTask:
         return float(1000.0 * torch.linalg.vector_norm(predicted - self.val_wrist, dim=-1).mean())
 
 
+def fit_per_frame(build: Callable[[int], torch.nn.Module], task_type: type[WristTask], train: EpisodeArrays,
+                  val: EpisodeArrays, feature_set: str, train_config: TrainConfig, state_dir: Path | None,
+                  progress: bool, on_epoch_end: EpochHook | None, label: str):
+    """Fit a model of one sample (``build(n_inputs)``) on ``train.wrist``, validating on ``val``:
+    the shared body of the wrist MLP's and the arm-vector model's training; (model, fit result)."""
+    features = select_channels(train.imu, feature_set)
+    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
+    model = build(features.shape[-1])
+    inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
+    model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
+    task = task_type(features, train.wrist, select_channels(val.imu, feature_set), val.wrist)
+    result = fit(model, task, train_config, state_dir=state_dir, progress=progress, on_epoch_end=on_epoch_end,
+                 label=label)
+    return model, result
+
+
 def train_wrist(
     dataset: Dataset,
     model_config: WristModelConfig = WristModelConfig(),
@@ -61,14 +77,8 @@ def train_wrist(
     """Train on the dataset's training split, validating on held-out sessions."""
     arrays = episode_arrays(dataset, "train")
     train, val = split_by_session(arrays, train_config.val_sessions)
-    features = select_channels(train.imu, model_config.feature_set)
-    torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
-    model = WristMLP(model_config, features.shape[-1])
-    inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)
-    model.set_normalization(inputs.mean_, inputs.scale_, outputs.mean_, outputs.scale_)
-    task = WristTask(features, train.wrist, select_channels(val.imu, model_config.feature_set), val.wrist)
-    result = fit(model, task, train_config, state_dir=state_dir, progress=progress,
-                 on_epoch_end=on_epoch_end, label=f"wrist[{model_config.feature_set}]")
+    model, result = fit_per_frame(lambda n: WristMLP(model_config, n), WristTask, train, val, model_config.feature_set,
+                                  train_config, state_dir, progress, on_epoch_end, f"wrist[{model_config.feature_set}]")
     return Checkpoint(
         model=model,
         kind="wrist",
