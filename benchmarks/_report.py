@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -43,3 +44,36 @@ def write_results(name: str, command: str, results: dict) -> None:
     temporary = path.with_suffix(".json.tmp")
     temporary.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
     temporary.replace(path)
+
+
+def run_training_benchmark(name: str, script: str, description: str, measure, report) -> None:
+    """The command line of a training benchmark: ``--seeds``, ``--epochs``, ``--threads``; ``--raw FILE``
+    keeps the figures ``measure(seeds, epochs, threads)`` returns, ``--from-raw FILE`` reports them again
+    without training, ``--print-only`` writes nothing; otherwise section ``name`` gets ``report(figures)``."""
+    import torch
+
+    from imureach.train.wrist import WristTrainConfig
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--seeds", type=int, default=3, help="training seeds (0 .. N-1)")
+    parser.add_argument("--epochs", type=int, default=WristTrainConfig().epochs, help="training epochs per run")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="PyTorch threads (default 1: on a shared 2-core machine one trains faster)")
+    parser.add_argument("--raw", type=Path, help="also save the figures to this JSON file before the report")
+    parser.add_argument("--from-raw", type=Path, help="write the report from figures saved with --raw; train nothing")
+    parser.add_argument("--print-only", action="store_true", help="print the section; write nothing")
+    args = parser.parse_args()
+    if args.from_raw:
+        results = json.loads(args.from_raw.read_text())
+    else:
+        torch.set_num_threads(args.threads)
+        results = measure(list(range(args.seeds)), args.epochs, args.threads)
+        if args.raw:
+            args.raw.write_text(json.dumps(results, indent=1, allow_nan=False))
+    body = report(results)
+    print(body)
+    if not args.print_only:
+        command = f"python benchmarks/{script} --seeds {len(results['seeds'])} --epochs {results['epochs']}"
+        if results["threads"] != 1:
+            command += f" --threads {results['threads']}"
+        write_section(name, command, body, results)

@@ -14,17 +14,13 @@ nominal mount would give), and the issue's goals checked against the numbers.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
-import torch
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _report import write_section  # noqa: E402
+from _report import run_training_benchmark  # noqa: E402
 from bench_wrist_budget import interval, oracles  # noqa: E402
 
 from imureach.eval.evaluate import evaluate_checkpoint  # noqa: E402
@@ -200,32 +196,7 @@ def report(results: dict) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=3, help="training seeds (0 .. N-1)")
-    parser.add_argument(
-        "--epochs", type=int, default=WristTrainConfig().epochs, help="training epochs per run"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="PyTorch threads (default 1)")
-    parser.add_argument("--raw", type=Path, help="also save the figures to this JSON file before the report")
-    parser.add_argument("--from-raw", type=Path, help="write the report from figures saved with --raw")
-    parser.add_argument("--print-only", action="store_true", help="print the section; write nothing")
-    args = parser.parse_args()
-    if args.from_raw:
-        results = json.loads(args.from_raw.read_text())
-    else:
-        torch.set_num_threads(args.threads)
-        results = measure(list(range(args.seeds)), args.epochs, args.threads)
-        if args.raw:
-            args.raw.write_text(json.dumps(results, indent=1, allow_nan=False))
-    body = report(results)
-    print(body)
-    if not args.print_only:
-        command = (
-            f"python benchmarks/bench_armvec.py --seeds {len(results['seeds'])} --epochs {results['epochs']}"
-        )
-        if results["threads"] != 1:
-            command += f" --threads {results['threads']}"
-        write_section("wrist-armvec", command, body, results)
+    run_training_benchmark("wrist-armvec", "bench_armvec.py", __doc__.splitlines()[0], measure, report)
 
 
 if __name__ == "__main__":

@@ -14,8 +14,6 @@ vector (wrist - shoulder). Then a difficulty sweep over the stance spread.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
@@ -24,12 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import torch
 from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _report import write_section  # noqa: E402
+from _report import run_training_benchmark  # noqa: E402
 
 from imureach.data.dataset import Dataset  # noqa: E402
 from imureach.data.schema import AXES  # noqa: E402
@@ -462,30 +459,7 @@ def measure(seeds: list[int], epochs: int, threads: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=3, help="training seeds per condition (0 .. N-1)")
-    parser.add_argument("--epochs", type=int, default=WristTrainConfig().epochs, help="training epochs per run")
-    parser.add_argument("--threads", type=int, default=1,
-                        help="PyTorch threads (default 1: on a shared 2-core machine one trains faster)")
-    parser.add_argument("--raw", type=Path, help="also save the figures to this JSON file before the report")
-    parser.add_argument("--from-raw", type=Path, help="write the report from figures saved with --raw; train nothing")
-    parser.add_argument("--print-only", action="store_true", help="print the section; write nothing")
-    args = parser.parse_args()
-    if args.from_raw:
-        results = json.loads(args.from_raw.read_text())
-    else:
-        torch.set_num_threads(args.threads)
-        results = measure(list(range(args.seeds)), args.epochs, args.threads)
-        if args.raw:
-            args.raw.write_text(json.dumps(results, indent=1, allow_nan=False))
-    body = report(results)
-    print(body)
-    if not args.print_only:
-        command = (f"python benchmarks/bench_wrist_budget.py --seeds {len(results['seeds'])} "
-                   f"--epochs {results['epochs']}")
-        if results["threads"] != 1:
-            command += f" --threads {results['threads']}"
-        write_section("wrist-budget", command, body, results)
+    run_training_benchmark("wrist-budget", "bench_wrist_budget.py", __doc__.splitlines()[0], measure, report)
 
 
 if __name__ == "__main__":
