@@ -28,6 +28,11 @@ IMU_CHANNELS: tuple[str, ...] = tuple(
 MARKER_COLUMNS: tuple[str, ...] = tuple(f"{m}_{a}" for m in MARKERS for a in AXES)
 TARGET_COLUMNS: tuple[str, ...] = tuple(f"target_{a}" for a in AXES)
 QUAT_COLUMNS: tuple[str, ...] = tuple(f"{band}_quat_{c}" for band in BANDS for c in "wxyz")
+# An optional third band on the sternum: the same sensor and units as the arm's two; absent from a
+# two-band dataset, stream or model, which then reads exactly as before.
+TORSO_BAND = "torso"
+TORSO_CHANNELS: tuple[str, ...] = tuple(f"{TORSO_BAND}_{sensor}_{axis}" for sensor in SENSORS for axis in AXES)
+TORSO_QUAT_COLUMNS: tuple[str, ...] = tuple(f"{TORSO_BAND}_quat_{c}" for c in "wxyz")
 
 # Physical unit of each sensor and of positions and time, as written in dataset.json "units".
 UNITS: dict[str, str] = {
