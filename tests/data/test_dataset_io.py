@@ -26,13 +26,14 @@ from imureach.data.schema import (
     FRAMES_FILE,
     IMU_CHANNELS,
     META_FILE,
-    SCHEMA_VERSION,
+    TORSO_COLUMNS,
+    TWO_BAND_SCHEMA_VERSION,
     UNITS,
 )
 from imureach.sim.simulator import Simulation, simulate_dataset
 from tests.conftest import small_config
 
-ALL_COLUMNS = [spec.name for spec in COLUMNS]
+ALL_COLUMNS = [spec.name for spec in COLUMNS if spec.name not in TORSO_COLUMNS]  # a two-band campaign's
 XYZ = ("x", "y", "z")
 
 
@@ -212,7 +213,7 @@ def test_polars_reads_episodes_parquet(small_dataset_dir: Path, small_sim: Simul
 
 def test_dataset_json_documented_keys(small_dataset_dir: Path) -> None:
     data = json.loads((small_dataset_dir / META_FILE).read_text())
-    assert data["schema_version"] == SCHEMA_VERSION == 1
+    assert data["schema_version"] == TWO_BAND_SCHEMA_VERSION == 1
     assert data["format"] == "imureach.dataset"
     assert data["sample_rate_hz"] == 60.0
     assert data["episode_length"] == 120

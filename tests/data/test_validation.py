@@ -183,11 +183,11 @@ def test_json_not_an_object(good_table, meta, tmp_path) -> None:
 
 @pytest.mark.hostile("damaged dataset")
 def test_wrong_schema_version(good_table, meta, tmp_path) -> None:
-    meta["schema_version"] = 2
+    meta["schema_version"] = 3
     folder = write_folder(tmp_path / "ds", good_table, meta)
     assert_error(
         folder,
-        f"{folder / META_FILE}: schema_version is 2, this imureach reads version 1; "
+        f"{folder / META_FILE}: schema_version is 3, this imureach reads versions 1 and 2; "
         "re-create the dataset with this version or upgrade imureach",
     )
 
@@ -198,7 +198,7 @@ def test_missing_schema_version(good_table, meta, tmp_path) -> None:
     folder = write_folder(tmp_path / "ds", good_table, meta)
     assert_error(
         folder,
-        f"{folder / META_FILE}: schema_version is None, this imureach reads version 1; "
+        f"{folder / META_FILE}: schema_version is None, this imureach reads versions 1 and 2; "
         "re-create the dataset with this version or upgrade imureach",
     )
 

@@ -1,9 +1,9 @@
 """The episode dataset: schema, Parquet + JSON reader and writer, validation."""
 
 from imureach.data.board import Board
-from imureach.data.dataset import Dataset, DatasetError, read_dataset, write_dataset
+from imureach.data.dataset import Dataset, DatasetError, NoTorsoBandError, read_dataset, write_dataset
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import IMU_CHANNELS, SCHEMA_VERSION
+from imureach.data.schema import IMU_CHANNELS, SCHEMA_VERSION, TORSO_CHANNELS
 
 __all__ = [
     "Board",
@@ -11,7 +11,9 @@ __all__ = [
     "DatasetError",
     "DatasetMeta",
     "IMU_CHANNELS",
+    "NoTorsoBandError",
     "SCHEMA_VERSION",
+    "TORSO_CHANNELS",
     "read_dataset",
     "write_dataset",
 ]

@@ -18,15 +18,26 @@ import pyarrow.parquet as pq
 
 from imureach.atomic import recover, write_folder
 from imureach.config import ConfigError
-from imureach.data.errors import DatasetError
+from imureach.data.errors import DatasetError, NoTorsoBandError
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import COLUMNS_BY_NAME, FRAMES_FILE, META_FILE, arrow_schema
+from imureach.data.schema import (
+    COLUMNS_BY_NAME,
+    FRAMES_FILE,
+    IMU_CHANNELS,
+    META_FILE,
+    TORSO_CHANNELS,
+    TORSO_COLUMNS,
+    TORSO_QUAT_COLUMNS,
+    arrow_schema,
+    channels_for,
+    schema_version_for,
+)
 from imureach.data.validate import validate_table
 from imureach.errors import InputError
 from imureach.outputs import DATASET, check_replace
 from imureach.textfile import read_text
 
-__all__ = ["Dataset", "DatasetError", "read_dataset", "write_dataset", "file_hash"]
+__all__ = ["Dataset", "DatasetError", "NoTorsoBandError", "read_dataset", "write_dataset", "file_hash"]
 
 HASH_FORM = re.compile(r"sha256:[0-9a-f]{64}")  # content_hash: the SHA-256 of episodes.parquet's bytes
 
@@ -68,7 +79,7 @@ class Dataset:
             columns[name] = np.repeat(np.asarray(values), n_frames)
         schema = arrow_schema(list(columns))
         arrays = [pa.array(columns[f.name], type=f.type) for f in schema]
-        return cls(meta, pa.Table.from_arrays(arrays, schema=schema))
+        return cls(with_band_layout(meta, list(columns)), pa.Table.from_arrays(arrays, schema=schema))
 
     @property
     def n_episodes(self) -> int:
@@ -77,9 +88,19 @@ class Dataset:
     def has(self, name: str) -> bool:
         return name in self.table.column_names
 
+    @property
+    def has_torso(self) -> bool:
+        """Whether the dataset was recorded with the third band, on the sternum."""
+        return all(self.has(name) for name in TORSO_CHANNELS)
+
     def column(self, name: str) -> np.ndarray:
         """(N_rows,) values of one column, dataset order."""
         if name not in self.table.column_names:
+            if name in TORSO_COLUMNS:
+                raise NoTorsoBandError(
+                    f"column {name!r}: this dataset has no torso band (a two-band recording, schema version "
+                    f"{self.meta.schema_version}); record it with the torso band (`imureach simulate --torso`), "
+                    "or use a model or option that needs only the arm's two bands")
             raise KeyError(f"column {name!r} not in dataset (have {self.table.column_names})")
         return self.table.column(name).to_numpy()
 
@@ -88,6 +109,19 @@ class Dataset:
         rows = self._rows(split)
         stacked = np.stack([self.column(name)[rows] for name in names], axis=-1)
         return stacked.reshape(-1, self.meta.episode_length, len(names))
+
+    def imu(self, split: str | None = None) -> np.ndarray:
+        """(E, T, 18) float32 the arm's two bands (IMU_CHANNELS), each in its sensor frame, SI units."""
+        return self.frames(IMU_CHANNELS, split).astype(np.float32)
+
+    def torso(self, split: str | None = None) -> np.ndarray:
+        """(E, T, 9) float32 the torso band (TORSO_CHANNELS: gyro rad/s, accel m/s^2, mag uT, sensor frame);
+        NoTorsoBandError, naming the fix, for a dataset without it."""
+        return self.frames(TORSO_CHANNELS, split).astype(np.float32)
+
+    def torso_quat(self, split: str | None = None) -> np.ndarray:
+        """(E, T, 4) the torso sensor's true rotation to the board frame (w, x, y, z), simulated data."""
+        return self.frames(TORSO_QUAT_COLUMNS, split)
 
     def episodes(self, split: str | None = None) -> EpisodeIndex:
         first = self._rows(split)[:: self.meta.episode_length]
@@ -105,6 +139,12 @@ class Dataset:
         if split not in self.meta.splits:
             raise InputError(f"split {split!r} not in dataset (have {sorted(self.meta.splits)})")
         return np.flatnonzero(self.column("split") == split)
+
+
+def with_band_layout(meta: DatasetMeta, names: list[str]) -> DatasetMeta:
+    """``meta`` with the schema version and channels of a table with columns ``names``: version 1 and the
+    arm's 18 channels without the torso band (as before it existed), version 2 and 27 channels with it."""
+    return meta.replace(schema_version=schema_version_for(names), channels=channels_for(names))
 
 
 def file_hash(path: Path) -> str:
@@ -131,7 +171,7 @@ def _write_files(dataset: Dataset, folder: Path) -> DatasetMeta:
     frames_path = folder / FRAMES_FILE
     # Fixed writer options keep the bytes (and so the content hash) reproducible.
     pq.write_table(dataset.table, frames_path, compression="zstd", row_group_size=64 * 1024)
-    meta = dataset.meta.replace(content_hash=file_hash(frames_path))
+    meta = with_band_layout(dataset.meta, dataset.table.column_names).replace(content_hash=file_hash(frames_path))
     meta_path = folder / META_FILE
     meta_path.write_text(meta.to_json())
     for file in (frames_path, meta_path):

@@ -10,7 +10,7 @@ from typing import Any
 
 from imureach.config import ConfigError, from_dict, to_dict
 from imureach.data.board import Board
-from imureach.data.schema import FORMAT_NAME, IMU_CHANNELS, SCHEMA_VERSION, UNITS
+from imureach.data.schema import FORMAT_NAME, IMU_CHANNELS, SCHEMA_VERSIONS, TWO_BAND_SCHEMA_VERSION, UNITS
 from imureach.errors import InputError
 
 # Sample rates a body-worn IMU can have, Hz: below 1 Hz no reach is seen, above 10 kHz no such band exists.
@@ -69,8 +69,8 @@ class DatasetMeta:
     source: dict[str, Any] = field(default_factory=dict)  # how the data was made (simulator config, device, ...)
     content_hash: str = ""  # "sha256:<hex>" of episodes.parquet
     units: dict[str, str] = field(default_factory=lambda: dict(UNITS))
-    channels: tuple[str, ...] = IMU_CHANNELS
-    schema_version: int = SCHEMA_VERSION
+    channels: tuple[str, ...] = IMU_CHANNELS  # the torso band's 9 follow where the dataset has it
+    schema_version: int = TWO_BAND_SCHEMA_VERSION  # the writer sets 2 where the dataset has the torso band
     format: str = FORMAT_NAME
     board_frame: str = BOARD_FRAME
     extra: dict[str, Any] = field(default_factory=dict)  # a writer's own keys: kept, never interpreted
@@ -151,9 +151,10 @@ def _check_header(data: dict[str, Any], where: str) -> None:
     if data.get("format", FORMAT_NAME) != FORMAT_NAME:
         raise ConfigError(f"{where}: format is {data['format']!r}, expected {FORMAT_NAME!r}")
     version = data.get("schema_version")
-    if version != SCHEMA_VERSION:
+    if isinstance(version, bool) or version not in SCHEMA_VERSIONS:
+        readable = " and ".join(str(v) for v in SCHEMA_VERSIONS)
         raise ConfigError(
-            f"{where}: schema_version is {version!r}, this imureach reads version {SCHEMA_VERSION}; "
+            f"{where}: schema_version is {version!r}, this imureach reads versions {readable}; "
             "re-create the dataset with this version or upgrade imureach"
         )
     units = data.get("units", UNITS)

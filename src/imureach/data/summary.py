@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from imureach.data.dataset import Dataset
-from imureach.data.schema import BANDS
+from imureach.data.schema import BANDS, TORSO_BAND
 
 
 def _range(values: np.ndarray, unit: str, digits: int = 2) -> str:
@@ -43,7 +43,9 @@ def summarize(dataset: Dataset, name: str = "") -> list[str]:
         onset = dataset.frames(("onset_s",))[:, 0, 0]
         duration = dataset.frames(("motion_end_s",))[:, 0, 0] - onset
         lines.append(f"motion onset: {_range(onset, 's')}; duration: {_range(duration, 's')}")
-    for band in BANDS:
+    bands = BANDS + ((TORSO_BAND,) if dataset.has_torso else ())
+    lines.append(f"bands: {', '.join(bands)}" + ("" if dataset.has_torso else " (no torso band)"))
+    for band in bands:
         gyro = np.linalg.norm(dataset.frames(tuple(f"{band}_gyro_{a}" for a in "xyz")), axis=-1)
         accel = np.linalg.norm(dataset.frames(tuple(f"{band}_accel_{a}" for a in "xyz")), axis=-1)
         mag = np.linalg.norm(dataset.frames(tuple(f"{band}_mag_{a}" for a in "xyz")), axis=-1)

@@ -16,6 +16,7 @@ import pyarrow.compute as pc
 from imureach.data.errors import DatasetError
 from imureach.data.meta import DatasetMeta
 from imureach.data.schema import (
+    BANDS,
     COLUMNS,
     COLUMNS_BY_NAME,
     FULL_RANGE,
@@ -25,7 +26,13 @@ from imureach.data.schema import (
     REQUIRED_COLUMNS,
     SPLITS,
     TARGET_COLUMNS,
+    TORSO_BAND,
+    TORSO_CHANNELS,
+    TORSO_QUAT_COLUMNS,
+    TWO_BAND_SCHEMA_VERSION,
     UNITS,
+    channels_for,
+    has_torso_band,
 )
 
 RANGE_MARGIN = 1.1  # over a sensor's full range: what its calibration's scale and offset may add
@@ -33,8 +40,9 @@ RANGE_MARGIN = 1.1  # over a sensor's full range: what its calibration's scale a
 
 def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:
     """Validated table, columns cast to the schema's types (extra columns kept at the end)."""
-    _check_meta(meta, where)
     _check_columns(table, where)
+    _check_torso_columns(table, meta, where)
+    _check_meta(meta, table.column_names, where)
     table = _cast(table, where)
     _check_finite(table, where)
     starts = _check_episode_layout(table, meta, where)
@@ -47,10 +55,11 @@ def validate_table(table: pa.Table, meta: DatasetMeta, where: str) -> pa.Table:
     return table
 
 
-def _check_meta(meta: DatasetMeta, where: str) -> None:
+def _check_meta(meta: DatasetMeta, names: list[str], where: str) -> None:
     meta_file = Path(where).with_name("dataset.json")
-    if tuple(meta.channels) != IMU_CHANNELS:
-        raise DatasetError(f"{meta_file}: channels {list(meta.channels)} differ from the schema's {list(IMU_CHANNELS)}")
+    expected = channels_for(names)
+    if tuple(meta.channels) != expected:
+        raise DatasetError(f"{meta_file}: channels {list(meta.channels)} differ from the schema's {list(expected)}")
     if meta.episode_length < 2:
         raise DatasetError(f"{meta_file}: episode_length must be at least 2 frames (got {meta.episode_length})")
 
@@ -64,6 +73,30 @@ def _check_columns(table: pa.Table, where: str) -> None:
         close = difflib.get_close_matches(name, unknown, n=1, cutoff=0.75)
         hint = f"rename column {close[0]!r} to {name!r}" if close else f"add column {name!r}"
         raise DatasetError(f"{where}: column {name!r} missing; {hint}")
+
+
+def _check_torso_columns(table: pa.Table, meta: DatasetMeta, where: str) -> None:
+    """The torso band comes whole (its 9 channels, and its 4 true-rotation columns all or none) and only
+    in a dataset of schema version 2."""
+    names = table.column_names
+    for group, what in ((TORSO_CHANNELS, "channels"), (TORSO_QUAT_COLUMNS, "true-rotation columns")):
+        present = [name for name in group if name in names]
+        if present and len(present) < len(group):
+            missing = [name for name in group if name not in names]
+            raise DatasetError(
+                f"{where}: the torso band's {len(group)} {what} come all or none, and {missing} are missing; "
+                f"add them, or drop every {TORSO_BAND}_* column for a two-band dataset")
+    if has_torso_band(names) and not all(name in names for name in TORSO_CHANNELS):
+        raise DatasetError(f"{where}: the torso band's true rotation ({list(TORSO_QUAT_COLUMNS)}) without its "
+                           f"channels ({TORSO_CHANNELS[0]} .. {TORSO_CHANNELS[-1]}); add them, or drop the rotation")
+    if has_torso_band(names) and meta.schema_version == TWO_BAND_SCHEMA_VERSION:
+        raise DatasetError(f"{Path(where).with_name('dataset.json')}: schema_version is 1, which has no torso band, "
+                           f"but {Path(where).name} holds its columns; set schema_version to 2")
+
+
+def _bands(table: pa.Table) -> tuple[str, ...]:
+    """The bands present: the arm's two, and the torso band where the dataset has it."""
+    return BANDS + ((TORSO_BAND,) if has_torso_band(table.column_names) else ())
 
 
 def _cast(table: pa.Table, where: str) -> pa.Table:
@@ -221,7 +254,7 @@ def _check_unit_plausibility(table: pa.Table, where: str) -> None:
         cols = [table.column(f"{prefix}_{a}").to_numpy().astype(np.float64) for a in "xyz"]
         return np.sqrt(sum(c * c for c in cols))
 
-    for band in ("wrist", "upper_arm"):
+    for band in _bands(table):
         accel = float(np.median(norms(f"{band}_accel")))
         if not 4.0 <= accel <= 20.0:
             hint = " (looks like g: multiply by 9.80665)" if 0.4 <= accel <= 2.0 else ""
@@ -250,7 +283,7 @@ def _check_unit_plausibility(table: pa.Table, where: str) -> None:
 def _check_full_range(table: pa.Table, where: str) -> None:
     """Catch single-frame spikes the medians above miss: no reading beyond its sensor's full range,
     no position beyond any room."""
-    for name in (*IMU_CHANNELS, *MARKER_COLUMNS, *TARGET_COLUMNS):
+    for name in (*channels_for(table.column_names), *MARKER_COLUMNS, *TARGET_COLUMNS):
         quantity = COLUMNS_BY_NAME[name].unit
         values = np.abs(table.column(name).to_numpy())
         row = int(np.argmax(values))
