@@ -26,6 +26,11 @@ ABOUT = (
     "in the given units, IMU_CHANNELS order. framed: values in rad/s, m/s^2, uT; null = NaN, sent as "
     "0x7FC00000; hex is the whole frame, COBS-encoded, with its 0x00 delimiter."
 )
+# what a three-band frame adds; the two-band vectors (and the text above) stay as they were
+ABOUT_TORSO = (
+    "framed vectors with a torso are three-band frames (version 2): torso holds its values in "
+    "TORSO_CHANNELS order, rad/s, m/s^2, uT; blocks bits 6-8 are the torso's."
+)
 DEVICE_UNITS = {"gyro": "deg/s", "accel": "g", "mag": "mG"}
 SI_UNITS = {"gyro": "rad/s", "accel": "m/s^2", "mag": "uT"}
 
@@ -53,6 +58,21 @@ FRAMED_CASES = [
     (256, 1000000, 0x09, [1.0, -1.0, 0.125] + [NAN] * 6 + [-0.5, 2.0, 0.0] + [NAN] * 6),
 ]
 
+# three-band frames: (seq, device_time_us, blocks, SI values, the torso's SI values)
+TORSO_CASES = [
+    (2, 33334, 0x1FF, [0.25, -1.5, 3.140625, 0.0, 0.0, 9.8125, 20.5, -4.25, 42.0,
+                       -0.125, 0.0625, 0.0, -9.8125, 0.5, 0.0, -30.0, 12.0, -45.5],
+     [0.015625, -0.03125, 0.0, 0.5, -9.75, 0.25, 18.5, 2.0, -41.0]),
+    # zero bytes everywhere: the u16 mask's high byte is 0x01
+    (0, 0, 0x1FF, [0.0] * 18, [0.0] * 9),
+    # the torso band dropped out of this frame (bits 6-8 clear): its values are NaN
+    (300, 5000000, 0x3F, [0.5, 0.25, -0.75, 1.0, -2.0, 9.75, 25.0, 0.0, -40.0,
+                          -0.5, 0.125, 1.5, 0.0, 9.8125, -0.25, 10.0, -20.0, 30.0], [NAN] * 9),
+    # the wrist band and the torso's gyroscope and accelerometer, counters at their last value before the wrap
+    (65535, 4294967295, 0x0C7, [1.0, -1.0, 0.125, 4.0, 0.0, -9.8125, -12.5, 3.0, 40.0] + [NAN] * 9,
+     [-0.0625, 0.0, 0.25, 0.0, 0.5, 9.75] + [NAN] * 3),
+]
+
 
 def _json_values(values: list[float]) -> list[float | None]:
     for v in values:
@@ -76,12 +96,23 @@ def build_vectors() -> dict:
         }
         for seq, time_us, blocks, values in FRAMED_CASES
     ]
-    return {"about": ABOUT, "legacy": legacy, "framed": framed}
+    framed += [
+        {
+            "values": _json_values(values),
+            "torso": _json_values(torso),
+            "seq": seq,
+            "device_time_us": time_us,
+            "blocks": blocks,
+            "hex": encode_frame(np.array(values), seq, time_us, blocks, np.array(torso)).hex(),
+        }
+        for seq, time_us, blocks, values, torso in TORSO_CASES
+    ]
+    return {"about": ABOUT, "about_torso": ABOUT_TORSO, "legacy": legacy, "framed": framed}
 
 
 def render(vectors: dict) -> str:
     """JSON with one vector per line, so a diff shows which vector changed."""
-    parts = [f'{{\n  "about": {json.dumps(vectors["about"])}']
+    parts = [f'{{\n  "about": {json.dumps(vectors["about"])}', f'  "about_torso": {json.dumps(vectors["about_torso"])}']
     for name in ("legacy", "framed"):
         rows = ",\n".join("    " + json.dumps(v, allow_nan=False) for v in vectors[name])
         parts.append(f'  "{name}": [\n{rows}\n  ]')

@@ -21,7 +21,9 @@ from imureach.stream.protocol.framed import (
     CRC,
     FRAME_BYTES,
     HEADER,
+    MAX_ENCODED_BYTES,
     PACKET_BYTES,
+    TORSO_FRAME_BYTES,
     FramedDecoder,
     FramedEncoder,
     channels_of_blocks,
@@ -60,9 +62,15 @@ def feed_all(decoder, data: bytes, splits: list[int] | None = None) -> list:
 def decode(data: bytes, splits: list[int] | None = None) -> tuple[FramedDecoder, list]:
     decoder = FramedDecoder()
     samples = feed_all(decoder, data, splits)
-    c = decoder.counters  # every byte fed is in a decoded frame, skipped, or kept for the next call
-    assert FRAME_BYTES * c["samples"] + c["bytes_skipped"] + decoder.pending == len(data)
+    assert accounted(decoder) == len(data)  # every byte fed is in a decoded frame, skipped, or kept for the next call
     return decoder, samples
+
+
+def accounted(decoder: FramedDecoder) -> int:
+    """Bytes in decoded two- and three-band frames, skipped and pending."""
+    c = decoder.counters
+    frames_in = FRAME_BYTES * (c["samples"] - c["torso_samples"]) + TORSO_FRAME_BYTES * c["torso_samples"]
+    return frames_in + c["bytes_skipped"] + decoder.pending
 
 
 def errors(decoder: FramedDecoder) -> dict[str, int]:
@@ -192,7 +200,7 @@ def test_cobs_garbage_is_a_bad_frame():
 
 
 @pytest.mark.hostile("serial fault")
-@pytest.mark.parametrize("packet", [packet_with(version=2), packet_with(blocks=0x40)])
+@pytest.mark.parametrize("packet", [packet_with(version=3), packet_with(blocks=0x40)])
 def test_unknown_version_or_mask_bits_are_bad_frames(packet):
     decoder, samples = decode(frames(1)[0] + with_packet(packet))
     assert len(samples) == 1 and errors(decoder)["bad_frames"] == 1
@@ -293,9 +301,10 @@ def test_channels_of_blocks():
     assert channels_of_blocks(0x07) == IMU_CHANNELS[:9]
     assert channels_of_blocks(0x09) == IMU_CHANNELS[0:3] + IMU_CHANNELS[9:12]
     assert channels_of_blocks(0) == ()
-    message = "blocks must be a bit mask from 0 to 0x3F (0x3F = all six), got 64"
+    assert channels_of_blocks(0x1C7) == IMU_CHANNELS[:9]  # the torso's bits name no arm channel
+    message = "blocks must be a bit mask from 0 to 0x1FF (0x1FF = all nine), got 512"
     with pytest.raises(ValueError, match=re.escape(message)):
-        channels_of_blocks(0x40)
+        channels_of_blocks(0x200)
     with pytest.raises(ValueError, match="bit mask"):
         FramedEncoder(blocks=-1)
 
@@ -313,9 +322,9 @@ def test_buffer_stays_bounded_under_endless_garbage():
         chunk = b"\x55" * 4096 if i < 100 else rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
         assert decoder.feed(chunk, 0.0) == []
         fed += len(chunk)
-        assert decoder.pending <= PACKET_BYTES + 1
+        assert decoder.pending <= MAX_ENCODED_BYTES
     c = decoder.counters
-    assert FRAME_BYTES * c["samples"] + c["bytes_skipped"] + decoder.pending == fed
+    assert accounted(decoder) == fed
     assert c["samples"] == 1 and c["resyncs"] == 1 and c["bad_frames"] >= 1 and c["truncated"] > 100
 
 
