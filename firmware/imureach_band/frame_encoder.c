@@ -55,21 +55,38 @@ static size_t cobs_encode(const uint8_t *in, size_t length, uint8_t *out) {
     return write;
 }
 
-size_t imureach_encode_frame(const float values[IMUREACH_N_VALUES], uint16_t seq, uint32_t device_time_us,
-                             uint8_t blocks, uint8_t out[IMUREACH_FRAME_BYTES]) {
-    uint8_t packet[IMUREACH_PACKET_BYTES];
+/* version, mask (u8 or u16), seq, clock, values (NaN where the mask lacks their block), CRC; then COBS and
+ * the delimiter. packet_bytes is at most IMUREACH_TORSO_PACKET_BYTES. */
+static size_t encode_packet(uint8_t version, const float *values, int n_values, uint16_t blocks, uint16_t seq,
+                            uint32_t device_time_us, size_t packet_bytes, uint8_t *out) {
+    uint8_t packet[IMUREACH_TORSO_PACKET_BYTES];
     uint8_t *p = packet;
-    *p++ = 1; /* version */
-    *p++ = blocks;
+    *p++ = version;
+    if (version == 1) {
+        *p++ = (uint8_t)blocks;
+    } else {
+        p = put_u16(p, blocks);
+    }
     p = put_u16(p, seq);
     p = put_u32(p, device_time_us);
-    for (int i = 0; i < IMUREACH_N_VALUES; i++) {
+    for (int i = 0; i < n_values; i++) {
         p = (blocks >> (i / 3) & 1) ? put_f32(p, values[i]) : put_u32(p, QUIET_NAN_BITS);
     }
-    put_u16(p, imureach_crc16(packet, IMUREACH_PACKET_BYTES - 2));
-    size_t written = cobs_encode(packet, IMUREACH_PACKET_BYTES, out);
+    put_u16(p, imureach_crc16(packet, packet_bytes - 2));
+    size_t written = cobs_encode(packet, packet_bytes, out);
     out[written++] = 0x00;
     return written;
+}
+
+size_t imureach_encode_frame(const float values[IMUREACH_N_VALUES], uint16_t seq, uint32_t device_time_us,
+                             uint8_t blocks, uint8_t out[IMUREACH_FRAME_BYTES]) {
+    return encode_packet(1, values, IMUREACH_N_VALUES, blocks, seq, device_time_us, IMUREACH_PACKET_BYTES, out);
+}
+
+size_t imureach_encode_torso_frame(const float values[IMUREACH_N_TORSO_VALUES], uint16_t seq, uint32_t device_time_us,
+                                   uint16_t blocks, uint8_t out[IMUREACH_TORSO_FRAME_BYTES]) {
+    return encode_packet(2, values, IMUREACH_N_TORSO_VALUES, blocks, seq, device_time_us,
+                         IMUREACH_TORSO_PACKET_BYTES, out);
 }
 
 size_t imureach_encode_legacy(const float raw[IMUREACH_N_VALUES], uint8_t out[IMUREACH_LEGACY_BYTES]) {

@@ -39,9 +39,16 @@ def run(encoder: Path, lines: list[str]) -> list[str]:
     return result.stdout.split()
 
 
+def framed_line(vector: dict) -> str:
+    """A two-band frame's line, or a three-band one's (the torso's values after the arm bands')."""
+    kind, values = ("torso", vector["values"] + vector["torso"]) if "torso" in vector else ("framed", vector["values"])
+    return f"{kind} {vector['seq']} {vector['device_time_us']} {vector['blocks']} {bits(values)}"
+
+
 def test_matches_the_protocol_test_vectors(encoder: Path) -> None:
     vectors = json.loads(resources.files("imureach.stream.protocol").joinpath("test_vectors.json").read_text())
-    lines = [f"framed {v['seq']} {v['device_time_us']} {v['blocks']} {bits(v['values'])}" for v in vectors["framed"]]
+    assert any("torso" in v for v in vectors["framed"]) and any("torso" not in v for v in vectors["framed"])
+    lines = [framed_line(v) for v in vectors["framed"]]
     lines += [f"legacy {bits(v['values'])}" for v in vectors["legacy"]]
     expected = [v["hex"] for v in vectors["framed"]] + [v["hex"] for v in vectors["legacy"]]
     assert run(encoder, lines) == expected
@@ -60,3 +67,19 @@ def test_random_samples_equal_the_python_encoder_and_decode(encoder: Path) -> No
     decoder = FramedDecoder()
     samples = decoder.feed(b"\x00" + b"".join(framed), 0.0)
     assert len(samples) == 50 and decoder.counters["crc_errors"] == 0
+
+
+def test_random_three_band_samples_equal_the_python_encoder_and_decode(encoder: Path) -> None:
+    rng = np.random.default_rng(4)
+    values = (rng.standard_normal((50, 27)) * rng.choice([0.0, 1e-3, 1.0, 100.0], (50, 27))).astype(np.float32)
+    seqs, times, masks = rng.integers(0, 65536, 50), rng.integers(0, 2**32, 50), rng.integers(0, 512, 50)
+    out = run(encoder, [f"torso {s} {t} {m} {bits(v)}" for v, s, t, m in zip(values, seqs, times, masks)])
+    framed = [bytes.fromhex(h) for h in out]
+    assert framed == [encode_frame(v[:18], int(s), int(t), int(m), torso=v[18:])
+                      for v, s, t, m in zip(values, seqs, times, masks)]
+    decoder = FramedDecoder()
+    samples = decoder.feed(b"\x00" + b"".join(framed), 0.0)
+    assert len(samples) == 50 and decoder.counters["torso_samples"] == 50 and decoder.counters["crc_errors"] == 0
+    present = np.array([[bool(m >> (i // 3) & 1) for i in range(27)] for m in masks])
+    got = np.array([np.concatenate([s.values, s.torso]) for s in samples])
+    np.testing.assert_array_equal(got, np.where(present, values, np.nan))
