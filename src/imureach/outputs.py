@@ -28,6 +28,7 @@ WRIST = Kind("a wrist checkpoint", ("checkpoint.json",), checkpoint="wrist")
 TARGET = Kind("a target checkpoint", ("checkpoint.json",), checkpoint="target")
 ARMVEC = Kind("an armvec wrist checkpoint", ("checkpoint.json",), checkpoint="armvec")
 RECURRENT = Kind("a recurrent target checkpoint", ("checkpoint.json",), checkpoint="recurrent")
+POSTERIOR = Kind("a cell-posterior target checkpoint", ("checkpoint.json",), checkpoint="posterior")
 RECORDING = Kind("a recording", ("recording.json",))
 TUNING = Kind("a tuning folder", ("study.journal", "best.json", "trials"))
 TUNING_REPORT = Kind("a tuning report", ("best_trials.json",))
@@ -36,13 +37,13 @@ RENDEZVOUS = Kind("a rendezvous study", ("distributions.png", "trials.png"))
 EVALUATION = Kind("an evaluation", ("results.json",))
 DEMO = Kind("a demo folder", ("demo.json", "figures/coverage.png"))
 # The most specific first: a report and a rendezvous study also hold a results.json.
-KINDS = (DATASET, WRIST, TARGET, ARMVEC, RECURRENT, RECORDING, TUNING, TUNING_REPORT, REPORT, RENDEZVOUS, DEMO,
-         EVALUATION)
+KINDS = (DATASET, WRIST, TARGET, ARMVEC, RECURRENT, POSTERIOR, RECORDING, TUNING, TUNING_REPORT, REPORT, RENDEZVOUS,
+         DEMO, EVALUATION)
 
 
 def checkpoint_kind(kind: str) -> Kind:
-    """The output kind of a model of ``kind`` ("wrist", "armvec", "target" or "recurrent")."""
-    return {"wrist": WRIST, "armvec": ARMVEC, "target": TARGET, "recurrent": RECURRENT}[kind]
+    """The output kind of a model of ``kind`` ("wrist", "armvec", "target", "recurrent" or "posterior")."""
+    return {"wrist": WRIST, "armvec": ARMVEC, "target": TARGET, "recurrent": RECURRENT, "posterior": POSTERIOR}[kind]
 
 
 def what_is(path: Path) -> Kind | None:

@@ -143,7 +143,7 @@ def test_unknown_and_duplicate_kinds_are_refused() -> None:
     with pytest.raises(InputError) as error:
         model_kind("lstm9")
     assert str(error.value) == ("unknown model kind 'lstm9' (expected one of 'wrist', 'target', 'armvec', "
-                                "'recurrent')")
+                                "'recurrent', 'posterior')")
     with pytest.raises(InputError, match="^model kind 'wrist' is registered already$"):
         registry.register(MODEL_KINDS["wrist"])
     family = r"^model kind 'x': family must be one of \('wrist', 'target'\), got 'arm'$"
@@ -167,8 +167,8 @@ def test_a_checkpoint_of_an_unregistered_kind_is_refused(toy_kinds, written_data
     finally:
         registry.register(toy_kinds[0])
     assert str(error.value) == (f"{folder / 'checkpoint.json'}: kind is 'toy_linear_wrist' (expected one of "
-                                "'wrist', 'target', 'armvec', 'recurrent', 'toy_recurrent_target'); restore the "
-                                "checkpoint or retrain")
+                                "'wrist', 'target', 'armvec', 'recurrent', 'posterior', 'toy_recurrent_target'); "
+                                "restore the checkpoint or retrain")
 
 
 def test_a_target_checkpoint_refuses_a_target_model_as_its_wrist_model(written_dataset: Dataset,

@@ -35,6 +35,7 @@ from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig, SeparatedGraph
 from imureach.models.body import BODY_FIELDS
 from imureach.models.inference import predict_targets, predict_wrist, step_inputs
+from imureach.models.posterior import CellPosterior, PosteriorModelConfig, PosteriorStep
 from imureach.models.recurrent import RecurrentModelConfig, RecurrentTarget, Step, predict_from_start
 from imureach.models.stepper import Run, StateStepper, Stepper, WindowStepper
 from imureach.models.target import TargetLSTM, TargetModelConfig
@@ -221,6 +222,21 @@ register(ModelKind(
     channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
     label=lambda config: f"recurrent[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]",
     example_inputs=_recurrent_examples, graph=Step, outputs=(OUTPUT_NAME, "next_state"),
+    needs_wrist=lambda config: config.uses_positions,
+    stepper=lambda run, config, n_inputs, lookback: StateStepper(
+        run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback),
+))
+
+
+# --- the cell-posterior target model: the recurrent model's GRU, a distribution over the cells ----
+
+POSTERIOR_OUTPUTS = (OUTPUT_NAME, "cell_probs", "cell_means", "cell_sds", "next_state")
+
+register(ModelKind(
+    name="posterior", family=TARGET, config_type=PosteriorModelConfig, build=CellPosterior,
+    channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
+    label=lambda config: f"posterior[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]",
+    example_inputs=_recurrent_examples, graph=PosteriorStep, outputs=POSTERIOR_OUTPUTS,
     needs_wrist=lambda config: config.uses_positions,
     stepper=lambda run, config, n_inputs, lookback: StateStepper(
         run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback),

@@ -37,6 +37,10 @@ class Stepper(Protocol):
     def warm(self) -> None:
         """Run the model once on the latest inputs and discard the result; no state changes."""
 
+    def extras(self) -> tuple[np.ndarray, ...]:
+        """The graph's outputs between the target and the state at the last ``predict`` (a
+        distribution's arrays, batch row removed); () for a kind that has none."""
+
 
 class WindowStepper:
     """The target from the last ``window`` step inputs, as (1, H, n_in); a reach only sets when the
@@ -66,6 +70,9 @@ class WindowStepper:
         if self._count:
             self._run(self._window())
 
+    def extras(self) -> tuple[np.ndarray, ...]:
+        return ()
+
     def _window(self) -> np.ndarray:
         """(1, H, n_in) view of the last H step inputs, oldest first."""
         end = (self._count - 1) % self.first + self.first + 1
@@ -87,6 +94,7 @@ class StateStepper:
     def reset(self) -> None:
         self._state: np.ndarray | None = None  # None: no reach under way
         self._target: np.ndarray | None = None
+        self._extras: tuple[np.ndarray, ...] = ()
 
     def start(self, samples: int) -> None:
         if samples > min(self._count, len(self._ring)):
@@ -104,6 +112,9 @@ class StateStepper:
     def predict(self) -> np.ndarray:
         return self._target
 
+    def extras(self) -> tuple[np.ndarray, ...]:
+        return self._extras
+
     def warm(self) -> None:
         if self._state is not None and self._count:
             self._run(self._ring[None, (self._count - 1) % len(self._ring)], self._state)
@@ -111,3 +122,4 @@ class StateStepper:
     def _advance(self, step_input: np.ndarray) -> None:
         outputs = self._run(step_input[None], self._state)
         self._target, self._state = outputs[0][0], outputs[-1]
+        self._extras = tuple(output[0] for output in outputs[1:-1])

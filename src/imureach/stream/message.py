@@ -8,9 +8,13 @@ import time
 import numpy as np
 
 from imureach.data.board import Board
-from imureach.stream.predictor import Prediction
+from imureach.stream.predictor import CellDistribution, Prediction
 
-SCHEMA = "imureach.prediction/1"
+# Version 2 adds ``target_distribution`` and ``target_sd_m`` (null from a model without a
+# distribution); every field of version 1 is kept with its meaning, so a reader of version 1 reads it.
+SCHEMA = "imureach.prediction/2"
+MAX_COMPONENTS = 8  # a distribution's most probable cells that travel
+MIN_COMPONENT_P = 0.005  # a less probable cell is left out (its mass is 1 - the sum of "p")
 
 
 def _xyz(position: np.ndarray | None) -> list[float] | None:
@@ -24,7 +28,7 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
     flags = set(prediction.flags)
     if published - prediction.received_s > stale_after_s:
         flags.add("stale")  # the loop fell behind the device: this estimate is already old
-    target = prediction.target_m
+    target, distribution = prediction.target_m, prediction.distribution
     return {
         "schema": SCHEMA,
         "seq": prediction.seq,
@@ -39,7 +43,28 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
         "reach_s": max(prediction.reach_samples - 1, 0) / sample_rate_hz,
         "compute_ms": round(prediction.compute_s * 1000.0, 4),
         "flags": sorted(flags),
+        "target_distribution": None if distribution is None else distribution_fields(distribution),
+        "target_sd_m": None if distribution is None else _xyz(overall_sd_m(distribution)),
     }
+
+
+def distribution_fields(distribution: CellDistribution) -> dict:
+    """The most probable cells (at most MAX_COMPONENTS, each at least MIN_COMPONENT_P), most
+    probable first: names, probabilities, and each one's mean and standard deviation, m."""
+    order = np.argsort(-distribution.probs, kind="stable")[:MAX_COMPONENTS]
+    order = [k for k in order if distribution.probs[k] >= MIN_COMPONENT_P] or list(order[:1])
+    return {"cells": [distribution.cells[k] for k in order],
+            "p": [round(float(distribution.probs[k]), 4) for k in order],
+            "mean_m": [_xyz(distribution.means_m[k]) for k in order],
+            "sd_m": [_xyz(distribution.sds_m[k]) for k in order]}
+
+
+def overall_sd_m(distribution: CellDistribution) -> np.ndarray:
+    """(3,) m: the whole mixture's standard deviation per axis (within and between the cells)."""
+    p = distribution.probs.astype(np.float64)[:, None] / distribution.probs.sum()
+    mean = (p * distribution.means_m).sum(0)
+    variance = (p * (distribution.sds_m ** 2 + (distribution.means_m - mean) ** 2)).sum(0)
+    return np.sqrt(variance)
 
 
 STATUS_SCHEMA = "imureach.status/1"

@@ -89,6 +89,23 @@ class Prediction:
     reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
     compute_s: float  # model time for this sample
     flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled", "held", "nonfinite"
+    # with a target, from a model that gives one (kind "posterior"): where the reach may end
+    distribution: "CellDistribution | None" = None
+
+
+@dataclass(frozen=True, slots=True)
+class CellDistribution:
+    """A target's distribution over the board's cells (``cells`` names them, the board's order):
+    (C,) probabilities, and (C, 3) means and per-axis standard deviations, m, board frame, of the
+    final wrist if the reach goes to each cell. ``target_m`` is its point of least expected distance."""
+
+    cells: tuple[str, ...]
+    probs: np.ndarray
+    means_m: np.ndarray
+    sds_m: np.ndarray
+
+    def shifted(self, offset_m: np.ndarray) -> "CellDistribution":
+        return CellDistribution(self.cells, self.probs, self.means_m + offset_m, self.sds_m)
 
 
 class StreamingPredictor:
@@ -116,6 +133,7 @@ class StreamingPredictor:
         lookback = self._pre_samples + config.onset_detector.confirm_samples
         self._stepper = _stepper(self.target_model, config, lookback) if self.target_model else None
         self.window = self._stepper.first if self._stepper else 1  # samples of a reach before its first target
+        self._cells = tuple(self.board.cell_names())  # a distribution's cells, in the model's order
         self._detector = OnsetDetector(config.onset_detector, self.sample_rate_hz)
         self.reset()
 
@@ -184,6 +202,8 @@ class StreamingPredictor:
         self._last_values: np.ndarray | None = None
         self._held: np.ndarray | None = None
         self._last_target: np.ndarray | None = None
+        self._held_extras: tuple[np.ndarray, ...] = ()  # the distribution with the held target
+        self._last_extras: tuple[np.ndarray, ...] = ()
         self._detector.reset()
         self._restart_target()
 
@@ -204,16 +224,18 @@ class StreamingPredictor:
         if self._held is not None:
             flags.add("held")
         wrist, target = _finite_or_none(wrist), _finite_or_none(target)
+        distribution = None if target is None else self._distribution()
         if self.offset_m is not None:
             wrist = None if wrist is None else wrist + self.offset_m
             target = None if target is None else target + self.offset_m
+            distribution = None if distribution is None else distribution.shifted(self.offset_m)
         if (wrist is None and self._wrist is not None) or (target is None and self._target_due()):
             flags.add("nonfinite")
             self.counters["nonfinite_predictions"] += 1
         return Prediction(
             received_s=sample.received_s, seq=sample.seq, device_time_s=sample.device_time_s,
             wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
-            compute_s=time.perf_counter() - started, flags=frozenset(flags),
+            compute_s=time.perf_counter() - started, flags=frozenset(flags), distribution=distribution,
         )
 
     def warm(self) -> None:
@@ -308,12 +330,20 @@ class StreamingPredictor:
         if self._held is not None:
             return self._held
         if self._hold_after is not None and self._reach_samples() > self._hold_after and self._last_target is not None:
-            self._held = self._last_target
+            self._held, self._held_extras = self._last_target, self._last_extras
             return self._held
         target = self._stepper.predict()
         if np.isfinite(target).all():
             self._last_target = target  # only a finite target is ever held
+            self._last_extras = self._stepper.extras()
         return target
+
+    def _distribution(self) -> CellDistribution | None:
+        """The current target's distribution, for a model that gives one (finite), else None."""
+        extras = self._held_extras if self._held is not None else self._last_extras
+        if len(extras) != 3 or not all(np.isfinite(e).all() for e in extras):
+            return None
+        return CellDistribution(self._cells, *extras)
 
 
 def _split(checkpoint: Checkpoint) -> tuple[Checkpoint | None, Checkpoint | None]:

@@ -47,14 +47,19 @@ class TargetTrainConfig(TrainConfig):
         super().__post_init__()
         check_count("val_stride", self.val_stride, 1, MAX_EPOCHS)
         check_count("window_stride", self.window_stride, 1, MAX_EPOCHS)
-        if isinstance(self.oof_folds, bool) or not isinstance(self.oof_folds, int) or self.oof_folds == 1 \
-                or not 0 <= self.oof_folds <= MAX_FOLDS:
-            raise InputError(f"training: oof_folds (--oof-folds) is {self.oof_folds!r}; expected 0 (the wrist model's "
-                             f"in-sample estimates, as the paper trains) or 2 to {MAX_FOLDS} folds of sessions "
-                             "(out-of-fold estimates, e.g. 5)")
+        check_folds(self.oof_folds)
 
 
 MAX_FOLDS = 100
+
+
+def check_folds(oof_folds) -> None:
+    """Refuse a fold count other than 0 (in-sample estimates) or 2 to MAX_FOLDS."""
+    if isinstance(oof_folds, bool) or not isinstance(oof_folds, int) or oof_folds == 1 \
+            or not 0 <= oof_folds <= MAX_FOLDS:
+        raise InputError(f"training: oof_folds (--oof-folds) is {oof_folds!r}; expected 0 (the wrist model's "
+                         f"in-sample estimates, as the paper trains) or 2 to {MAX_FOLDS} folds of sessions "
+                         "(out-of-fold estimates, e.g. 5)")
 
 
 class TargetTask:

@@ -26,19 +26,29 @@ class RecurrentTarget(NormalizedModule):
 
     def predict_sequence(self, inputs: torch.Tensor) -> torch.Tensor:
         """(B, T, n_in) per-step inputs from the reach's first sample, physical units -> (B, T, 3) m."""
-        steps = torch.arange(inputs.shape[1], dtype=torch.float32).clamp(max=self.config.time_horizon)
-        sequence, _ = self.gru(self._features(inputs, steps.expand(inputs.shape[0], -1)[..., None]))
-        return self.to_output(self.head(sequence))
+        return self.to_output(self.head(self.hidden_sequence(inputs)))
 
     def step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, n_in) one sample's inputs and (B, state_size) state -> (B, 3) target, m, and the next state."""
+        out, next_state = self.hidden_step(inputs, state)
+        return self.to_output(self.head(out)), next_state
+
+    def hidden_sequence(self, inputs: torch.Tensor) -> torch.Tensor:
+        """(B, T, n_in) per-step inputs from the reach's first sample -> (B, T, hidden) the last layer's states."""
+        steps = torch.arange(inputs.shape[1], dtype=torch.float32).clamp(max=self.config.time_horizon)
+        sequence, _ = self.gru(self._features(inputs, steps.expand(inputs.shape[0], -1)[..., None]))
+        return sequence
+
+    def hidden_step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, n_in) one sample's inputs and (B, state_size) state -> (B, hidden) the last layer's
+        state after it, and the next online state."""
         layers, hidden_size = self.config.layers, self.config.hidden_size
         hidden = state[:, :-1].reshape(-1, layers, hidden_size).transpose(0, 1).contiguous()
         count = state[:, -1:]
         out, hidden = self.gru(self._features(inputs[:, None], count[:, None]), hidden)
         next_count = (count + 1.0).clamp(max=self.config.time_horizon)
         next_state = torch.cat([hidden.transpose(0, 1).reshape(-1, layers * hidden_size), next_count], dim=1)
-        return self.to_output(self.head(out[:, 0])), next_state
+        return out[:, 0], next_state
 
     def initial_state(self, batch: int = 1) -> np.ndarray:
         """(batch, state_size) float32 state before a reach's first sample: zeros."""
