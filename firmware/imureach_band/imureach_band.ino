@@ -1,6 +1,9 @@
 // imureach band: two MPU-9250 IMUs (wrist at I2C 0x68, upper arm at 0x69, AD0 high) read at
-// 60 Hz and streamed over USB serial. Default: the `framed` protocol at 115200 baud. Build with
-// -DIMUREACH_LEGACY (or uncomment below) for the original device's stream at 57600 baud.
+// 60 Hz and streamed over USB serial, and optionally a third on the torso: then all three hang on
+// a TCA9548A I2C multiplexer (0x70), band b on its channel b, the torso at 0x68. What answers at
+// start decides: a torso IMU makes every frame a three-band one (framed version 2); without it the
+// frames are the two-band ones. Default: the `framed` protocol at 115200 baud. Build with
+// -DIMUREACH_LEGACY (or uncomment below) for the original device's two-band stream at 57600 baud.
 // Wiring and parts: firmware/README.md. Protocols: docs/protocol.md.
 
 // #define IMUREACH_LEGACY
@@ -9,7 +12,13 @@
 
 #include "frame_encoder.h"
 
-static const uint8_t IMU_ADDRESS[2] = {0x68, 0x69};  // wrist, upper arm
+static const uint8_t IMU_ADDRESS[3] = {0x68, 0x69, 0x68};  // wrist, upper arm, torso (behind the multiplexer only)
+static const uint8_t MULTIPLEXER = 0x70;                  // TCA9548A, A0..A2 low
+#ifdef IMUREACH_LEGACY
+static const uint8_t MAX_BANDS = 2;  // the original stream has no torso
+#else
+static const uint8_t MAX_BANDS = 3;
+#endif
 static const uint32_t PERIOD_US = 16667;             // 60 Hz
 static const uint8_t AK8963 = 0x0C;                  // each MPU-9250's magnetometer, on its own aux bus
 
@@ -26,8 +35,10 @@ static const float GYRO_RAD_S_PER_LSB = 3.14159265f / 180.0f / 16.4f;
 static const float ACCEL_M_S2_PER_LSB = 9.80665f / 2048.0f;
 static const float MAG_UT_PER_LSB = 0.15f;
 
-static uint8_t present_blocks = 0;  // bit per 3-axis block, as in the framed protocol's mask
-static float mag_ut_per_lsb[2][3];   // per band and axis: the AK8963's factory sensitivity adjustment applied
+static uint16_t present_blocks = 0;  // bit per 3-axis block, as in the framed protocol's mask
+static float mag_ut_per_lsb[3][3];    // per band and axis: the AK8963's factory sensitivity adjustment applied
+static bool multiplexed = false;      // a TCA9548A answered at start: band b is on its channel b
+static bool with_torso = false;       // the torso IMU answered at start: three-band frames
 static uint16_t seq = 0;
 static uint32_t next_due_us = 0;
 
@@ -94,6 +105,19 @@ static bool start_imu(uint8_t imu, float mag_scale[3]) {
   return true;
 }
 
+// Connect this band's multiplexer channel, and only it (nothing to do without a multiplexer).
+static bool select_band(uint8_t band) {
+  if (!multiplexed) return true;
+  Wire.beginTransmission(MULTIPLEXER);
+  Wire.write((uint8_t)(1 << band));
+  return Wire.endTransmission() == 0;
+}
+
+static bool answers(uint8_t device) {
+  Wire.beginTransmission(device);
+  return Wire.endTransmission() == 0;
+}
+
 static int16_t big_endian(const uint8_t *p) { return (int16_t)((uint16_t)p[0] << 8 | p[1]); }
 static int16_t little_endian(const uint8_t *p) { return (int16_t)((uint16_t)p[1] << 8 | p[0]); }
 
@@ -120,9 +144,14 @@ void setup() {
 #endif
   Wire.begin();
   Wire.setClock(400000);
-  for (uint8_t band = 0; band < 2; band++) {
-    if (start_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band])) present_blocks |= 0x07 << (3 * band);
+  multiplexed = answers(MULTIPLEXER);
+  uint8_t bands = multiplexed ? MAX_BANDS : 2;  // without a multiplexer the torso's 0x68 is the wrist's
+  for (uint8_t band = 0; band < bands; band++) {
+    if (select_band(band) && start_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band])) {
+      present_blocks |= 0x07 << (3 * band);
+    }
   }
+  with_torso = present_blocks & IMUREACH_TORSO_BLOCKS;
   next_due_us = micros();
 }
 
@@ -130,10 +159,11 @@ void loop() {
   if ((int32_t)(micros() - next_due_us) < 0) return;
   next_due_us += PERIOD_US;
   uint32_t now_us = micros();
-  float values[IMUREACH_N_VALUES];
-  uint8_t blocks = present_blocks;
-  for (uint8_t band = 0; band < 2; band++) {
-    if ((blocks >> (3 * band) & 0x07) && !read_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band], values + 9 * band)) {
+  float values[IMUREACH_N_TORSO_VALUES];  // the arm bands', then the torso's
+  uint16_t blocks = present_blocks;
+  for (uint8_t band = 0; band < 3; band++) {
+    if ((blocks >> (3 * band) & 0x07)
+        && !(select_band(band) && read_imu(IMU_ADDRESS[band], mag_ut_per_lsb[band], values + 9 * band))) {
       blocks &= ~(0x07 << (3 * band));  // a failed read: this sample says the band is absent
     }
   }
@@ -144,7 +174,10 @@ void loop() {
   for (uint8_t i = 0; i < IMUREACH_N_VALUES; i++) values[i] *= TO_LEGACY[(i % 9) / 3];
   Serial.write(out, imureach_encode_legacy(values, out));
 #else
-  uint8_t out[IMUREACH_FRAME_BYTES];
-  Serial.write(out, imureach_encode_frame(values, seq++, now_us, blocks, out));
+  uint8_t out[IMUREACH_TORSO_FRAME_BYTES];
+  size_t length = with_torso ? imureach_encode_torso_frame(values, seq, now_us, blocks, out)
+                             : imureach_encode_frame(values, seq, now_us, (uint8_t)blocks, out);
+  seq++;
+  Serial.write(out, length);
 #endif
 }
