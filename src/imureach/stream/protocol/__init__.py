@@ -1,8 +1,9 @@
 """Byte-level serial protocols: pure encoders and decoders, no serial I/O.
 
-``legacy`` is the original device's marked float32 stream; ``framed`` is our COBS-framed,
-CRC-checked packet for new firmware. Both decoders take arbitrary chunks and count what they
-could not decode instead of raising. docs/protocol.md describes the bytes.
+``legacy`` is the original device's marked float32 stream (two bands); ``framed`` is our
+COBS-framed, CRC-checked packet for new firmware, with two bands or three (the torso's in
+``ImuSample.torso``). Both decoders take arbitrary chunks and count what they could not decode
+instead of raising. docs/protocol.md describes the bytes.
 """
 
 from __future__ import annotations
@@ -49,7 +50,8 @@ def make_decoder(name: str, **options) -> Decoder:
 
 
 def make_encoder(name: str, **options) -> Encoder:
-    """A fresh encoder; options go to its constructor (legacy: ``units``, framed: ``blocks``)."""
+    """A fresh encoder; options go to its constructor (legacy: ``units``, framed: ``blocks``, 0x1FF
+    for a three-band device, whose ``encode`` then takes ``torso=``)."""
     _check_name(name)
     return _ENCODERS[name](**options)
 
