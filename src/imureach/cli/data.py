@@ -28,6 +28,8 @@ def _add_simulate(commands) -> None:
     p.add_argument("--arm", choices=("left", "right"), help="arm wearing the device (default left)")
     p.add_argument("--cell-size", type=float, help="board cell size in metres (default 0.10)")
     p.add_argument("--ideal-sensors", action="store_true", help="noise-free, error-free IMU signals")
+    p.add_argument("--torso", action="store_true", help="wear a third band, on the sternum (schema version 2; "
+                   "the arm's bands record the same reaches as without it)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     p.add_argument("--print-config", action="store_true", help="print the resolved config as JSON and exit")
     p.set_defaults(run=_run_simulate)
@@ -80,6 +82,8 @@ def simulator_config_from_args(args: argparse.Namespace):
         changes["board"] = dataclasses.replace(config.board, cell_size_m=args.cell_size)
     if args.ideal_sensors:
         changes["imu"] = dataclasses.replace(config.imu, enabled=False)
+    if args.torso:
+        changes["torso"] = dataclasses.replace(config.torso, enabled=True)
     config = dataclasses.replace(config, **changes)
     if args.arm:
         config = dataclasses.replace(

@@ -44,9 +44,13 @@ class Bodies:
     shoulder: np.ndarray  # (E, 3) m, reaching shoulder at rest
 
 
+STANDING_SHOULDER = 0.818  # shoulder joint above the floor, of body height (Drillis & Contini)
+SEATED_SHOULDER = 0.34  # shoulder joint above the seat, of body height
+
+
 def shoulder_height_m(height_m: np.ndarray, sitting: np.ndarray, config: StanceConfig) -> np.ndarray:
     """Shoulder above the floor (m): anthropometric fractions of body height (Drillis & Contini)."""
-    return np.where(sitting, config.seat_height_m + 0.34 * height_m, 0.818 * height_m)
+    return np.where(sitting, config.seat_height_m + SEATED_SHOULDER * height_m, STANDING_SHOULDER * height_m)
 
 
 def stance_blocks(session: np.ndarray, block_reaches: tuple[int, int], rng: np.random.Generator) -> np.ndarray:

@@ -164,6 +164,42 @@ class FieldConfig:
 
 
 @dataclass(frozen=True)
+class TorsoConfig:
+    """The optional third band, on the sternum, and the trunk's rotation it sees (docs/simulator.md).
+
+    Off by default: a two-band campaign is drawn and written exactly as before the band existed.
+    On, it draws from its own random streams, so the arm's bands, markers and targets stay the same
+    reaches. Fractions are of body height H (Drillis & Contini, in Winter 2009, Fig. 4.1)."""
+
+    enabled: bool = False
+    hip_height: float = 0.530  # the trunk's pivot, the hip joint (greater trochanter), of H
+    sternum_height: float = 0.720  # the band, at chest (nipple) height, of H
+    ankle_height: float = 0.039  # the pivot of standing sway, of H
+    chest_depth_m: float = 0.10  # the band's face in front of the hip joints' frontal plane
+    # share of the shoulder's forward shift made by axial rotation of the trunk; the rest is flexion
+    axial_share: tuple[float, float] = (0.2, 0.4)
+    rest_tilt_std_deg: float = 3.0  # upright posture between reaches, about each horizontal axis
+    mount_turn_std_deg: float = 3.0  # donning: the band turned on the chest, about the trunk's axis (x)
+    mount_slant_std_deg: float = 5.0  # donning: the strap's slant, about the band's normal (z)
+    mount_tilt_std_deg: float = 3.0  # donning: the sternum's inclination under it, about y
+    mount_shift_std_m: float = 0.01  # donning: up or down the sternum
+
+    def __post_init__(self) -> None:
+        low, high = self.axial_share
+        if not 0.0 <= low <= high <= 1.0:
+            raise InputError(f"torso: axial_share must be (low, high) with 0 <= low <= high <= 1, "
+                             f"got {self.axial_share}")
+        if not 0.0 <= self.ankle_height < self.hip_height < self.sternum_height < 0.818:
+            raise InputError("torso: heights must rise 0 <= ankle_height < hip_height < sternum_height < 0.818 "
+                             f"(fractions of body height; 0.818 is the shoulder), got {self.ankle_height}, "
+                             f"{self.hip_height}, {self.sternum_height}")
+        stds = (self.rest_tilt_std_deg, self.mount_turn_std_deg, self.mount_slant_std_deg, self.mount_tilt_std_deg,
+                self.mount_shift_std_m, self.chest_depth_m)
+        if min(stds) < 0.0:
+            raise InputError("torso: spreads (std) and chest_depth_m must be >= 0")
+
+
+@dataclass(frozen=True)
 class SimulatorConfig:
     seed: int = 0
     # the physical band's sensor errors are drawn from this seed (None: from ``seed``), so
@@ -178,6 +214,7 @@ class SimulatorConfig:
     donning: DonningConfig = field(default_factory=DonningConfig)
     imu: ImuConfig = field(default_factory=ImuConfig)
     magnetic_field: FieldConfig = field(default_factory=FieldConfig)
+    torso: TorsoConfig = field(default_factory=TorsoConfig)  # the optional sternum band (off)
     mocap_noise_m: float = 0.0003  # std per axis of each motion-capture marker
     gravity_m_s2: float = 9.80665
 

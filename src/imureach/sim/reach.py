@@ -75,16 +75,22 @@ def _phases(plan: ReachPlan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return primary, corrective
 
 
-def _sway(plan: ReachPlan, t: np.ndarray) -> np.ndarray:
+def postural_sway(plan: ReachPlan, t: np.ndarray) -> np.ndarray:
+    """(E, K, 3) m: the whole body's sway at times t (E, K), s, as it moves the arm."""
     angle = 2 * np.pi * _col(plan.sway_hz)[..., None] * t[..., None] + plan.sway_phase[:, None, :]
     return plan.sway_amplitude[:, None, :] * np.sin(angle)
 
 
+def trunk_lean(plan: ReachPlan, t: np.ndarray) -> np.ndarray:
+    """(E, K) 0 -> 1: how far the trunk's shift of the shoulder has gone at times t (E, K), s."""
+    return minimum_jerk((t - _col(plan.trunk_onset_s)) / _col(plan.trunk_duration_s))
+
+
 def shoulder_path(plan: ReachPlan, t: np.ndarray, sway: bool = True) -> np.ndarray:
     """(E, K, 3) shoulder position at times t (E, K), s."""
-    lean = minimum_jerk((t - _col(plan.trunk_onset_s)) / _col(plan.trunk_duration_s))
+    lean = trunk_lean(plan, t)
     path = plan.shoulder_rest[:, None, :] + lean[..., None] * plan.trunk_shift[:, None, :]
-    return path + _sway(plan, t) if sway else path
+    return path + postural_sway(plan, t) if sway else path
 
 
 def wrist_path(plan: ReachPlan, t: np.ndarray, tremor: bool = True) -> np.ndarray:
@@ -101,7 +107,7 @@ def wrist_path(plan: ReachPlan, t: np.ndarray, tremor: bool = True) -> np.ndarra
         return path
     angle = 2 * np.pi * plan.tremor_hz[:, None, :] * t[..., None] + plan.tremor_phase[:, None, :]
     shake = np.einsum("ekc,ecd->ekd", np.sin(angle), plan.tremor_amplitude)
-    return path + shake + _sway(plan, t)
+    return path + shake + postural_sway(plan, t)
 
 
 @dataclass(frozen=True)

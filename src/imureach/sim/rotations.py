@@ -68,3 +68,9 @@ def rotation_vector(matrices: np.ndarray) -> np.ndarray:
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(...) angle (rad) of the rotation taking (..., 3, 3) ``a`` to ``b``."""
     return np.linalg.norm(rotation_vector(np.swapaxes(a, -1, -2) @ b), axis=-1)
+
+
+def from_rotation_vector(vectors: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations of (..., 3) axis * angle (rad): the matrix exponential."""
+    shape = vectors.shape[:-1]
+    return Rotation.from_rotvec(np.asarray(vectors, dtype=float).reshape(-1, 3)).as_matrix().reshape(shape + (3, 3))

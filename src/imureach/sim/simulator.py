@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -10,8 +10,8 @@ import imureach
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta, Participant
-from imureach.data.schema import AXES
-from imureach.sim.body import sample_bodies, sample_rest, stance_blocks, step_back_from_board
+from imureach.data.schema import AXES, TORSO_BAND
+from imureach.sim.body import Bodies, sample_bodies, sample_rest, stance_blocks, step_back_from_board
 from imureach.sim.config import SimulatorConfig
 from imureach.sim.imu import (
     BAND_NAMES,
@@ -26,6 +26,7 @@ from imureach.sim.imu import (
 from imureach.sim.protocol import EpisodeTable, plan_protocol
 from imureach.sim.reach import ArmState, ReachPlan, arm_state, sample_plan
 from imureach.sim.rotations import to_quat_wxyz
+from imureach.sim.torso import TORSO_STREAMS, TorsoPlan, sample_sternum_mounts, sample_torso, sternum_poses
 
 DIFFERENCE_STEP_S = 1e-3  # h of the central differences for angular velocity and acceleration
 STREAMS = ("protocol", "targets", "bodies", "rest", "motion", "donning", "device", "noise", "timing", "mocap")
@@ -45,12 +46,19 @@ class Simulation:
     device: dict[str, DeviceErrors]
     imu: dict[str, np.ndarray]  # "{band}_{sensor}" -> (E, K, 3) measured, sensor frame
     markers: dict[str, np.ndarray]  # "shoulder" | "elbow" | "wrist" -> (E, K, 3) m, with mocap noise
+    torso: TorsoPlan | None = None  # the trunk's motion where the torso band is worn
 
 
 def streams(seed: int) -> dict[str, np.random.Generator]:
     """Independent generators per concern, so changing one option leaves the other draws alone."""
     children = np.random.SeedSequence(seed).spawn(len(STREAMS))
     return {name: np.random.default_rng(child) for name, child in zip(STREAMS, children)}
+
+
+def torso_streams(seed: int) -> dict[str, np.random.Generator]:
+    """The torso band's own generators: spawned after the arm's, so drawing them changes none of its draws."""
+    children = np.random.SeedSequence(seed).spawn(len(STREAMS) + len(TORSO_STREAMS))[len(STREAMS):]
+    return {name: np.random.default_rng(child) for name, child in zip(TORSO_STREAMS, children)}
 
 
 def run_simulation(config: SimulatorConfig) -> Simulation:
@@ -98,7 +106,31 @@ def run_simulation(config: SimulatorConfig) -> Simulation:
         name: getattr(now, name) + rng["mocap"].normal(0.0, config.mocap_noise_m, getattr(now, name).shape)
         for name in ("shoulder", "elbow", "wrist")
     }
-    return Simulation(config, episodes, plan, timestamps, now, sensor_rotation, mounts, device, imu, markers)
+    sim = Simulation(config, episodes, plan, timestamps, now, sensor_rotation, mounts, device, imu, markers)
+    if not config.torso.enabled:
+        return sim
+    return with_torso_band(sim, bodies, height, [timestamps + offset for offset in (-h, 0.0, h)])
+
+
+def with_torso_band(sim: Simulation, bodies: Bodies, height_m: np.ndarray, times: list[np.ndarray]) -> Simulation:
+    """``sim`` with the sternum band's readings added, drawn from the torso's own streams."""
+    config, episodes = sim.config, sim.episodes
+    rng = torso_streams(config.seed)
+    # the same physical band for every campaign recorded with it, as for the arm's two
+    device_rng = torso_streams(config.seed if config.device_seed is None else config.device_seed)["torso_device"]
+    torso = sample_torso(bodies, sim.plan, height_m, config.board, config.stance, config.torso, rng["torso_posture"])
+    mount = sample_sternum_mounts(episodes.session, height_m, config.torso, rng["torso_donning"])
+    device = sample_device(config.imu, device_rng)
+    rotation, position = sternum_poses(torso, sim.plan, mount, times)
+    ideal = ideal_signals(rotation, position, DIFFERENCE_STEP_S, np.array([0.0, 0.0, -config.gravity_m_s2]),
+                          earth_field_uT(config.magnetic_field))
+    measured = measure(ideal, device, episodes.session, config.imu, config.protocol.sample_rate_hz, rng["torso_noise"])
+    readings = {"gyro": measured.gyro, "accel": measured.accel, "mag": measured.mag}
+    return replace(
+        sim, torso=torso, sensor_rotation={**sim.sensor_rotation, TORSO_BAND: rotation[1]},
+        mounts={**sim.mounts, TORSO_BAND: mount}, device={**sim.device, TORSO_BAND: device},
+        imu={**sim.imu, **{f"{TORSO_BAND}_{sensor}": values for sensor, values in readings.items()}},
+    )
 
 
 def _sensor_poses(states: list[ArmState], mount: Mounts, band: str) -> tuple[np.ndarray, np.ndarray]:
@@ -171,8 +203,17 @@ def to_dataset(sim: Simulation) -> Dataset:
             "kind": "simulator",
             "imureach_version": imureach.__version__,
             "seed": config.seed,
-            "config": to_dict(config),
+            "config": _settings(config),
             "device": {band: errors.to_dict() for band, errors in sim.device.items()},
         },
     )
     return Dataset.from_arrays(meta, per_frame, per_episode)
+
+
+def _settings(config: SimulatorConfig) -> dict:
+    """The config as dataset.json records it: without the torso band's section where it was not worn,
+    so a two-band campaign's dataset.json reads as it did before the band existed."""
+    settings = to_dict(config)
+    if not config.torso.enabled:
+        del settings["torso"]
+    return settings
