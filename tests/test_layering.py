@@ -15,8 +15,8 @@ import imureach
 
 PACKAGE = Path(imureach.__file__).parent
 TRAINING_SIDE = ("imureach.train", "imureach.study", "imureach.tune", "imureach.record", "imureach.demo")
-LIVE_ROBOT = ("imureach.robot.live", "imureach.robot.planner", "imureach.robot.panda", "imureach.robot.workspace",
-              "imureach.robot.franka")
+LIVE_ROBOT = ("imureach.robot.live", "imureach.robot.commit", "imureach.robot.planner", "imureach.robot.panda",
+              "imureach.robot.workspace", "imureach.robot.franka")
 
 # (modules the rule is about, imports they must not make, why)
 RULES = [

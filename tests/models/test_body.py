@@ -149,17 +149,17 @@ def test_a_known_shoulder_replaces_the_estimate_reach_by_reach_and_is_refused_wi
 
     imu = episode_arrays(written_dataset, "test").imu[0]
     predictor = make_predictor(body_checkpoint, StudyConfig())
-    _, own = stream_predictions(predictor, imu, 60.0)
+    own = stream_predictions(predictor, imu, 60.0).wrists
     shoulder = np.array([0.02, -0.45, 0.38])
     predictor.set_shoulder(shoulder)
-    _, known = stream_predictions(predictor, imu, 60.0)
+    known = stream_predictions(predictor, imu, 60.0).wrists
     samples = torch.from_numpy(with_body(imu[:, [IMU_CHANNELS.index(c) for c in body_checkpoint.channels]],
                                          REFERENCE.astype(np.float32)))
     with torch.no_grad():
         arm = body_checkpoint.model.arm_vector(samples).numpy()
     np.testing.assert_allclose(known, arm + shoulder, atol=1e-5)
     predictor.set_shoulder(None)  # back to the model's own estimate
-    np.testing.assert_allclose(stream_predictions(predictor, imu, 60.0)[1], own, atol=0)
+    np.testing.assert_allclose(stream_predictions(predictor, imu, 60.0).wrists, own, atol=0)
     with pytest.raises(InputError, match="^shoulder_m must be three finite coordinates"):
         predictor.set_shoulder([0.0, np.nan, 0.3])
     with pytest.raises(InputError) as error:

@@ -12,7 +12,7 @@ from imureach.cli import main
 from imureach.robot.panda import Panda
 from imureach.robot.planner import RendezvousPlanner, RobotState
 from imureach.robot.report import wilson
-from imureach.robot.study import StudyConfig, goals_for, run_trial
+from imureach.robot.study import Streamed, StudyConfig, goals_for, run_trial
 from imureach.robot.trials import PAPER_SUCCESS
 from imureach.sim.config import PAPER_PARTICIPANTS
 from imureach.sim.reaches import Reaches, study_reaches
@@ -60,8 +60,8 @@ def test_perfect_predictions_succeed_and_save_waiting_time(reaches) -> None:
         wrists = reaches.wrist[e]
         targets = np.full_like(wrists, np.nan)
         targets[60:] = wrists[-1]
-        predictive = run_trial(planner, "predictive", reaches, e, targets, wrists, config)
-        reactive = run_trial(planner, "reactive", reaches, e, targets, wrists, config)
+        predictive = run_trial(planner, "predictive", reaches, e, Streamed.of(targets, wrists), config)
+        reactive = run_trial(planner, "reactive", reaches, e, Streamed.of(targets, wrists), config)
         assert predictive.success and reactive.success
         # never nearer than the hand-over offset allows, within the criterion by the window's end
         assert 1000 * config.planner.handover_offset_m - 1 <= predictive.final_mm <= config.success_mm
@@ -107,8 +107,8 @@ def test_the_target_error_counts_only_the_predictions_the_robot_was_sent() -> No
     targets[60:90] = reaches.wrist[0, -1]
     targets[90:] = reaches.wrist[0, -1] + [0.5, 0.0, 0.0]  # after the trial: never sent
     planner = _HandOnWrist(reaches.wrist[0])
-    predictive = run_trial(planner, "predictive", reaches, 0, targets, reaches.wrist[0], config)
-    reactive = run_trial(planner, "reactive", reaches, 0, targets, reaches.wrist[0], config)
+    predictive = run_trial(planner, "predictive", reaches, 0, Streamed.of(targets, reaches.wrist[0]), config)
+    reactive = run_trial(planner, "reactive", reaches, 0, Streamed.of(targets, reaches.wrist[0]), config)
     assert len(predictive.tcp_m) == 90
     assert predictive.target_error_mm == pytest.approx(0.0, abs=1e-9)
     assert reactive.target_error_mm is None
@@ -120,8 +120,8 @@ def test_a_hand_on_the_wrist_at_each_cycle_scores_zero_distance() -> None:
     reaches = _drifting_reach()
     targets = np.full((120, 3), np.nan)
     for window_s in (0.5, 2.0):  # the trial ends before the episode, or after it with the wrist held
-        trial = run_trial(_HandOnWrist(reaches.wrist[0]), "predictive", reaches, 0, targets, reaches.wrist[0],
-                          StudyConfig(window_s=window_s))
+        trial = run_trial(_HandOnWrist(reaches.wrist[0]), "predictive", reaches, 0,
+                          Streamed.of(targets, reaches.wrist[0]), StudyConfig(window_s=window_s))
         assert trial.final_mm == pytest.approx(0.0, abs=1e-9) and trial.closest_mm == pytest.approx(0.0, abs=1e-9)
         assert trial.success and trial.wait_s == pytest.approx(0.0, abs=1e-9)
 

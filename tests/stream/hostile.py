@@ -18,7 +18,7 @@ PREDICTION_MSGPACK = PREDICTION_TOPIC + MSGPACK_SUFFIX
 STATUS_MSGPACK = STATUS_TOPIC + MSGPACK_SUFFIX
 # every field the robot or the listener reads, and those a status message has
 FIELDS = ("schema", "seq", "flags", "target_m", "target_cell", "reach", "reach_s", "wrist_m", "unix_time_s",
-          "published_s", "received_s", "topic", "state", "waiting_for", "quiet_s")
+          "published_s", "received_s", "topic", "state", "waiting_for", "quiet_s", "target_distribution")
 GOOD = {"schema": "imureach.prediction/1", "seq": 1, "device_time_s": None, "received_s": 1.0, "published_s": 1.001,
         "unix_time_s": 1.7e9, "wrist_m": [0.1, -0.2, 0.0], "target_m": [0.15, -0.05, 0.1], "target_cell": "C3",
         "reach": 0, "reach_s": 0.5, "compute_ms": 0.4, "flags": ["moving"]}

@@ -3,6 +3,8 @@
 Each control cycle (60 Hz by default) takes every message that arrived since the last one,
 keeps the newest target prediction, retargets, advances the trajectory one cycle and logs the
 robot's state. A motion onset sends the robot back home to wait for the new reach's prediction.
+A prediction that carries a distribution over the cells (imureach.prediction/2 from a cell-posterior
+model) is acted on by the commit policy (imureach.robot.commit); any other drives to its target.
 No message, however built, stops the loop: one that cannot be used is skipped and counted, and
 the log holds only what the robot took (the target it accepted), so each line stays small.
 """
@@ -19,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from imureach.robot.commit import CommitConfig, CommitPolicy, from_message
 from imureach.robot.planner import TOWARDS_ROBOT, PlannerConfig, RobotState
 from imureach.robot.workspace import sane_position
 from imureach.stream.contact import contact_message
@@ -38,18 +41,21 @@ class LiveConfig:
     # None: no contacts
     contact_after_s: float | None = None
     arrived_m: float = 0.01  # the hand this close to the goal, and still, is there
+    commit: CommitConfig = CommitConfig()  # when a distribution's cell is taken as the goal
 
 
 def state_record(state: RobotState, accepted: dict, counters: Counter) -> dict:
     """One log line: the robot's state, the target it took (``target_m``, null after an onset
-    or before any) and the newest prediction's reach: numbers only, whatever was received."""
+    or before any: a committed cell's mean, or the prediction's target), the cell it committed
+    to (``committed``, null while none) and the newest prediction's reach: numbers and a cell name
+    only, whatever was received."""
     def rounded(values) -> list[float] | None:
         return None if values is None else [round(float(v), 6) for v in values]
 
     return {"time_s": round(state.time_s, 6), "q": rounded(state.q), "dq": rounded(state.dq),
             "ddq": rounded(state.ddq), "tcp_m": rounded(state.tcp_m), "goal_m": rounded(state.goal_m),
-            "target_m": rounded(accepted.get("target_m")), "reach": accepted.get("reach"),
-            "predictions": counters["predictions"]}
+            "target_m": rounded(accepted.get("target_m")), "committed": accepted.get("committed"),
+            "reach": accepted.get("reach"), "predictions": counters["predictions"]}
 
 
 class Arm(Protocol):
@@ -74,7 +80,8 @@ class LiveRobot:
         self.config = config
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()
-        self.accepted: dict = {"target_m": None, "reach": None}  # what the log reports (state_record)
+        self.accepted: dict = {"target_m": None, "reach": None, "committed": None}  # what the log reports
+        self.policy = CommitPolicy(config.commit)
         self._held_cycles = 0  # cycles at the rendezvous point, still
         self._contacted = False  # this reach's contact was published
         self.listener = Listener(config.sub)
@@ -144,15 +151,16 @@ class LiveRobot:
             self.accepted["reach"] = message.get("reach")  # an int or None: checked by the listener
             if "onset" in (message.get("flags") or ()):
                 target = None
-                self.accepted["target_m"] = None
+                self.accepted["target_m"] = self.accepted["committed"] = None
                 self._held_cycles, self._contacted = 0, False
+                self.policy.reset()
                 self.planner.go_home()
                 self.counters["onsets"] += 1
             raw = message.get("target_m")
             xyz = point(raw)  # three finite numbers, whatever the size of what came
             position = None if xyz is None else sane_position(xyz)
             if position is not None:
-                target = position
+                target = self._aim(position, message)
             elif raw is not None:
                 self.counters["targets_ignored"] += 1
         # undecodable, or a prediction whose fields have the wrong types: skipped by the listener
@@ -163,6 +171,16 @@ class LiveRobot:
             self.accepted["target_m"] = target
         else:
             self.counters["targets_refused"] += 1
+
+    def _aim(self, position: np.ndarray, message: dict) -> np.ndarray:
+        """Where to drive for a prediction with a usable ``target_m``: the commit policy's goal
+        when its distribution is readable (a committed cell's mean, if sane), else the target."""
+        distribution = from_message(message)
+        if distribution is None and message.get("target_distribution") is not None:
+            self.counters["distributions_ignored"] += 1
+        goal = sane_position(self.policy.goal(position, distribution))
+        self.accepted["committed"] = self.policy.committed if goal is not None else None
+        return position if goal is None else goal
 
     def _emit(self, record: dict) -> None:
         if self.view is not None:

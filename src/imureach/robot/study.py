@@ -2,11 +2,12 @@
 
 Each simulated reach plays, sample by sample, through the streaming predictor into the
 planner. The predictive robot starts at the first target prediction and retargets on every new
-one; the reactive robot (same arm, same planner) gets a goal only once the hand has stopped: the
-mean of the streaming wrist estimates since the motion ended. A trial succeeds when the robot's
-hand comes within ``success_mm`` of the true wrist (motion capture) at some time in the window
-``window_s`` after the person's motion ends; the waiting time is the time from the motion's end
-until then (0 if the robot is already there).
+one (with a model that gives a distribution over the cells, to the commit policy's goal:
+imureach.robot.commit, as the live robot does); the reactive robot (same arm, same planner) gets
+a goal only once the hand has stopped: the mean of the streaming wrist estimates since the
+motion ended. A trial succeeds when the robot's hand comes within ``success_mm`` of the true
+wrist (motion capture) at some time in the window ``window_s`` after the person's motion ends;
+the waiting time is the time from the motion's end until then (0 if the robot is already there).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from imureach.errors import InputError
+from imureach.robot.commit import CommitConfig, CommitPolicy, from_prediction
 from imureach.robot.panda import Panda
 from imureach.robot.planner import PlannerConfig, RendezvousPlanner
 from imureach.robot.trials import PAPER_SUCCESS
@@ -56,6 +58,7 @@ class StudyConfig:
     # correct an armvec model: its arm vector scaled to their arm, its shoulder moved to their
     # height (imureach.calibration.apply.profile_from_body)
     measured_body: bool = False
+    commit: CommitConfig = field(default_factory=CommitConfig)  # acting on a distribution (robot.commit)
 
     def __post_init__(self) -> None:
         if self.reaches < 1:
@@ -103,10 +106,13 @@ class Trial:
     stance: int = 0  # the stance block the reach was made in (Reaches.stance_block)
     in_stance: int = 0  # reaches before it in that block
     learned: bool = False  # its hand-over updated the correction (self-calibration; predictive only)
+    committed_s: float | None = None  # when the robot first committed to a cell (a distribution's; predictive)
+    committed_cell: str | None = None  # the cell it was committed to at the end (None: none)
 
     def to_dict(self) -> dict:
         keys = ("participant", "reach", "robot", "cell", "motion_end_s", "start_s", "success", "wait_s",
-                "final_mm", "closest_mm", "target_error_mm", "stance", "in_stance", "learned")
+                "final_mm", "closest_mm", "target_error_mm", "stance", "in_stance", "learned", "committed_s",
+                "committed_cell")
         return {k: _plain(getattr(self, k)) for k in keys}
 
 
@@ -118,19 +124,40 @@ def _plain(value):
     return value
 
 
-def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """One reach, sample by sample, from a fresh reach: (T, 3) target predictions (NaN before
-    the window is full) and (T, 3) wrist estimates, m, board frame."""
+@dataclass(frozen=True)
+class Streamed:
+    """One reach through the predictor: (T, 3) m target predictions (NaN before the first), wrist
+    estimates, and the goals the commit policy takes from them (the targets, for a model without
+    a distribution); the cell committed to at each sample (None: none)."""
+
+    targets: np.ndarray
+    wrists: np.ndarray
+    aims: np.ndarray
+    committed: list[str | None]
+
+    @classmethod
+    def of(cls, targets: np.ndarray, wrists: np.ndarray) -> "Streamed":
+        """Predictions without a distribution: the robot aims at the targets."""
+        return cls(targets, wrists, targets, [None] * len(targets))
+
+
+def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float,
+                       commit: CommitConfig = CommitConfig()) -> Streamed:
+    """One reach, sample by sample, from a fresh reach."""
     predictor.reset()
+    policy = CommitPolicy(commit)
     targets = np.full((len(imu), 3), np.nan)
-    wrists = np.full((len(imu), 3), np.nan)
+    wrists, aims = targets.copy(), targets.copy()
+    committed: list[str | None] = [None] * len(imu)
     for k, values in enumerate(imu):
         prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k))
         if prediction.target_m is not None:
             targets[k] = prediction.target_m
+            aims[k] = policy.goal(prediction.target_m, from_prediction(prediction.distribution))
+            committed[k] = policy.committed
         if prediction.wrist_m is not None:
             wrists[k] = prediction.wrist_m
-    return targets, wrists
+    return Streamed(targets, wrists, aims, committed)
 
 
 def goals_for(robot: str, targets: np.ndarray, wrists: np.ndarray, motion_end_s: float, rate_hz: float,
@@ -151,12 +178,12 @@ def goals_for(robot: str, targets: np.ndarray, wrists: np.ndarray, motion_end_s:
     return goals
 
 
-def run_trial(planner: RendezvousPlanner, robot: str, reaches: Reaches, e: int, targets: np.ndarray,
-              wrists: np.ndarray, config: StudyConfig) -> Trial:
+def run_trial(planner: RendezvousPlanner, robot: str, reaches: Reaches, e: int, streamed: Streamed,
+              config: StudyConfig) -> Trial:
     rate = reaches.sample_rate_hz
     motion_end = float(reaches.motion_end_s[e])
     cycles = int(np.ceil((motion_end + config.window_s) * rate))
-    goals = goals_for(robot, targets, wrists, motion_end, rate, cycles)
+    goals = goals_for(robot, streamed.aims, streamed.wrists, motion_end, rate, cycles)
     planner.reset()
     q, tcp, goal_path, start = np.zeros((cycles, 7)), np.zeros((cycles, 3)), np.full((cycles, 3), np.nan), None
     for k in range(cycles):
@@ -166,7 +193,13 @@ def run_trial(planner: RendezvousPlanner, robot: str, reaches: Reaches, e: int, 
         q[k], tcp[k] = state.q, state.tcp_m
         if state.goal_m is not None:
             goal_path[k] = state.goal_m
-    return _score(reaches, e, robot, q, tcp, goal_path, targets, start, config)
+    trial = _score(reaches, e, robot, q, tcp, goal_path, streamed.targets, start, config)
+    if robot != "predictive":
+        return trial
+    shown = streamed.committed[:cycles]
+    first = next((k for k, cell in enumerate(shown) if cell is not None), None)
+    return dataclasses.replace(trial, committed_s=None if first is None else first / rate,
+                               committed_cell=shown[-1] if shown else None)
 
 
 def _score(reaches: Reaches, e: int, robot: str, q: np.ndarray, tcp: np.ndarray, goal_path: np.ndarray,
@@ -226,11 +259,11 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     for e in range(len(reaches)):
         if config.shoulder == "known":
             predictor.set_shoulder(reaches.shoulder[e, 0])
-        targets, wrists = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz)
+        streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit)
         place = {"stance": int(blocks[e]), "in_stance": int(e - np.argmax(blocks == blocks[e]))}
         played = []
         for robot in ROBOTS:
-            trial = dataclasses.replace(run_trial(planner, robot, reaches, e, targets, wrists, config), **place)
+            trial = dataclasses.replace(run_trial(planner, robot, reaches, e, streamed, config), **place)
             if robot == "predictive" and config.self_calibrate:
                 contact = contact_of(reaches, e, trial.tcp_m, config.contact_mm, config.grasp_noise_mm, rng)
                 learned = contact is not None and learner.learn(
@@ -239,7 +272,7 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
             played.append(trial)
         trials += played
         if view is not None:
-            view.log_reach(reaches, e, targets, wrists, played, planner.panda)
+            view.log_reach(reaches, e, streamed.targets, streamed.wrists, played, planner.panda)
         if progress is not None:
             progress.update(1)
     return trials

@@ -1,0 +1,97 @@
+"""Acting on a target's distribution over the board's cells (a cell-posterior model's).
+
+While the posterior is spread the robot drives to its point of least expected distance (the
+stream's ``target_m``): wherever the reach ends, it has the least way to go on average. Once one
+cell holds ``commit_p`` of the probability, the robot commits to that cell's mean and stays with
+it, following its mean, until the cell falls below ``release_p`` (then back to the point of least
+expected distance) or another cell reaches ``commit_p``. The hysteresis keeps the goal from
+flickering between a cell and the point while the probability hovers near the threshold.
+A prediction without a distribution (another model kind, or a version-1 stream) is driven to
+as before: its ``target_m``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from imureach.errors import InputError
+from imureach.stream.listen import MAX_TEXT, point, real
+
+MAX_CELLS = 64  # a message's distribution lists at most this many cells (the stream sends 8)
+
+
+@dataclass(frozen=True)
+class CommitConfig:
+    commit_p: float = 0.8  # a cell this probable: drive to it
+    release_p: float = 0.5  # a committed cell less probable than this: back to the point of least expected distance
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.commit_p, (int, float)) and isinstance(self.release_p, (int, float))
+                and 0.0 < self.release_p < self.commit_p <= 1.0):
+            raise InputError(f"commit_p and release_p must satisfy 0 < release_p < commit_p <= 1, got commit_p="
+                             f"{self.commit_p!r}, release_p={self.release_p!r}")
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """The part of a target distribution the robot acts on: cell names, their probabilities and
+    means (n, 3) m, board frame."""
+
+    cells: tuple[str, ...]
+    probs: np.ndarray
+    means_m: np.ndarray
+
+
+class CommitPolicy:
+    def __init__(self, config: CommitConfig = CommitConfig()) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        """A new reach: nothing committed."""
+        self.committed: str | None = None
+
+    def goal(self, target_m: np.ndarray, distribution: Distribution | None) -> np.ndarray:
+        """(3,) m: where to drive, given the prediction's point ``target_m`` and its distribution."""
+        if distribution is None:
+            return target_m
+        probs = dict(zip(distribution.cells, distribution.probs))
+        if self.committed is not None and probs.get(self.committed, 0.0) < self.config.release_p:
+            self.committed = None
+        top = int(np.argmax(distribution.probs))
+        if distribution.probs[top] >= self.config.commit_p:
+            self.committed = distribution.cells[top]
+        if self.committed is None:
+            return target_m
+        return distribution.means_m[distribution.cells.index(self.committed)]
+
+
+def from_prediction(distribution) -> Distribution | None:
+    """The predictor's CellDistribution (imureach.stream.predictor) as the policy reads it."""
+    if distribution is None:
+        return None
+    return Distribution(distribution.cells, np.asarray(distribution.probs, float),
+                        np.asarray(distribution.means_m, float))
+
+
+def from_message(message: dict) -> Distribution | None:
+    """A message's ``target_distribution`` as the policy reads it; None where it is absent (a
+    version-1 message, a model without one) or malformed in any way: lists of different or
+    excessive lengths, a name that is not a short string, a probability outside [0, 1] or summing
+    above 1, a mean that is not three finite numbers. Never raises."""
+    fields = message.get("target_distribution")
+    if not isinstance(fields, dict):
+        return None
+    cells, probs, means = fields.get("cells"), fields.get("p"), fields.get("mean_m")
+    if not all(isinstance(v, list) for v in (cells, probs, means)) or not 1 <= len(cells) <= MAX_CELLS \
+            or len(probs) != len(cells) or len(means) != len(cells):
+        return None
+    if not all(isinstance(c, str) and len(c) <= MAX_TEXT for c in cells) or len(set(cells)) != len(cells):
+        return None
+    p = [real(v) for v in probs]
+    xyz = [point(v) for v in means]
+    if None in p or None in xyz or not all(0.0 <= v <= 1.0 for v in p) or sum(p) > 1.0 + 1e-3:
+        return None
+    return Distribution(tuple(cells), np.array(p), np.array(xyz))

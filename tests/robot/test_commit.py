@@ -1,0 +1,120 @@
+"""Acting on a target's distribution: the commit policy's goals and hysteresis, a message's
+distribution read defensively, and the live robot on version-2 messages, on version-1 messages
+(an older stream: driven to ``target_m`` as before) and on damaged distributions."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from imureach.errors import InputError
+from imureach.robot.commit import CommitConfig, CommitPolicy, Distribution, from_message
+from imureach.robot.live import LiveConfig, LiveRobot
+from imureach.robot.panda import Panda
+from imureach.robot.planner import RendezvousPlanner
+from imureach.stream.wire import PREDICTION_TOPIC
+from tests.robot.test_live_fuzz import fed
+from tests.stream.hostile import GOOD
+from tests.stream.test_listen_fuzz import free_port
+
+POINT = np.array([0.0, -0.04, 0.0])
+MEANS = np.array([[0.1, -0.045, 0.1], [-0.1, -0.045, 0.0], [0.0, -0.045, -0.1]])
+
+
+def spread(*probs: float) -> Distribution:
+    return Distribution(("E3", "B2", "D1"), np.array(probs), MEANS)
+
+
+def test_the_robot_drives_to_the_point_while_spread_and_commits_with_hysteresis() -> None:
+    policy = CommitPolicy(CommitConfig(commit_p=0.8, release_p=0.5))
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.5, 0.3, 0.2)), POINT)
+    assert policy.committed is None
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.85, 0.1, 0.05)), MEANS[0])
+    assert policy.committed == "E3"
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.6, 0.3, 0.1)), MEANS[0])  # still above release_p
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.1, 0.85, 0.05)), MEANS[1])  # another cell: switch
+    assert policy.committed == "B2"
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.3, 0.45, 0.25)), POINT)  # below release_p
+    assert policy.committed is None
+    policy.goal(POINT, spread(0.9, 0.05, 0.05))
+    policy.reset()
+    assert policy.committed is None
+    np.testing.assert_array_equal(policy.goal(POINT, None), POINT)  # no distribution: the target
+
+
+@pytest.mark.parametrize("commit_p, release_p", [(0.5, 0.5), (1.2, 0.5), (0.8, 0.0), ("0.8", 0.5)])
+def test_bad_thresholds_are_refused(commit_p, release_p) -> None:
+    with pytest.raises(InputError) as error:
+        CommitConfig(commit_p=commit_p, release_p=release_p)
+    assert str(error.value).startswith("commit_p and release_p must satisfy 0 < release_p < commit_p <= 1, got ")
+
+
+GOOD_DISTRIBUTION = {"cells": ["E3", "B2"], "p": [0.9, 0.05], "mean_m": [[0.1, -0.045, 0.1], [-0.1, -0.045, 0.0]],
+                     "sd_m": [[0.02, 0.01, 0.02], [0.02, 0.01, 0.02]]}
+
+
+@pytest.mark.parametrize("change", [
+    {"cells": ["E3"]},  # lengths differ
+    {"p": [0.9, 0.2]},  # sums above 1
+    {"p": [1.5, -0.5]},
+    {"p": [0.9, float("nan")]},
+    {"p": [0.9, "0.05"]},
+    {"p": [True, 0.05]},
+    {"cells": ["E3", "E3"]},
+    {"cells": ["E3", 7]},
+    {"cells": ["E3", "x" * 100]},
+    {"mean_m": [[0.1, -0.045, 0.1], [0.0, 0.0]]},
+    {"mean_m": [[0.1, -0.045, 0.1], [0.0, float("inf"), 0.0]]},
+    {"cells": ["A0"] * 100, "p": [0.01] * 100, "mean_m": [[0.0, 0.0, 0.0]] * 100},  # more cells than a board's message
+    {"cells": [], "p": [], "mean_m": []},
+    {"mean_m": None},
+])
+def test_a_damaged_distribution_is_not_read(change: dict) -> None:
+    assert from_message({"target_distribution": {**GOOD_DISTRIBUTION, **change}}) is None
+
+
+def test_a_good_distribution_is_read_and_a_missing_one_is_none() -> None:
+    read = from_message({"target_distribution": GOOD_DISTRIBUTION})
+    assert read.cells == ("E3", "B2")
+    np.testing.assert_array_equal(read.probs, [0.9, 0.05])
+    np.testing.assert_array_equal(read.means_m, GOOD_DISTRIBUTION["mean_m"])
+    assert from_message(GOOD) is None  # version 1: no such field
+    assert from_message({"target_distribution": [1, 2]}) is None
+
+
+@pytest.fixture()
+def robot():
+    robot = LiveRobot(RendezvousPlanner(Panda()), LiveConfig(sub=f"tcp://127.0.0.1:{free_port()}"))
+    yield robot
+    robot.close()
+
+
+def _parts(message: dict) -> list[bytes]:
+    return [PREDICTION_TOPIC, json.dumps(message).encode()]
+
+
+def test_a_version_1_stream_drives_the_robot_to_its_targets_as_before(robot: LiveRobot) -> None:
+    fed(robot, [_parts(GOOD)])
+    assert GOOD["schema"] == "imureach.prediction/1" and "target_distribution" not in GOOD
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    assert robot.accepted["committed"] is None and robot.counters["distributions_ignored"] == 0
+
+
+def test_a_version_2_stream_commits_to_a_confident_cell_and_a_damaged_distribution_falls_back(
+        robot: LiveRobot) -> None:
+    v2 = {**GOOD, "schema": "imureach.prediction/2", "target_distribution": GOOD_DISTRIBUTION,
+          "target_sd_m": [0.03, 0.01, 0.03]}
+    fed(robot, [_parts(v2)])
+    committed = np.array(GOOD_DISTRIBUTION["mean_m"][0])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(committed))
+    assert robot.accepted["committed"] == "E3"
+    spread_out = {**v2, "target_distribution": {**GOOD_DISTRIBUTION, "p": [0.45, 0.4]}, "flags": ["onset"]}
+    fed(robot, [_parts(spread_out)])  # a new reach, the posterior spread: the point of least expected distance
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    assert robot.accepted["committed"] is None
+    damaged = {**v2, "target_distribution": {**GOOD_DISTRIBUTION, "p": [2.0, 0.05]}}
+    fed(robot, [_parts(damaged)])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    assert robot.counters["distributions_ignored"] == 1 and robot.counters["malformed"] == 0
