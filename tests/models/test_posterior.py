@@ -139,3 +139,28 @@ def test_the_stream_gives_the_batch_distribution_at_every_frame_on_both_runtimes
                 np.testing.assert_allclose(got.means_m, means[e, t], atol=tolerance)
                 np.testing.assert_allclose(got.sds_m, sds[e, t], atol=tolerance)
                 np.testing.assert_allclose(made.target_m, points[e, t], atol=tolerance)
+
+
+def test_evaluation_scores_the_cells_and_regions_as_read_at_each_reach_s_own_phase(
+        tiny_posterior: Checkpoint, written_dataset: Dataset) -> None:
+    from imureach.eval.evaluate import evaluate_checkpoint, motion_labels, results_table
+
+    result = evaluate_checkpoint(tiny_posterior, written_dataset)
+    scores = result.info["posterior"]
+    test = episode_arrays(written_dataset, "test")
+    config = tiny_posterior.model.config
+    probs, means, sds = predict_distribution(tiny_posterior.model, step_inputs(
+        config, test.imu, predict(tiny_posterior.wrist, test.imu)))
+    onset, end = motion_labels(written_dataset, "test")
+    truth = cell_indices(written_dataset.meta.board, config, test.target_cell)
+    for pct in (25.0, 100.0):  # by hand: each episode's latest frame at its phase, the true cell's rank there
+        frames = np.floor((onset + (end - onset) * pct / 100) * 60.0 + 1e-6).astype(int) - 1
+        order = np.argsort(-probs[np.arange(len(frames)), frames], axis=-1)
+        rank = np.argmax(order == truth[:, None], axis=-1)
+        k = scores["cells"]["phase_pct"].index(pct)
+        assert scores["cells"]["top1"][k] == pytest.approx((rank == 0).mean(), abs=1e-4)
+        assert scores["cells"]["top3"][k] == pytest.approx((rank < 3).mean(), abs=1e-4)
+    assert all(a <= b for a, b in zip(scores["cells"]["top1"], scores["cells"]["top3"]))
+    fifty, ninety = scores["regions"]["pooled"]
+    assert 0.0 <= fifty <= ninety <= 1.0
+    assert "50 % / 90 % regions hold" in results_table([result])[-1]

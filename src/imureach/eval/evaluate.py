@@ -66,6 +66,10 @@ def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "
             "window": kind.history(config) if kind.family == TARGET else None}
     if kind.takes_shoulder:
         info.update(shoulder_errors(checkpoint, dataset, split, arrays))
+    if checkpoint.kind == "posterior":  # a distribution over the cells: how good it is, beside the point's error
+        from imureach.eval.posterior import posterior_scores
+
+        info["posterior"] = posterior_scores(checkpoint, arrays, *motion_labels(dataset, split), dataset.meta.board)
     return Evaluation(name or kind.label(config), kind.family, _summarize(errors, arrays, dataset, split), info)
 
 
@@ -126,7 +130,22 @@ def results_table(results: list[Evaluation], times: tuple[str, ...] = ("1", "1.3
             row += (f"  arm vector {r.info['arm_vector_mm']:.1f}, shoulder {r.info['shoulder_mm']:.1f}, "
                     f"wrist with the true shoulder {r.info['wrist_true_shoulder_mm']:.1f}")
         lines.append(row)
+        if "posterior" in r.info:
+            lines.append(" " * 4 + _posterior_cells(r.info["posterior"]))
     return lines
+
+
+def _posterior_cells(scores: dict) -> str:
+    """'cell top-1 / top-3 at 25/50/75 %: 12/30 35/61 52/80 %; 50 % / 90 % regions hold 49 / 88 % of the targets'."""
+    regions = scores["regions"]["pooled"]
+    text = f"50 % / 90 % regions hold {regions[0]:.0%} / {regions[1]:.0%} of the targets"
+    cells = scores.get("cells")
+    if cells is None:
+        return text
+    at = [cells["phase_pct"].index(p) for p in PHASE_COLUMNS_PCT]
+    shares = " ".join("-" if cells["top1"][k] is None else f"{cells['top1'][k]:.0%}/{cells['top3'][k]:.0%}"
+                      for k in at)
+    return f"cell top-1/top-3 at {'/'.join(f'{p:g}' for p in PHASE_COLUMNS_PCT)} %: {shares}; {text}"
 
 
 def _motion_cells(summary: ErrorSummary) -> str:
