@@ -34,11 +34,13 @@ def _add_train(commands) -> None:
     target.add_argument("--rows", type=int, help="b, rows of LSTM layers (default 2)")
     target.add_argument("--hidden-size", type=int, help="m, LSTM hidden size (default 24; recurrent: GRU, 64)")
     target.add_argument("--oof-folds", type=int, default=0, metavar="K",
-                        help="LSTM-Pos: train on out-of-fold wrist estimates from K wrist models retrained without "
-                             "each fold of sessions; 0 (default): the wrist model's in-sample estimates, as the paper")
-    target.add_argument("--kind", default="target", choices=("target", "recurrent"),
+                        help="train on out-of-fold wrist estimates from K wrist models retrained without each fold "
+                             "of sessions; 0 (default): the wrist model's in-sample estimates, as the paper")
+    target.add_argument("--kind", default="target", choices=("target", "recurrent", "posterior"),
                         help="target: LSTM-Pos on windows of H samples (default); recurrent: a GRU stepped once per "
-                             "sample from the reach's start, a prediction from its first sample (no curriculum)")
+                             "sample from the reach's start, a prediction from its first sample (no curriculum); "
+                             "posterior: that GRU giving a distribution over the board's cells, calibrated on the "
+                             "held-out sessions, its point the one of least expected distance")
     target.set_defaults(run=_run_train_target)
 
 
@@ -131,7 +133,7 @@ def _run_train_target(args: argparse.Namespace) -> int:
     from imureach.models.target import TargetModelConfig
     from imureach.train.target import TargetTrainConfig, train_target
 
-    if args.kind == "recurrent":
+    if args.kind in ("recurrent", "posterior"):
         return _run_train_recurrent(args)
     dataset = read_dataset(args.data)
     sizes = {k: v for k, v in {"window": args.window, "branches": args.branches, "rows": args.rows,
@@ -144,8 +146,11 @@ def _run_train_target(args: argparse.Namespace) -> int:
 
 
 def _run_train_recurrent(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from imureach.data.dataset import read_dataset
     from imureach.models.checkpoint import load_checkpoint
+    from imureach.models.posterior import PosteriorModelConfig
     from imureach.models.recurrent import RecurrentModelConfig
     from imureach.train.recurrent import RecurrentTrainConfig, train_recurrent
 
@@ -153,13 +158,17 @@ def _run_train_recurrent(args: argparse.Namespace) -> int:
                                       ("--curriculum-block", args.curriculum_block),
                                       ("--curriculum-threshold", args.curriculum_threshold)) if value is not None]
     if given:
-        raise InputError(f"{', '.join(given)}: for LSTM-Pos (--kind target); the recurrent model reads no window "
+        raise InputError(f"{', '.join(given)}: for LSTM-Pos (--kind target); the {args.kind} model reads no window "
                          "and trains without a curriculum: drop them")
     dataset = read_dataset(args.data)
     sizes = {"hidden_size": args.hidden_size} if args.hidden_size is not None else {}
-    model_config = RecurrentModelConfig(input=args.input, feature_set=args.feature_set, **sizes)
+    config_type = PosteriorModelConfig if args.kind == "posterior" else RecurrentModelConfig
+    if args.kind == "posterior":
+        sizes["cells"] = dataset.meta.board.n_cells
+    model_config = config_type(input=args.input, feature_set=args.feature_set, **sizes)
     wrist = load_checkpoint(args.wrist) if args.wrist else None
-    train_config = _train_config(args, RecurrentTrainConfig()).without_curriculum()
+    train_config = dataclasses.replace(_train_config(args, RecurrentTrainConfig()).without_curriculum(),
+                                       oof_folds=args.oof_folds)
     return _fit_and_save(args, lambda state: train_recurrent(dataset, wrist, model_config, train_config, state,
                                                              not args.quiet))
 

@@ -17,7 +17,7 @@ from imureach.errors import InputError
 from imureach.models.posterior import CellPosterior, PosteriorModelConfig
 from imureach.models.posterior.mixture import covered
 
-CALIBRATION_STRIDE = 6  # steps: 20 per 2 s reach
+CALIBRATION_STRIDE = 12  # steps: 10 per 2 s reach
 CALIBRATED_LEVEL = 0.9
 TEMPERATURES = np.exp(np.linspace(np.log(0.25), np.log(4.0), 41))
 SCALE_RANGE = (0.25, 6.0)

@@ -35,8 +35,12 @@ def least_expected_distance(probs: torch.Tensor, means: torch.Tensor) -> torch.T
 
 def log_density(points: np.ndarray, probs: np.ndarray, means: np.ndarray, sds: np.ndarray) -> np.ndarray:
     """(N, S) log density (per m^3) of (N, S, 3) points under N mixtures ((N, C), (N, C, 3), (N, C, 3))."""
-    z = (points[:, :, None, :] - means[:, None]) / sds[:, None]
-    per_component = (-0.5 * (z * z).sum(-1) - np.log(sds).sum(-1)[:, None] - 1.5 * np.log(2 * np.pi)
+    inverse = 1.0 / (sds * sds)  # (N, C, 3)
+    # sum over axes of (x - mu)^2 / sd^2, expanded so that the sums over axes are matrix products
+    squared = (np.einsum("nsd,ncd->nsc", points * points, inverse)
+               - 2.0 * np.einsum("nsd,ncd->nsc", points, means * inverse)
+               + (means * means * inverse).sum(-1)[:, None])
+    per_component = (-0.5 * squared - np.log(sds).sum(-1)[:, None] - 1.5 * np.log(2 * np.pi)
                      + np.log(np.maximum(probs, 1e-30))[:, None])
     top = per_component.max(-1, keepdims=True)
     return (top + np.log(np.exp(per_component - top).sum(-1, keepdims=True)))[..., 0]
