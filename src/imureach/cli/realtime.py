@@ -50,6 +50,8 @@ def _add_device(commands) -> None:
     p.add_argument("--plan", type=Path, help="reach the cells of this plan in order (`imureach record --write-plan`)")
     p.add_argument("--mocap", type=Path, help="on exit, write what a motion-capture system saw to this CSV file")
     p.add_argument("--mocap-format", default="motive", choices=("motive", "generic"))
+    p.add_argument("--torso", action="store_true", help="a third band, on the sternum: three-band frames "
+                                                        "(needs --protocol framed)")
     p.set_defaults(run=_run_device_simulate)
 
 
@@ -62,10 +64,11 @@ def _run_device_simulate(args: argparse.Namespace) -> int:
     mocap = MocapExportConfig(path=args.mocap, format=args.mocap_format) if args.mocap else None
     reaches = args.reaches if args.reaches is not None or plan is None else len(plan)
     device = SimulatedDevice(DeviceConfig(protocol=args.protocol, reaches=reaches, rest_s=args.rest, seed=args.seed,
-                                          plan=plan, mocap=mocap), link=args.link, truth=args.truth)
+                                          plan=plan, mocap=mocap, torso=args.torso), link=args.link, truth=args.truth)
     port = device.plug()
     signal.signal(signal.SIGTERM, lambda *_: device.stop.set())
-    print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}, 60 Hz, from when a reader "
+    bands = " with the torso band" if args.torso else ""
+    print(f"simulated device on {port} (also {args.link}): protocol {args.protocol}{bands}, 60 Hz, from when a reader "
           "opens it; Ctrl-C stops", flush=True)
 
     def announce(reach: dict) -> None:

@@ -4,7 +4,9 @@ Simulated reaches (``band_reaches``, each preceded by a rest) stream through a p
 protocol, from the moment a reader first opens the port (none is played to nobody). The port is
 also reachable through a stable link, so a reader can find it again after the device is
 unplugged and plugged back (a new pty behind the same link). The truth of every reach (its
-target, and when it was sent) goes to a JSON-lines file for listeners and tests.
+target, and when it was sent) goes to a JSON-lines file for listeners and tests. With the torso
+band (``torso``, framed protocol only) it sends three-band frames: the same arm readings, and the
+sternum band's.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event, Lock
 
+import numpy as np
+
 from imureach.errors import InputError
 from imureach.sim.mocap import MocapExportConfig, MocapRecorder
-from imureach.sim.reaches import band_reaches, played_frames
+from imureach.sim.reaches import BandReach, band_reaches, played_frames
 from imureach.stream.protocol import make_encoder
+from imureach.stream.protocol.framed import ALL_BLOCKS, TORSO_BLOCKS
 
 
 @dataclass(frozen=True)
@@ -43,6 +48,18 @@ class DeviceConfig:
     # hold the first reach until a reader opens the port: a recorder started after the band
     # would otherwise miss the first reach of a plan and wait for it forever
     wait_for_reader: bool = True
+    torso: bool = False  # a third band, on the sternum: three-band frames (framed protocol only)
+
+    def __post_init__(self) -> None:
+        if self.torso and self.protocol != "framed":
+            raise InputError(f"the torso band needs the framed protocol (the {self.protocol} protocol carries the "
+                             "arm's two bands only): use --protocol framed with --torso")
+
+    def build_encoder(self):
+        """The device's encoder: a three-band one (all nine blocks) where the torso is worn, unless
+        ``encoder_options`` name the blocks."""
+        blocks = {"blocks": ALL_BLOCKS | TORSO_BLOCKS} if self.torso else {}
+        return make_encoder(self.protocol, **{**blocks, **self.encoder_options})
 
 
 READER_SETTLE_S = 0.1  # after opening, a reader configures and flushes the port: send after that
@@ -53,7 +70,7 @@ class SimulatedDevice:
         self.config = config
         self.link = link
         self.truth_path = truth
-        self.encoder = make_encoder(config.protocol, **config.encoder_options)
+        self.encoder = config.build_encoder()
         self.counters: Counter[str] = Counter()
         self.stop = Event()
         self._master: int | None = None
@@ -152,31 +169,32 @@ class SimulatedDevice:
         start, seq = time.perf_counter(), 0
         unix_start = time.time()  # sample k is due at unix_start + k * period
         mocap = MocapRecorder(self.config.mocap, unix_start, period) if self.config.mocap else None
-        reaches = band_reaches(self.config.seed, self.config.device_seed, self.config.plan)
+        reaches = band_reaches(self.config.seed, self.config.device_seed, self.config.plan, self.config.torso)
         try:
             for number, reach in enumerate(reaches):
                 if self.stop.is_set() or (self.config.reaches is not None and number >= self.config.reaches):
                     break
                 last = number + 1 == self._reach_count()
                 frames = played_frames(reach.imu, rest, hold, last)
+                torso = played_frames(reach.torso, rest, hold, last) if self.config.torso else None
                 if mocap is not None:
                     mocap.add(seq, played_frames(reach.markers_m, rest, hold, last))
                 record = {"reach": number, "first_seq": seq + rest, "onset_seq": seq + rest + reach.onset_frame,
                           "target_cell": reach.target_cell, "target_m": [round(float(v), 6) for v in reach.target_m],
                           "final_wrist_m": [round(float(v), 6) for v in reach.final_wrist_m],
                           "start_unix_s": unix_start + (seq + rest) * period,
-                          "end_unix_s": unix_start + (seq + len(frames)) * period}
+                          "end_unix_s": unix_start + (seq + len(frames)) * period, **_torso_truth(reach)}
                 if truth is not None:
                     truth.write(json.dumps(record) + "\n")
                 if on_reach is not None:
                     on_reach(record)
-                for values in frames:
+                for k, values in enumerate(frames):
                     if self.stop.is_set():
                         break
                     delay = start + seq * period - time.perf_counter()
                     if delay > 0:
                         time.sleep(delay)
-                    data = self.encoder.encode(values, seq, seq * period)
+                    data = self._encode(values, None if torso is None else torso[k], seq, seq * period)
                     self.write(corrupt(data) if corrupt else data)
                     self.counters["samples_sent"] += 1
                     seq += 1
@@ -186,6 +204,11 @@ class SimulatedDevice:
             if mocap is not None:
                 mocap.write(seq)
 
+    def _encode(self, values: np.ndarray, torso: np.ndarray | None, seq: int, device_time_s: float) -> bytes:
+        if torso is None:  # a two-band device: the encoder's two-band call, byte for byte
+            return self.encoder.encode(values, seq, device_time_s)
+        return self.encoder.encode(values, seq, device_time_s, torso=torso)
+
     def _reach_count(self) -> int | None:
         if self.config.reaches is not None:
             return self.config.reaches
@@ -194,6 +217,15 @@ class SimulatedDevice:
     def close(self) -> None:
         self.stop.set()
         self.unplug()
+
+
+def _torso_truth(reach: BandReach) -> dict:
+    """The sternum sensor's true rotation to the board (w, x, y, z) at the reach's first and last
+    frame, where the torso band is worn: how the body was turned and leaning."""
+    if reach.torso_quat is None:
+        return {}
+    return {f"torso_quat_{when}": [round(float(v), 6) for v in reach.torso_quat[frame]]
+            for when, frame in (("first", 0), ("last", -1))}
 
 
 def _check_writable(path: Path) -> None:

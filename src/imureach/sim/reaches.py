@@ -9,6 +9,9 @@ Both come from the simulator's test split, with the band of the campaign seeded 
   the band plays it (``played_frames`` adds the rest before and the hold after).
 - ``study_reaches``: a number of reaches of one of the paper's participants (p2 and p3 never in
   training, each person with their own stance), picked at random; one ``Reaches`` batch.
+
+Either may carry the third band, on the sternum (``torso=True``): the torso is simulated from its
+own random streams, so the arm's readings, markers and targets are those of the two-band reaches.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS, MARKER_COLUMNS
 from imureach.errors import InputError
-from imureach.sim.config import PAPER_PARTICIPANTS, ProtocolConfig, SimulatorConfig, StanceConfig
+from imureach.sim.config import PAPER_PARTICIPANTS, ProtocolConfig, SimulatorConfig, StanceConfig, TorsoConfig
 from imureach.sim.simulator import simulate_dataset
 
 TRAINED = "p1"  # the study's models learnt from p1 only; p2 and p3 are never in training
@@ -30,7 +33,8 @@ TRAINED = "p1"  # the study's models learnt from p1 only; p2 and p3 are never in
 
 @dataclass(frozen=True)
 class BandReach:
-    """One simulated reach as the band plays it: (T, 18) values, SI units, and its truth."""
+    """One simulated reach as the band plays it: (T, 18) values, SI units, and its truth; with the
+    torso band also its (T, 9) readings (TORSO_CHANNELS order) and true rotation."""
 
     imu: np.ndarray
     target_cell: str
@@ -38,38 +42,44 @@ class BandReach:
     final_wrist_m: np.ndarray
     onset_frame: int
     markers_m: np.ndarray  # (T, 9) shoulder, elbow, wrist (x, y, z), m, board frame, as mocap saw them
+    torso: np.ndarray | None = None  # (T, 9) float32 gyro rad/s, accel m/s^2, mag uT, sternum sensor frame
+    torso_quat: np.ndarray | None = None  # (T, 4) w, x, y, z: the sternum sensor's true rotation to the board
 
 
-def _campaign_reaches(campaign: int, device_seed: int) -> list[BandReach]:
+def _campaign_reaches(campaign: int, device_seed: int, torso: bool = False) -> list[BandReach]:
     """One simulated campaign of the default participant: a reach to every cell, one donning."""
     config = SimulatorConfig(seed=campaign, device_seed=device_seed,
-                             protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1))
+                             protocol=ProtocolConfig(train_per_cell=0, test_per_cell=1, test_sessions=1),
+                             torso=TorsoConfig(enabled=torso))
     dataset = simulate_dataset(config)
-    imu = dataset.frames(IMU_CHANNELS).astype(np.float32)
+    imu = dataset.imu()
     markers = dataset.frames(MARKER_COLUMNS)
     target = dataset.frames(("target_x", "target_y", "target_z"))[:, 0]
     onset = dataset.frames(("onset_s",))[:, 0, 0]
     cells = dataset.episodes().target_cell
     rate = config.protocol.sample_rate_hz
+    sternum = (dataset.torso(), dataset.torso_quat()) if torso else (None, None)
     return [BandReach(imu[e], str(cells[e]), target[e], markers[e, -1, 6:9], int(np.ceil(onset[e] * rate)),
-                      markers[e])
+                      markers[e], *(None if band is None else band[e] for band in sternum))
             for e in range(len(imu))]
 
 
-def band_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | None = None) -> Iterator[BandReach]:
+def band_reaches(seed: int, device_seed: int = 0, plan: tuple[str, ...] | None = None,
+                 torso: bool = False) -> Iterator[BandReach]:
     """Reaches of the default participant, all with the band of the campaign seeded ``device_seed``:
-    endless, 42 per simulated campaign (one per cell); or, with a ``plan``, to its cells in order."""
+    endless, 42 per simulated campaign (one per cell); or, with a ``plan``, to its cells in order.
+    ``torso``: with the sternum band's readings too (the arm's are the same)."""
     campaign = seed
     if plan is None:
         while True:
-            yield from _campaign_reaches(campaign, device_seed)
+            yield from _campaign_reaches(campaign, device_seed, torso)
             campaign += 1
     for cell in plan:
         Board().cell_index(cell)  # a cell off the board would be waited for forever
     waiting: dict[str, list[BandReach]] = {}
     for cell in plan:
         while not waiting.get(cell):
-            for reach in _campaign_reaches(campaign, device_seed):
+            for reach in _campaign_reaches(campaign, device_seed, torso):
                 waiting.setdefault(reach.target_cell, []).append(reach)
             campaign += 1
         yield waiting[cell].pop(0)
@@ -97,11 +107,13 @@ SESSIONS = ("handover", "shuffled")
 HANDOVER_BLOCK_REACHES = (4, 12)
 
 
-def study_campaign(name: str, reaches: int, seed: int, session: str = "shuffled") -> SimulatorConfig:
+def study_campaign(name: str, reaches: int, seed: int, session: str = "shuffled",
+                   torso: bool = False) -> SimulatorConfig:
     """Enough test reaches of participant ``name`` (one per cell per round, in random order),
     with the training campaign's band (device seed 0). ``session`` "shuffled": up to three
     donnings and a new stance every reach, as the recording protocol; "handover": one donning,
-    and the person keeps a stance for a block of reaches (HANDOVER_BLOCK_REACHES)."""
+    and the person keeps a stance for a block of reaches (HANDOVER_BLOCK_REACHES). ``torso``:
+    the person wears the sternum band too."""
     if session not in SESSIONS:
         raise InputError(f"session must be one of {', '.join(SESSIONS)}, got {session!r}")
     rounds = -(-reaches // 42)
@@ -112,14 +124,16 @@ def study_campaign(name: str, reaches: int, seed: int, session: str = "shuffled"
     if session == "handover":
         stance = dataclasses.replace(stance, block_reaches=HANDOVER_BLOCK_REACHES)
     people = {"participants": (person,)} if name == TRAINED else {"participants": (), "heldout_participants": (person,)}
-    return SimulatorConfig(seed=seed, device_seed=0, protocol=protocol, stance=stance, **people)
+    return SimulatorConfig(seed=seed, device_seed=0, protocol=protocol, stance=stance,
+                           torso=TorsoConfig(enabled=torso), **people)
 
 
 @dataclass(frozen=True)
 class Reaches:
     """``reaches`` simulated reaches of one participant. Per reach: IMU (E, T, 18) in the dataset's
     units; wrist, elbow, shoulder (E, T, 3) m, board frame (motion capture); motion end (E,) s;
-    target cell (E,)."""
+    target cell (E,); where the sternum band was worn, its readings (E, T, 9) float32 in
+    TORSO_CHANNELS order and the dataset's units (None without it)."""
 
     participant: str
     sample_rate_hz: float
@@ -129,6 +143,7 @@ class Reaches:
     shoulder: np.ndarray
     motion_end_s: np.ndarray
     cells: np.ndarray
+    torso: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.imu)
@@ -143,20 +158,22 @@ class Reaches:
 
     def drop_first(self, count: int) -> "Reaches":
         """The reaches after the first ``count`` (those went to calibration touches)."""
-        return dataclasses.replace(self, **{f: getattr(self, f)[count:] for f in
-                                            ("imu", "wrist", "elbow", "shoulder", "motion_end_s", "cells")})
+        per_reach = ("imu", "wrist", "elbow", "shoulder", "motion_end_s", "cells", "torso")
+        return dataclasses.replace(self, **{f: getattr(self, f)[count:] for f in per_reach
+                                            if getattr(self, f) is not None})
 
 
-def study_reaches(name: str, reaches: int, seed: int, session: str = "shuffled") -> Reaches:
+def study_reaches(name: str, reaches: int, seed: int, session: str = "shuffled", torso: bool = False) -> Reaches:
     """``reaches`` test reaches of the paper's participant ``name`` (p1, p2 or p3) from a campaign
     seeded ``seed`` plus the participant's place in the paper's order: picked at random (session
-    "shuffled"), or the session's first ones in the order made ("handover"; ``study_campaign``)."""
+    "shuffled"), or the session's first ones in the order made ("handover"; ``study_campaign``).
+    ``torso``: with the sternum band's readings (``Reaches.torso``); the same reaches otherwise."""
     if name not in PAPER_PARTICIPANTS:
         raise InputError(f"unknown participant {name!r}: use one of {sorted(PAPER_PARTICIPANTS)}")
     if reaches < 1:
         raise InputError(f"reaches must be at least 1, got {reaches}")
     seed += list(PAPER_PARTICIPANTS).index(name)  # each person their own reaches
-    config = study_campaign(name, reaches, seed, session)
+    config = study_campaign(name, reaches, seed, session, torso)
     dataset = simulate_dataset(config)
     if session == "handover":
         pick = np.arange(reaches)
@@ -172,4 +189,5 @@ def study_reaches(name: str, reaches: int, seed: int, session: str = "shuffled")
         wrist=xyz("wrist"), elbow=xyz("elbow"), shoulder=xyz("shoulder"),
         motion_end_s=dataset.frames(("motion_end_s",))[pick, 0, 0],
         cells=np.asarray(dataset.episodes().target_cell)[pick],
+        torso=dataset.torso()[pick] if torso else None,
     )

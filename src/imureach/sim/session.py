@@ -24,7 +24,8 @@ UNIX_MINUS_PERF_S = 1.8e9  # the host's Unix clock minus its perf_counter
 
 @dataclass
 class SimulatedSession:
-    samples: list[ImuSample]  # as received, perf_counter times from PERF_START_S at the device's rate
+    samples: list[ImuSample]  # as received, perf_counter times from PERF_START_S at the device's rate (with
+    # ``torso`` where the device wears the sternum band)
     markers_m: np.ndarray  # (N, 9) per sample: shoulder, elbow, wrist, m, board frame (the simulator's truth)
     take: MocapTake  # what motion capture exported, on its own clock
     truth: list[dict]  # per reach: cell, final wrist (m), index of the reach's first sample
@@ -38,18 +39,21 @@ class SimulatedSession:
 def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceConfig = DeviceConfig()
                      ) -> SimulatedSession:
     """The band reaching to ``cells`` in order, resting ``device.rest_s`` before and holding
-    ``device.hold_s`` after each reach, as the simulated device plays them."""
+    ``device.hold_s`` after each reach, as the simulated device plays them (``device.torso``: with
+    the sternum band's readings in each sample's ``torso``)."""
     rate = device.sample_rate_hz
     rest, hold = round(device.rest_s * rate), round(device.hold_s * rate)
     samples, markers, truth = [], [], []
-    for n, reach in enumerate(band_reaches(device.seed, device.device_seed, tuple(cells))):
+    for n, reach in enumerate(band_reaches(device.seed, device.device_seed, tuple(cells), device.torso)):
         last = n + 1 == len(cells)
         truth.append({"cell": reach.target_cell, "final_wrist_m": reach.final_wrist_m, "first": len(samples) + rest})
         markers.append(played_frames(reach.markers_m, rest, hold, last))
-        for values in played_frames(reach.imu, rest, hold, last):
+        imu = played_frames(reach.imu, rest, hold, last)
+        torso = played_frames(reach.torso, rest, hold, last) if device.torso else [None] * len(imu)
+        for values, sternum in zip(imu, torso):
             k = len(samples)
             samples.append(ImuSample(values=values, received_s=PERF_START_S + k / rate, seq=k % 65536,
-                                     device_time_s=k / rate))
+                                     device_time_s=k / rate, torso=sternum))
     markers = np.concatenate(markers)
     take = MocapRecorder(mocap, PERF_START_S + UNIX_MINUS_PERF_S, 1.0 / rate).take(markers)
     return SimulatedSession(samples, markers, take, truth, mocap)

@@ -18,8 +18,6 @@ from pathlib import Path
 from threading import Event
 from typing import Protocol
 
-import numpy as np
-
 from imureach.data.dataset import read_dataset
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import InputError
@@ -201,7 +199,8 @@ class ReplayConfig:
 
 
 class ReplaySource:
-    """Episodes of a dataset, one sample at a time, each after a Boundary that carries its truth."""
+    """Episodes of a dataset, one sample at a time, each after a Boundary that carries its truth;
+    a dataset with the torso band gives each sample its ``torso`` reading, a two-band one None."""
 
     def __init__(self, config: ReplayConfig, stop: Event | None = None) -> None:
         self.config = config
@@ -211,7 +210,8 @@ class ReplaySource:
         self.description = f"replay:{config.dataset}"
         self.sample_rate_hz = dataset.meta.sample_rate_hz
         self.channels = tuple(c for c in IMU_CHANNELS if c in dataset.meta.channels)
-        self._imu = dataset.frames(IMU_CHANNELS, config.split).astype(np.float32)
+        self._imu = dataset.imu(config.split)
+        self._torso = dataset.torso(config.split) if dataset.has_torso else None  # (E, T, 9) float32
         self._target = dataset.frames(("target_x", "target_y", "target_z"), config.split)[:, 0]
         self._index = dataset.episodes(config.split)
         if config.episodes is not None:
@@ -225,13 +225,14 @@ class ReplaySource:
             yield Boundary("episode", {"episode_index": int(self._index.episode_index[episode]),
                                        "target_m": [float(v) for v in self._target[episode]],
                                        "target_cell": str(self._index.target_cell[episode])})
-            for values in imu:
+            torso = [None] * len(imu) if self._torso is None else self._torso[episode]
+            for values, sternum in zip(imu, torso):
                 if self.stop.is_set():
                     return
                 if self.config.realtime:
                     _sleep_until(start + seq * period)
                 yield ImuSample(values=values, received_s=time.perf_counter(), seq=seq % 65536,
-                                device_time_s=seq * period)
+                                device_time_s=seq * period, torso=sternum)
                 seq += 1
 
     def close(self) -> None:
