@@ -8,6 +8,10 @@ message, so "lost" covers the whole chain. Latency is independent of the weights
 the models are the default architectures, untrained (pass --model to use a trained checkpoint).
 
     python benchmarks/bench_stream.py [--seconds 60] [--sustained-minutes 10] [--loaded-samples 600] [--model CKPT]
+        [--models-seconds 30]
+
+``--models-seconds`` also runs each target kind (LSTM-Pos, the recurrent model, the cell-posterior
+model, each with the wrist MLP, default architectures, untrained) side by side with ONNX Runtime.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from _report import write_section
 from imureach.features.sets import feature_channels
 from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from imureach.models.export import export_onnx
+from imureach.models.registry import model_kind
 from imureach.models.target import TargetLSTM, TargetModelConfig
 from imureach.models.wrist import WristMLP, WristModelConfig
 from imureach.sim.band import DeviceConfig, SimulatedDevice
@@ -51,6 +56,26 @@ def default_models(folder: Path) -> Path:
     save_checkpoint(target, folder)
     export_onnx(load_checkpoint(folder))
     return folder
+
+
+TARGET_KINDS = ("target", "recurrent", "posterior")  # LSTM-Pos, then the stateful kinds
+
+
+def kind_models(folder: Path) -> dict[str, Path]:
+    """Each target kind's default architecture on positions, untrained, with the default wrist MLP,
+    saved and exported: name -> folder."""
+    torch.manual_seed(0)
+    channels = feature_channels("all")
+    wrist = Checkpoint(WristMLP(WristModelConfig(), len(channels)), "wrist", channels, 60.0, "untrained")
+    out = {}
+    for name in TARGET_KINDS:
+        kind = model_kind(name)
+        config = kind.config_type()
+        target = Checkpoint(kind.build(config, 3), name, (), 60.0, "untrained", wrist=wrist)
+        save_checkpoint(target, folder / name)
+        export_onnx(load_checkpoint(folder / name))
+        out[kind.label(config)] = folder / name
+    return out
 
 
 def device_process(link: str, protocol: str, rate_hz: float, seconds: float, ready, result) -> None:
@@ -218,6 +243,8 @@ def main() -> None:
     parser.add_argument("--loaded-samples", type=int, default=600,
                         help="samples per run on the loaded machine (0: skip)")
     parser.add_argument("--model", type=Path, help="a trained target checkpoint (exported); default: untrained")
+    parser.add_argument("--models-seconds", type=float, default=30.0,
+                        help="length of each target kind's run side by side (0: skip)")
     args = parser.parse_args()
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {0})
@@ -236,9 +263,50 @@ def main() -> None:
                  if args.sustained_minutes else None)
     print(sustained)
     load = loaded(model, args.loaded_samples, cpus) if args.loaded_samples else []
+    kinds = kind_runs(args.models_seconds) if args.models_seconds else []
     command = " ".join(["python benchmarks/bench_stream.py", *sys.argv[1:]])
-    results = {"runs": runs, "rates_per_s": rates, "fast": fast, "sustained": sustained, "loaded": load}
-    write_section("stream", command, report(runs, rates, fast, sustained, load, len(cpus)), _plain(results))
+    results = {"runs": runs, "rates_per_s": rates, "fast": fast, "sustained": sustained, "loaded": load,
+               "kinds": kinds}
+    write_section("stream", command, report(runs, rates, fast, sustained, load, len(cpus)) + kinds_report(kinds),
+                  _plain(results))
+
+
+KIND_VARIANTS = (("block", False), ("spin", True))
+P99_GOAL_MS = 0.9
+
+
+def kind_runs(seconds: float) -> list[dict]:
+    """Every target kind through the pseudo-terminal with ONNX Runtime, blocking reads and spinning
+    warmed ones, one after another in this run."""
+    models = kind_models(Path(tempfile.mkdtemp()))
+    runs = []
+    for label, folder in models.items():
+        for poll, warm in KIND_VARIANTS:
+            run = serial_run(folder, "onnx", "legacy", 60.0, seconds, poll, warm)
+            runs.append({"model": label, **run})
+            print(runs[-1])
+    return runs
+
+
+def kinds_report(kinds: list[dict]) -> str:
+    if not kinds:
+        return ""
+    rows = "\n".join(f"| {r['model']} | {r['poll']} | {r['p50_ms']:.3f} | "
+                     f"{r['p99_ms']:.3f} | {r['max_ms']:.3f} | {r['compute_p50_ms']:.3f} | {r['lost']} |"
+                     for r in kinds)
+    first = {r["poll"]: r for r in kinds if r["model"] == kinds[0]["model"]}
+    ratios = "; ".join(
+        f"{r['model']} ({r['poll']}): p99 {r['p99_ms'] / first[r['poll']]['p99_ms']:.2f} x {kinds[0]['model']}'s, "
+        f"{'below' if r['p99_ms'] < P99_GOAL_MS else 'not below'} {P99_GOAL_MS} ms"
+        for r in kinds if r["model"] != kinds[0]["model"])
+    seconds = kinds[0]["seconds"]
+    return "\n".join(["", "", f"The target kinds side by side (each with the wrist MLP on every sample; default "
+                       f"architectures, untrained: latency does not depend on the weights), ONNX Runtime, legacy "
+                       f"protocol through the pseudo-terminal at 60 Hz, {seconds:.0f} s each, one after another in "
+                       "this run; the stateful kinds step once per sample from the reach's start, the posterior "
+                       "model also gives its distribution over the 42 cells:", "",
+                       "| target model | port read | p50 ms | p99 ms | max ms | model time p50 ms | lost |",
+                       "|---|---|---:|---:|---:|---:|---:|", rows, "", f"Same run: {ratios}."])
 
 
 def _plain(value):
