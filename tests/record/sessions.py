@@ -26,8 +26,8 @@ def prompts_of(cells: list[str], per_block: int | None = None) -> list[Prompt]:
     return [Prompt(i, i // per_block, c) for i, c in enumerate(cells)]
 
 
-def header_of(prompts: list[Prompt]) -> RecordingHeader:
-    return RecordingHeader(participant=P1, protocol="framed", sample_rate_hz=RATE, plan=tuple(prompts))
+def header_of(prompts: list[Prompt], torso: bool = False) -> RecordingHeader:
+    return RecordingHeader(participant=P1, protocol="framed", sample_rate_hz=RATE, plan=tuple(prompts), torso=torso)
 
 
 def simulate_session(cells: list[str], tmp: Path, device: DeviceConfig = DeviceConfig(),
@@ -35,9 +35,11 @@ def simulate_session(cells: list[str], tmp: Path, device: DeviceConfig = DeviceC
     return _simulate(cells, mocap or MocapExportConfig(path=tmp / "take.csv"), device)
 
 
-def record(folder: Path, source, prompts=None, config: SessionConfig = QUICK, resume: bool = False):
-    """Run a guided session of ``CELLS`` (or continue the one in ``folder``) on ``source``'s samples."""
-    header = read_recording(folder).header if resume else header_of(prompts_of(CELLS, per_block=3))
+def record(folder: Path, source, prompts=None, config: SessionConfig = QUICK, resume: bool = False,
+           torso: bool = False):
+    """Run a guided session of ``CELLS`` (or continue the one in ``folder``) on ``source``'s samples
+    (``torso``: a new recording of the torso band too)."""
+    header = read_recording(folder).header if resume else header_of(prompts_of(CELLS, per_block=3), torso)
     done = read_recording(folder).done_prompts() if resume else set()
     writer = RecordingWriter(folder, header, resume=resume)
     todo = [p for p in (prompts or header.plan) if p.number not in done]

@@ -68,6 +68,9 @@ def _mocap_options(p, required: bool) -> None:
                    help="start episodes 0.3 s before the wrist marker moves (default), or keep the recorder's window")
     p.add_argument("--clock-offset", type=float,
                    help="seconds from mocap to Unix time, from a shared sync; skips the cross-correlation")
+    p.add_argument("--torso-gaps", default="drop-band", choices=("drop-band", "drop-episodes"),
+                   help="where the torso band dropped out longer than 0.1 s in an episode: build the dataset without "
+                        "the torso band (default) or without those episodes")
 
 
 def _run_record(args: argparse.Namespace) -> int:
@@ -149,23 +152,26 @@ def _record(args: argparse.Namespace, header, prompts):
     source = make_source(args.source, stop, serial=serial, kinds=("serial",))
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        samples = _from_first_sample(source, args.source)
-        if samples is None:
+        first = _from_first_sample(source, args.source)
+        if first is None:
             return None
+        sample, samples = first
+        header = _with_bands_of(header, sample, args.resume)
         writer = RecordingWriter(args.out, header, resume=args.resume)  # only once the band answers
         writer.log("resumed" if args.resume else "started", prompts_left=len(prompts))
         session = GuidedSession(writer, prompts, SessionConfig(countdown_s=args.countdown,
                                                                prompt_timeout_s=args.timeout,
                                                                wait_for_enter=not args.yes))
-        print(f"recording {args.source} ({header.protocol}) into {args.out}: {len(prompts)} prompts; Ctrl-C stops "
-              "and keeps every finished episode", flush=True)
+        bands = ", with the torso band" if header.torso else ""
+        print(f"recording {args.source} ({header.protocol}{bands}) into {args.out}: {len(prompts)} prompts; Ctrl-C "
+              "stops and keeps every finished episode", flush=True)
         return session.run(samples)
     finally:
         source.close()
 
 
 def _from_first_sample(source, where: str):
-    """The source's items from its first sample on; None if it ends (or Ctrl-C) before one came."""
+    """The first sample and the source's items from it on; None if it ends (or Ctrl-C) before one came."""
     import itertools
 
     from imureach.stream.sample import ImuSample
@@ -175,10 +181,27 @@ def _from_first_sample(source, where: str):
         items = iter(source)
         for item in items:
             if isinstance(item, ImuSample):
-                return itertools.chain([item], items)
+                return item, itertools.chain([item], items)
     except KeyboardInterrupt:
         pass
     return None
+
+
+def _with_bands_of(header, sample, resume: bool):
+    """A new recording records the bands the device has (its first sample has a torso reading or
+    not); a resumed one keeps its own, and says what the device's differ in."""
+    import dataclasses
+
+    has_torso = sample.torso is not None
+    if not resume:
+        return dataclasses.replace(header, torso=has_torso)
+    if has_torso and not header.torso:
+        print("the band now has a torso IMU, but this recording was started without one: its readings are not "
+              "recorded", file=sys.stderr, flush=True)
+    elif header.torso and not has_torso:
+        print("the band has no torso IMU now: this recording's torso channels stay empty (NaN) from here on "
+              "(docs/recording.md says how the dataset treats the gap)", file=sys.stderr, flush=True)
+    return header
 
 
 def clock_line(clock: dict, given: bool = False) -> str:
@@ -212,7 +235,8 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     board_body = None if args.board_body == "none" else args.board_body
     names = MarkerNames.parse(args.markers, board_body)
     takes = [read_mocap(path, names) for path in args.mocap]
-    config = BuildConfig(episodes=args.episodes, anchor=args.anchor, clock_offset_s=args.clock_offset, split=split)
+    config = BuildConfig(episodes=args.episodes, anchor=args.anchor, clock_offset_s=args.clock_offset, split=split,
+                         torso_gaps=args.torso_gaps)
     dataset, report = build_dataset(read_recording(folder), takes, config)
     for clock in report.clocks:
         print(clock_line(clock, given=args.clock_offset is not None))
@@ -223,6 +247,9 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
               "is still covered", file=sys.stderr)
     for rejected in report.rejected:
         print(f"left out {rejected['episode']}: {rejected['reason']}", file=sys.stderr)
+    if report.torso_dropped:
+        print(f"the dataset is built without the torso band: {report.torso_dropped}; --torso-gaps drop-episodes "
+              "keeps it and leaves those episodes out", file=sys.stderr)
     if report.prompted_elsewhere:
         print(f"{report.prompted_elsewhere} episodes ended in another cell than prompted (labelled where the hand was)",
               file=sys.stderr)

@@ -139,11 +139,12 @@ def forearm_axis(gyro: np.ndarray, swing_rad_s: np.ndarray) -> np.ndarray | None
 
 
 def bridge_gaps(time_s: np.ndarray, positions: np.ndarray, max_gap_s: float) -> np.ndarray:
-    """(N, 3) positions with occlusions up to ``max_gap_s`` filled linearly; longer ones stay NaN."""
+    """(N, C) positions (or any readings) with gaps, rows with a NaN, up to ``max_gap_s`` filled
+    linearly; longer ones stay NaN."""
     seen = ~np.isnan(positions).any(axis=1)
     if seen.all() or not seen.any():
         return positions
-    filled = np.stack([np.interp(time_s, time_s[seen], positions[seen, i]) for i in range(3)], axis=1)
+    filled = np.stack([np.interp(time_s, time_s[seen], positions[seen, i]) for i in range(positions.shape[1])], axis=1)
     seen_times = time_s[seen]
     after = np.clip(np.searchsorted(seen_times, time_s), 1, len(seen_times) - 1)
     gap = seen_times[after] - seen_times[after - 1]

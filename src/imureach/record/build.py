@@ -5,10 +5,17 @@ samples are taken as recorded, and the markers are resampled at the samples' tim
 the mocap clock by the fitted ``ClockFit``). The target is where the wrist ends; the cell is the
 board cell in front of it. Episodes that cannot be labelled truthfully are left out, each with
 its reason in the dataset's ``source.rejected``.
+
+A recording with the torso band gives a dataset with it (schema version 2). The torso's short
+drop-outs (up to ``max_torso_gap_s``) are filled linearly, block by block; where a longer one falls
+in an episode, the dataset is built without the torso band (``torso_gaps`` "drop-band", the
+default: every arm episode is kept, and ``BuildReport.torso_dropped`` says why) or without those
+episodes ("drop-episodes").
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 from dataclasses import dataclass, field
 
@@ -18,7 +25,7 @@ import imureach
 from imureach.data.check import checked_dataset
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS
+from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS, TORSO_CHANNELS
 from imureach.errors import InputError
 from imureach.record.align import AlignConfig, ClockFit, StartTimeMismatch, bridge_gaps, fit_clock, wrist_gyro
 from imureach.record.mocap import MocapTake
@@ -37,6 +44,8 @@ class BuildConfig:
     moving_speed_m_s: float = 0.05  # the wrist moves faster than this during a reach (onset_s, motion_end_s)
     max_final_speed_m_s: float = 0.15  # at the episode's end the hand rests at the target
     split: str | None = None  # None: the recording's own
+    max_torso_gap_s: float = 0.1  # the torso band's drop-outs up to this long are filled linearly
+    torso_gaps: str = "drop-band"  # a longer one in an episode: "drop-band" (the whole dataset's) or "drop-episodes"
 
     def __post_init__(self) -> None:
         if self.episodes not in ("events", "onsets"):
@@ -45,6 +54,13 @@ class BuildConfig:
             raise InputError(f"anchor must be 'mocap' or 'imu', got {self.anchor!r}")
         if self.split is not None and self.split not in SPLITS:
             raise InputError(f"split must be one of {', '.join(SPLITS)}, got {self.split!r}")
+        if self.torso_gaps not in TORSO_GAPS:
+            raise InputError(f"torso gaps must be one of {', '.join(TORSO_GAPS)}, got {self.torso_gaps!r}")
+        if not self.max_torso_gap_s >= 0:
+            raise InputError(f"max_torso_gap_s must be >= 0 s, got {self.max_torso_gap_s!r}")
+
+
+TORSO_GAPS = ("drop-band", "drop-episodes")
 
 
 @dataclass(frozen=True)
@@ -67,6 +83,7 @@ class BuildReport:
     prompted_elsewhere: int = 0  # episodes whose hand ended in another cell than the one prompted
     # episodes whose window was moved to lie within the recorded samples: episode, samples (+ later, - earlier)
     moved: list[dict] = field(default_factory=list)
+    torso_dropped: str | None = None  # why a recording with the torso band gave a dataset without it
 
 
 def sample_times(segment: StreamPart) -> np.ndarray:
@@ -102,7 +119,7 @@ def recorded_episodes(recording: Recording, config: BuildConfig) -> list[Episode
 def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildConfig = BuildConfig()
                   ) -> tuple[Dataset, BuildReport]:
     report = BuildReport()
-    segments = recording.segments()
+    segments = {n: _bridged_torso(s, recording.header.sample_rate_hz, config) for n, s in recording.segments().items()}
     times = {number: sample_times(segment) for number, segment in segments.items()}
     episodes = recorded_episodes(recording, config)
     if not episodes:
@@ -126,8 +143,28 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
         raise InputError(f"{recording.folder}: no episode could be labelled ({reasons})")
     report.built = len(built)
     report.moved = [{"episode": e.label, "samples": r["moved"]} for e, r in built if r["moved"]]
+    report.torso_dropped = _torso_dropped(built, config)
     dataset = _dataset(built, recording, config, takes, report)
     return checked_dataset(dataset, str(recording.folder)), report
+
+
+def _bridged_torso(segment: StreamPart, rate_hz: float, config: BuildConfig) -> StreamPart:
+    """The segment with the torso band's drop-outs up to ``max_torso_gap_s`` filled, each sensor's
+    block (3 channels, as the device drops them) on its own; longer ones stay NaN."""
+    if segment.torso is None:
+        return segment
+    time_s = segment.counter / rate_hz
+    blocks = [bridge_gaps(time_s, segment.torso[:, i:i + 3], config.max_torso_gap_s) for i in (0, 3, 6)]
+    return dataclasses.replace(segment, torso=np.concatenate(blocks, axis=1))
+
+
+def _torso_dropped(built: list[tuple[Episode, dict]], config: BuildConfig) -> str | None:
+    """Why the dataset leaves the torso band out (None: it keeps it, or the recording had none)."""
+    gaps = [e.label for e, r in built if r["torso"] is not None and np.isnan(r["torso"]).any()]
+    if not gaps:
+        return None
+    return (f"the torso band was absent longer than {config.max_torso_gap_s:g} s in {len(gaps)} of {len(built)} "
+            f"episodes (first: {gaps[0]})")
 
 
 def _clock(segments, times, take: MocapTake, episodes: list[Episode], recording: Recording,
@@ -197,8 +234,14 @@ def _label(episode: Episode, segment: StreamPart, times: np.ndarray, takes, trac
         values = segment.values[first:first + length]
         if not np.isfinite(values).all():
             return "the device sent no value (or an infinite one) for some channels"
+        torso = None if segment.torso is None else segment.torso[first:first + length]
+        if torso is not None and np.isinf(torso).any():
+            return "the device sent an infinite value for the torso band"
+        if torso is not None and config.torso_gaps == "drop-episodes" and np.isnan(torso).any():
+            return f"the torso band was absent longer than {config.max_torso_gap_s:g} s"
         labels = _labelled(values, clock.to_mocap(times[first:first + length]), take.time_s, track, header, config)
-        return labels if isinstance(labels, str) else {**labels, "start_counter": start, "moved": moved}
+        return labels if isinstance(labels, str) else {**labels, "torso": torso, "start_counter": start,
+                                                       "moved": moved}
     return "no motion-capture take covers it"
 
 
@@ -260,6 +303,9 @@ def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: Bu
         "timestamp": np.broadcast_to(np.arange(frames) / header.sample_rate_hz, (count, frames)),
         **{name: imu[..., i] for i, name in enumerate(IMU_CHANNELS)},
     }
+    if recording.header.torso and report.torso_dropped is None:
+        sternum = np.stack([r["torso"] for _, r in built])
+        per_frame.update({name: sternum[..., i] for i, name in enumerate(TORSO_CHANNELS)})
     for name in MARKERS:
         positions = np.stack([r["markers"][name] for _, r in built])
         per_frame.update({f"{name}_{axis}": positions[..., i] for i, axis in enumerate(AXES)})
@@ -283,6 +329,16 @@ def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: Bu
                 "episodes": config.episodes, "anchor": config.anchor, "rejected": report.rejected,
                 "moved": report.moved,
                 "windows": [{"segment": e.segment, "start_counter": r["start_counter"]} for e, r in built],
-                "labels": "onset_s and motion_end_s from the wrist marker's speed; target = wrist at the last frame"},
+                "labels": "onset_s and motion_end_s from the wrist marker's speed; target = wrist at the last frame",
+                **_torso_source(recording, config, report)},
     )
     return Dataset.from_arrays(meta, per_frame, per_episode)
+
+
+def _torso_source(recording: Recording, config: BuildConfig, report: BuildReport) -> dict:
+    """What dataset.json's source says of the torso band: nothing for a two-band recording (its
+    dataset.json stays as it was), else whether it was kept, the gaps filled, and why it was dropped."""
+    if not recording.header.torso:
+        return {}
+    return {"torso": {"kept": report.torso_dropped is None, "max_gap_filled_s": config.max_torso_gap_s,
+                      "gaps": config.torso_gaps, "dropped": report.torso_dropped}}

@@ -3,7 +3,8 @@
 ```
 REC/
   recording.json            what was recorded: participant, protocol, rate, plan, episode window
-  stream/part-000000.parquet  the samples since the previous part (one part per finished episode)
+  stream/part-000000.parquet  the samples since the previous part (one part per finished episode);
+                            with the torso band (recording.json's channels say so) its 9 channels too
   events.jsonl              one line per event: episode, reconnect, donning, interrupted, resumed
 ```
 
@@ -29,7 +30,7 @@ import pyarrow.parquet as pq
 from imureach.atomic import write_file
 from imureach.data.board import Board
 from imureach.data.meta import Participant, check_sample_rate
-from imureach.data.schema import IMU_CHANNELS, UNITS
+from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS, UNITS
 from imureach.errors import InputError
 from imureach.record.plan import Prompt, plan_from_json, plan_to_json
 from imureach.textfile import read_text
@@ -40,6 +41,7 @@ HEADER_FILE = "recording.json"
 EVENTS_FILE = "events.jsonl"
 STREAM_FOLDER = "stream"
 RESTORE = "restore it from a copy (the files beside it are intact)"
+NO_TORSO = np.full(len(TORSO_CHANNELS), np.nan, dtype=np.float32)  # a sample of a torso recording without it
 
 
 @dataclass(frozen=True)
@@ -64,15 +66,21 @@ class RecordingHeader:
     board: Board = field(default_factory=Board)
     split: str = "train"
     created_unix_s: float = 0.0
+    torso: bool = False  # the band has a third IMU, on the sternum: its channels are recorded too
 
     def __post_init__(self) -> None:
         check_sample_rate(self.sample_rate_hz)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The recorded channels: the arm's 18, then the torso's 9 where it is worn."""
+        return IMU_CHANNELS + (TORSO_CHANNELS if self.torso else ())
 
     def to_json(self) -> str:
         return json.dumps({
             "format": FORMAT, "version": VERSION, "created_unix_s": self.created_unix_s,
             "participant": asdict(self.participant), "protocol": self.protocol,
-            "sample_rate_hz": self.sample_rate_hz, "channels": list(IMU_CHANNELS),
+            "sample_rate_hz": self.sample_rate_hz, "channels": list(self.channels),
             "units": {k: UNITS[k] for k in ("gyro", "accel", "mag", "time")},
             "window": asdict(self.window), "board": asdict(self.board), "split": self.split,
             "plan": plan_to_json(list(self.plan)),
@@ -88,14 +96,16 @@ class RecordingHeader:
             raise InputError(f"{where}: not an imureach recording (expected \"format\": \"{FORMAT}\")")
         if data.get("version") != VERSION:
             raise InputError(f"{where}: recording version {data.get('version')!r}, this imureach reads {VERSION}")
-        if data.get("channels") != list(IMU_CHANNELS):
-            raise InputError(f"{where}: channels differ from imureach's 18 IMU channels")
+        channels = data.get("channels")
+        if channels not in (list(IMU_CHANNELS), list(IMU_CHANNELS + TORSO_CHANNELS)):
+            raise InputError(f"{where}: channels differ from imureach's 18 IMU channels (27 with the torso band)")
         try:
             return cls(participant=Participant(**data["participant"]), protocol=str(data["protocol"]),
                        sample_rate_hz=float(data["sample_rate_hz"]),
                        plan=tuple(plan_from_json(data["plan"], where, Board(**data["board"]))),
                        window=EpisodeWindow(**data["window"]), board=Board(**data["board"]),
-                       split=str(data["split"]), created_unix_s=float(data["created_unix_s"]))
+                       split=str(data["split"]), created_unix_s=float(data["created_unix_s"]),
+                       torso=len(channels) > len(IMU_CHANNELS))
         except (KeyError, TypeError, ValueError) as error:
             raise InputError(f"{where}: missing or malformed field ({error}); restore recording.json from a copy "
                              "(the samples and events beside it are intact)") from None
@@ -104,12 +114,15 @@ class RecordingHeader:
 @dataclass(frozen=True)
 class StreamPart:
     """One part of the stream: (N,) sample counters (consecutive within a segment, gaps where
-    samples were lost), host arrival times (s, Unix clock) and (N, 18) values in dataset units."""
+    samples were lost), host arrival times (s, Unix clock) and (N, 18) values in dataset units;
+    in a recording with the torso band, its (N, 9) readings (TORSO_CHANNELS, NaN where a sample
+    lacked them), else None."""
 
     segment: int  # a new segment starts at every (re)start and reconnect: counters restart there
     counter: np.ndarray
     host_unix_s: np.ndarray
     values: np.ndarray
+    torso: np.ndarray | None = None
 
 
 class RecordingWriter:
@@ -126,7 +139,7 @@ class RecordingWriter:
         self.segment = 1 + max((_part_segment(p) for p in existing), default=-1)
         _drop_cut_line(self.folder / EVENTS_FILE)
         self._events = open(self.folder / EVENTS_FILE, "a")
-        self._buffer: list[tuple[int, float, np.ndarray]] = []
+        self._buffer: list[tuple[int, float, np.ndarray, np.ndarray | None]] = []
         self.counter = 0  # the next sample's counter in this segment
 
     def new_segment(self) -> None:
@@ -135,10 +148,15 @@ class RecordingWriter:
         self.segment += 1
         self.counter = 0
 
-    def append(self, values: np.ndarray, host_unix_s: float, lost_before: int = 0) -> int:
-        """Buffer one sample; returns its counter (lost samples before it are counted too)."""
+    def append(self, values: np.ndarray, host_unix_s: float, lost_before: int = 0,
+               torso: np.ndarray | None = None) -> int:
+        """Buffer one sample; returns its counter (lost samples before it are counted too).
+        ``torso`` (9,) is kept where the header records the torso band (NaN where it is None)."""
         self.counter += lost_before
-        self._buffer.append((self.counter, host_unix_s, np.asarray(values, dtype=np.float32)))
+        if self.header.torso:
+            torso = NO_TORSO if torso is None else np.asarray(torso, dtype=np.float32)
+        self._buffer.append((self.counter, host_unix_s, np.asarray(values, dtype=np.float32),
+                             torso if self.header.torso else None))
         self.counter += 1
         return self.counter - 1
 
@@ -157,7 +175,9 @@ class RecordingWriter:
                   "counter": pa.array(counter),
                   "host_unix_s": pa.array(np.array([b[1] for b in buffer], dtype=np.float64))}
         values = np.stack([b[2] for b in buffer])
-        arrays.update({name: pa.array(values[:, i]) for i, name in enumerate(IMU_CHANNELS)})
+        if self.header.torso:
+            values = np.concatenate([values, np.stack([b[3] for b in buffer])], axis=1)
+        arrays.update({name: pa.array(values[:, i]) for i, name in enumerate(self.header.channels)})
         path = self.folder / STREAM_FOLDER / f"part-{self._next_part:06d}.parquet"
         write_file(path, lambda p: pq.write_table(pa.table(arrays), p), sync=True)
         self._next_part += 1
@@ -211,7 +231,14 @@ class Recording:
         for part in self.parts:
             joined.setdefault(part.segment, []).append(part)
         return {s: StreamPart(s, np.concatenate([p.counter for p in ps]), np.concatenate([p.host_unix_s for p in ps]),
-                              np.concatenate([p.values for p in ps])) for s, ps in joined.items()}
+                              np.concatenate([p.values for p in ps]), _joined_torso(ps)) for s, ps in joined.items()}
+
+
+def _joined_torso(parts: list[StreamPart]) -> np.ndarray | None:
+    """The parts' torso readings joined; None where any part has none (a two-band recording)."""
+    if any(p.torso is None for p in parts):
+        return None
+    return np.concatenate([p.torso for p in parts])
 
 
 def read_recording(folder: str | Path) -> Recording:
@@ -261,6 +288,9 @@ def _well_formed(event) -> bool:
 
 def _read_part(path: Path) -> StreamPart:
     table = pq.read_table(path)
-    values = np.stack([table.column(name).to_numpy() for name in IMU_CHANNELS], axis=1).astype(np.float32)
+    def stacked(names: tuple[str, ...]) -> np.ndarray:
+        return np.stack([table.column(name).to_numpy() for name in names], axis=1).astype(np.float32)
+
+    torso = stacked(TORSO_CHANNELS) if set(TORSO_CHANNELS) <= set(table.column_names) else None
     return StreamPart(int(table.column("segment")[0].as_py()), table.column("counter").to_numpy(),
-                      table.column("host_unix_s").to_numpy(), values)
+                      table.column("host_unix_s").to_numpy(), stacked(IMU_CHANNELS), torso)

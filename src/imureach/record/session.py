@@ -51,17 +51,19 @@ class SessionSummary:
 
 
 class Levels:
-    """What the operator watches: each band's signal magnitudes, the sample rate and the link."""
+    """What the operator watches: each band's signal magnitudes (the torso's too, where the device
+    has it), the sample rate and the link."""
 
     def __init__(self) -> None:
         self.arrivals: deque[float] = deque(maxlen=120)
         self.values: np.ndarray | None = None
+        self.torso: np.ndarray | None = None
         self.lost = 0
         self.link = "waiting for data"
 
     def update(self, sample: ImuSample) -> None:
         self.arrivals.append(sample.received_s)
-        self.values = sample.values
+        self.values, self.torso = sample.values, sample.torso
         self.lost += sample.lost_before
         self.link = "ok"
 
@@ -71,6 +73,8 @@ class Levels:
         rate = (len(self.arrivals) - 1) / (self.arrivals[-1] - self.arrivals[0]) if len(self.arrivals) > 1 else 0.0
         bands = [_band_levels(name, self.values[o:o + 9].astype(np.float64))
                  for name, o in (("wrist", 0), ("upper arm", 9))]
+        if self.torso is not None:
+            bands.append(_band_levels("torso", self.torso.astype(np.float64)))
         return f"{' | '.join(bands)} | {rate:4.1f} Hz | lost {self.lost} | link {self.link}"
 
 
@@ -127,7 +131,8 @@ class GuidedSession:
     def _sample(self, sample: ImuSample) -> None:
         self.levels.update(sample)
         self.summary.lost_samples += sample.lost_before
-        counter = self.writer.append(sample.values, sample.received_s + self._unix_minus_perf, sample.lost_before)
+        counter = self.writer.append(sample.values, sample.received_s + self._unix_minus_perf, sample.lost_before,
+                                     sample.torso)
         onset = self.segmenter.update(counter, sample.values)
         now = self._now = sample.received_s
         if self._prompt_due:
@@ -220,7 +225,7 @@ class GuidedSession:
             return
         self._last_levels = now
         if terminal:
-            self.out.write("\r" + self.levels.line()[:160] + "\x1b[K")
+            self.out.write("\r" + self.levels.line()[:220] + "\x1b[K")
             self.out.flush()
         else:
             print("  levels: " + self.levels.line(), file=self.out, flush=True)

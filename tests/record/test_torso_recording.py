@@ -1,0 +1,114 @@
+"""Recording a three-band device: the torso's readings go into the recording and the dataset built
+from it (schema version 2), its short drop-outs filled, its long ones handled as asked; the arm's
+episodes are those of the same session recorded with two bands."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from imureach.cli import main
+from imureach.data.dataset import read_dataset
+from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS
+from imureach.record.build import BuildConfig, build_dataset
+from imureach.record.recording import read_recording
+from imureach.sim.band import DeviceConfig
+from imureach.stream.sample import ImuSample
+from tests.record.sessions import CELLS, record, simulate_session
+from tests.record.test_build import motive_file
+
+
+@pytest.fixture(scope="module")
+def torso_session(tmp_path_factory):
+    return simulate_session(CELLS, tmp_path_factory.mktemp("take"), device=DeviceConfig(protocol="framed", torso=True))
+
+
+def recorded_torso(folder: Path, samples: list[ImuSample]) -> Path:
+    summary = record(folder, iter(samples), torso=True)
+    assert (summary.recorded, summary.remaining) == (6, 0)
+    return folder
+
+
+def with_gap(samples: list[ImuSample], first: int, count: int) -> list[ImuSample]:
+    """The torso band silent for ``count`` samples from ``first`` (its blocks NaN, as decoded)."""
+    gap = np.full(9, np.nan, dtype=np.float32)
+    return [dataclasses.replace(s, torso=gap) if first <= k < first + count else s for k, s in enumerate(samples)]
+
+
+def window_torso(dataset, samples: list[ImuSample]) -> np.ndarray:
+    """(E, T, 9) the samples' torso readings in each episode's window (one segment, no loss)."""
+    stream = np.array([s.torso for s in samples])
+    length = dataset.meta.episode_length
+    return np.stack([stream[w["start_counter"]:w["start_counter"] + length] for w in dataset.meta.source["windows"]])
+
+
+def test_a_three_band_session_gives_a_torso_dataset(torso_session, recorded: Path, session, tmp_path: Path) -> None:
+    folder = recorded_torso(tmp_path / "rec", torso_session.samples)
+    recording = read_recording(folder)
+    header = json.loads((folder / "recording.json").read_text())
+    assert recording.header.torso and header["channels"] == list(IMU_CHANNELS + TORSO_CHANNELS)
+    stream = recording.segments()[0]
+    np.testing.assert_array_equal(stream.torso, np.array([s.torso for s in torso_session.samples[:len(stream.torso)]]))
+
+    dataset, report = build_dataset(recording, [torso_session.take])
+    assert dataset.has_torso and dataset.meta.schema_version == 2 and report.torso_dropped is None
+    np.testing.assert_array_equal(dataset.torso(), window_torso(dataset, torso_session.samples))
+    two_band, _ = build_dataset(read_recording(recorded), [session.take])
+    # the arm's episodes, windows and labels are the two-band session's, value for value
+    assert dataset.table.drop_columns(list(TORSO_CHANNELS)).equals(two_band.table)
+    assert dataset.meta.source["torso"] == {"kept": True, "max_gap_filled_s": 0.1, "gaps": "drop-band",
+                                            "dropped": None}
+
+    take, out = motive_file(torso_session.take, tmp_path / "take.csv"), tmp_path / "ds"
+    assert main(["import", "mocap", str(folder), "--mocap", str(take), "--out", str(out)]) == 0
+    written = read_dataset(out)
+    assert written.has_torso and written.meta.schema_version == 2
+    np.testing.assert_array_equal(written.torso(), window_torso(written, torso_session.samples))
+
+
+def test_a_two_band_recording_is_written_as_before(recorded: Path, session) -> None:
+    header = json.loads((recorded / "recording.json").read_text())
+    assert header["channels"] == list(IMU_CHANNELS) and not read_recording(recorded).header.torso
+    part = pq.read_table(sorted((recorded / "stream").glob("part-*.parquet"))[0])
+    assert part.column_names == ["segment", "counter", "host_unix_s", *IMU_CHANNELS]
+    dataset, _ = build_dataset(read_recording(recorded), [session.take])
+    assert not dataset.has_torso and dataset.meta.schema_version == 1 and "torso" not in dataset.meta.source
+
+
+def test_a_short_torso_drop_out_is_filled_linearly(torso_session, tmp_path: Path) -> None:
+    middle = torso_session.truth[0]["first"] + 40  # inside the first reach
+    folder = recorded_torso(tmp_path / "rec", with_gap(torso_session.samples, middle, 4))  # 67 ms
+    dataset, report = build_dataset(read_recording(folder), [torso_session.take])
+    assert dataset.has_torso and report.torso_dropped is None
+    start = dataset.meta.source["windows"][0]["start_counter"]
+    before, after = torso_session.samples[middle - 1].torso, torso_session.samples[middle + 4].torso
+    expected = before + (after - before) * (np.arange(1, 5) / 5)[:, None]
+    np.testing.assert_allclose(dataset.torso()[0, middle - start:middle - start + 4], expected, rtol=1e-5, atol=1e-5)
+
+
+def test_a_long_torso_drop_out_drops_the_band_or_the_episode(torso_session, tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture) -> None:
+    middle = torso_session.truth[1]["first"] + 20  # in the second reach
+    folder = recorded_torso(tmp_path / "rec", with_gap(torso_session.samples, middle, 30))  # 0.5 s
+    recording = read_recording(folder)
+    dataset, report = build_dataset(recording, [torso_session.take])
+    assert not dataset.has_torso and dataset.meta.schema_version == 1 and dataset.n_episodes == 6
+    assert report.torso_dropped == "the torso band was absent longer than 0.1 s in 1 of 6 episodes (first: " \
+                                   "prompt 1 (C3))"
+    assert dataset.meta.source["torso"]["kept"] is False
+
+    kept, report = build_dataset(recording, [torso_session.take], BuildConfig(torso_gaps="drop-episodes"))
+    assert kept.has_torso and kept.n_episodes == 5 and report.torso_dropped is None
+    assert report.rejected == [{"episode": "prompt 1 (C3)", "reason": "the torso band was absent longer than 0.1 s"}]
+    assert list(kept.episodes().target_cell) == [c for c in CELLS if c != "C3"]
+
+    take = motive_file(torso_session.take, tmp_path / "take.csv")
+    assert main(["import", "mocap", str(folder), "--mocap", str(take), "--out", str(tmp_path / "ds")]) == 0
+    assert "the dataset is built without the torso band: the torso band was absent longer than 0.1 s in 1 of 6 " \
+           "episodes (first: prompt 1 (C3)); --torso-gaps drop-episodes keeps it" in capsys.readouterr().err
+    assert not read_dataset(tmp_path / "ds").has_torso
