@@ -118,3 +118,13 @@ def test_a_version_2_stream_commits_to_a_confident_cell_and_a_damaged_distributi
     fed(robot, [_parts(damaged)])
     np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
     assert robot.counters["distributions_ignored"] == 1 and robot.counters["malformed"] == 0
+
+
+def test_the_commands_refuse_bad_thresholds_in_one_line(tmp_path, capsys) -> None:
+    from imureach.cli import main
+
+    for command in (["robot", "--duration", "0.1"], ["rendezvous", "--model", str(tmp_path), "--out",
+                                                      str(tmp_path / "out")]):
+        assert main([*command, "--commit-p", "0.4", "--release-p", "0.5"]) == 2
+        assert capsys.readouterr().err == ("imureach: error: commit_p and release_p must satisfy 0 < release_p < "
+                                           "commit_p <= 1, got commit_p=0.4, release_p=0.5\n")

@@ -23,6 +23,20 @@ def _planner_options(p: argparse.ArgumentParser) -> None:
                    help="meet the hand this far in front of the wrist, towards the palm, m (default 0.02)")
 
 
+def _commit_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--commit-p", type=float, default=0.8,
+                   help="with a model that gives a distribution over the cells: commit to a cell this probable "
+                        "(default 0.8); below it drive to the point of least expected distance")
+    p.add_argument("--release-p", type=float, default=0.5,
+                   help="a committed cell less probable than this is let go (default 0.5)")
+
+
+def _commit_config(args: argparse.Namespace):
+    from imureach.robot.commit import CommitConfig
+
+    return CommitConfig(commit_p=args.commit_p, release_p=args.release_p)
+
+
 def _planner_config(args: argparse.Namespace):
     from imureach.robot.planner import PlannerConfig
 
@@ -60,6 +74,7 @@ def _add_rendezvous(commands) -> None:
                    help="a participant's profile from `imureach calibrate` (repeat for several): their session "
                         "starts with it instead of touches")
     _planner_options(p)
+    _commit_options(p)
     from imureach.cli.view import add_rerun_option
 
     add_rerun_option(p)
@@ -79,7 +94,7 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args),
                          shoulder="known" if args.shoulder_known else "estimate", session=args.session,
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
-                         measured_body=args.measured_body)
+                         measured_body=args.measured_body, commit=_commit_config(args))
     profiles = _profiles(args.profile or [])
     view = rerun_study_view(args.rerun)  # None without --rerun; a bad path is refused before any model is trained
     try:
@@ -125,6 +140,7 @@ def _add_robot(commands) -> None:
     p.add_argument("--no-realtime", action="store_true",
                    help="with --franka: run without a real-time kernel (franky-sim; libfranka refuses otherwise)")
     _planner_options(p)
+    _commit_options(p)
     from imureach.stream.threads import add_threads_option
 
     add_threads_option(p)
@@ -151,7 +167,7 @@ def _run_robot(args: argparse.Namespace) -> int:
     planner = _arm(args)
     view = rerun_view(args.rerun, panda=planner.panda)  # None without --rerun
     live = LiveConfig(sub=args.sub, log=args.log, pub=args.pub, duration_s=args.duration,
-                      contact_after_s=args.contact_after)
+                      contact_after_s=args.contact_after, commit=_commit_config(args))
     robot = LiveRobot(planner, live, stop, view=view)
     # Ctrl-C as SIGTERM: the loop ends after a whole cycle and run() sets the counters it reports
     for stopping in (signal.SIGINT, signal.SIGTERM):
