@@ -21,6 +21,9 @@ def _add_train(commands) -> None:
                             "and the shoulder's place, each from its own MLP; `stream --shoulder` replaces the latter")
     wrist.add_argument("--body-inputs", action="store_true",
                        help="armvec: the participant's height and segment lengths as inputs (train on a population)")
+    wrist.add_argument("--torso-inputs", action="store_true",
+                       help="armvec: the torso band's tilt and heading as inputs, with a two-band path where it is "
+                            "absent (a dataset simulated or recorded with the torso band)")
     wrist.add_argument("--mount-augment", action="store_true",
                        help="train on samples turned as if the bands had been put on otherwise (12 deg about the "
                             "segment, 3 deg about each cross axis)")
@@ -114,9 +117,11 @@ def _run_train_wrist(args: argparse.Namespace) -> int:
     hidden = tuple(int(h) for h in args.hidden.split(","))
     config_type, train = (ArmVecModelConfig, train_armvec) if args.kind == "armvec" else (WristModelConfig,
                                                                                           train_wrist)
-    if args.body_inputs and args.kind != "armvec":
-        raise InputError("--body-inputs is for an armvec model: add --kind armvec")
-    extra = {"body_inputs": True} if args.body_inputs else {}
+    for flag, given in (("--body-inputs", args.body_inputs), ("--torso-inputs", args.torso_inputs)):
+        if given and args.kind != "armvec":
+            raise InputError(f"{flag} is for an armvec model: add --kind armvec")
+    extra = {name: True for name, given in (("body_inputs", args.body_inputs), ("torso_inputs", args.torso_inputs))
+             if given}
     model_config = config_type(feature_set=args.feature_set, hidden_sizes=hidden, **extra)
     train_config = _train_config(args, WristTrainConfig())
     if args.mount_augment:

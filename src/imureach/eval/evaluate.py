@@ -60,7 +60,8 @@ def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "
     kind, config = model_kind(checkpoint.kind), checkpoint.model.config
     start = time.perf_counter()
     truth = arrays.wrist if kind.family == WRIST else arrays.final_wrist
-    errors = errors_mm(kind.predict(checkpoint, arrays.imu, arrays.body_m), truth)  # each episode's body
+    # each episode's body, and its torso band for a wrist model that reads it (None in a two-band dataset)
+    errors = errors_mm(predict(checkpoint, arrays.imu, arrays.body_m, arrays.torso), truth)
     info = {"parameter_count": checkpoint.parameter_count, "seconds": time.perf_counter() - start,
             "status": checkpoint.metrics.get("status"),
             "window": kind.history(config) if kind.family == TARGET else None}
@@ -78,7 +79,7 @@ def shoulder_errors(checkpoint: Checkpoint, dataset: Dataset, split: str, arrays
     true shoulder given (standing in for calibration) and its own shoulder estimate's error, mean
     mm over all frames; the summary's wrist error is the one with the model's own estimate."""
     shoulder = dataset.frames(("shoulder_x", "shoulder_y", "shoulder_z"), split)
-    own, arm = predict_separated(checkpoint, arrays.imu, body=arrays.body_m)  # one pass: the rest is sums
+    own, arm = predict_separated(checkpoint, arrays.imu, body=arrays.body_m, torso=arrays.torso)  # one pass
     return {"arm_vector_mm": float(errors_mm(arm, arrays.wrist - shoulder).mean()),
             "wrist_true_shoulder_mm": float(errors_mm(shoulder + arm, arrays.wrist).mean()),
             "shoulder_mm": float(errors_mm(own - arm, shoulder).mean())}

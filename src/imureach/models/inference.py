@@ -11,6 +11,7 @@ import torch
 
 from imureach.data.schema import IMU_CHANNELS
 from imureach.features.sets import select_channels
+from imureach.models.armvec.torso import torso_set, with_torso
 from imureach.models.body import reference_body, with_body
 from imureach.models.target import TargetModelConfig, assemble_inputs
 
@@ -29,24 +30,31 @@ def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
     return inputs.unfold(1, window, 1).permute(0, 1, 3, 2)
 
 
-def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None) -> torch.Tensor:
+def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
+                 torso: np.ndarray | None = None) -> torch.Tensor:
     """(E * T, n_in) float32: a wrist model's inputs for (E, T, 18) IMU values: its channels, then,
     for a model with body inputs, ``body`` ((E, 3) or (3,) m, imureach.models.body; default the
-    model's reference body)."""
+    model's reference body), then, for a model with torso inputs, the features of ``torso``
+    ((E, T, 9) TORSO_CHANNELS order; None, or NaN in a frame: absent there,
+    imureach.models.armvec.torso); a model without torso inputs ignores ``torso``."""
     index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
     samples = np.ascontiguousarray(imu[..., index], dtype=np.float32)
     reference = reference_body(checkpoint.model)
     if reference is not None:
         samples = with_body(samples, reference if body is None else body)
+    feature_set = torso_set(checkpoint.model)
+    if feature_set is not None:
+        samples = with_torso(samples, imu, torso, feature_set)
     return torch.from_numpy(np.ascontiguousarray(samples).reshape(-1, samples.shape[-1]))
 
 
 @torch.no_grad()
 def predict_wrist(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-                  batch: int = 65536) -> np.ndarray:
+                  batch: int = 65536, torso: np.ndarray | None = None) -> np.ndarray:
     """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order), from a model
-    whose ``predict`` maps (N, C) samples to (N, 3) positions; ``body`` as in ``wrist_inputs``."""
-    flat = wrist_inputs(checkpoint, imu, body)
+    whose ``predict`` maps (N, C) samples to (N, 3) positions; ``body`` and ``torso`` as in
+    ``wrist_inputs``."""
+    flat = wrist_inputs(checkpoint, imu, body, torso)
     out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
     return out.numpy().reshape(imu.shape[:-1] + (3,))
 
@@ -73,12 +81,13 @@ def predict_targets(checkpoint: "Checkpoint", imu: np.ndarray, estimates: np.nda
 
 @torch.no_grad()
 def predict_separated(checkpoint: "Checkpoint", imu: np.ndarray, shoulder: np.ndarray | None = None,
-                      batch: int = 65536, body: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      batch: int = 65536, body: np.ndarray | None = None,
+                      torso: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(E, T, 3) wrist estimates and (E, T, 3) arm vectors, m, board frame, of a model that keeps the
     shoulder separate (its module's ``arm_vector`` and ``shoulder``, e.g. kind "armvec"), for
     (E, T, 18) IMU values; ``shoulder``: (E, T, 3) or (3,) m, board frame (default, and in rows of
-    NaN, the model's own estimate); ``body`` as in ``wrist_inputs``."""
-    flat = wrist_inputs(checkpoint, imu, body)
+    NaN, the model's own estimate); ``body`` and ``torso`` as in ``wrist_inputs``."""
+    flat = wrist_inputs(checkpoint, imu, body, torso)
     given = None if shoulder is None else torch.from_numpy(
         np.array(np.broadcast_to(np.asarray(shoulder, np.float32), imu.shape[:-1] + (3,))).reshape(-1, 3))
     model, arms, wrists = checkpoint.model, [], []

@@ -96,6 +96,9 @@ class ModelKind:
     takes_shoulder: bool = False
     # a wrist kind whose inputs end with the participant's body (imureach.models.body), by config
     takes_body: Callable[[Any], bool] = lambda config: False
+    # a wrist kind that reads the torso band (after the body; imureach.models.armvec.torso), by config:
+    # its batch predict then takes ``torso=``, (E, T, 9) TORSO_CHANNELS order or None (absent)
+    takes_torso: Callable[[Any], bool] = lambda config: False
     # a checkpoint's model_config as written by an older version -> as this one reads it (a field
     # added since, with the value that keeps the old model's meaning)
     upgrade_config: Callable[[Any], Any] = lambda data: data
@@ -106,8 +109,11 @@ class ModelKind:
                              f"got {self.family!r}")
         if (self.stepper is None) != (self.family == WRIST):
             raise InputError(f"model kind {self.name!r}: a target kind has a stepper, a wrist kind none")
-        if (self.takes_shoulder or self.takes_body(self.config_type())) and self.family != WRIST:
+        default = self.config_type()
+        if (self.takes_shoulder or self.takes_body(default)) and self.family != WRIST:
             raise InputError(f"model kind {self.name!r}: only a wrist kind takes a shoulder or a body")
+        if self.takes_torso(default) and self.family != WRIST:
+            raise InputError(f"model kind {self.name!r}: only a wrist kind reads the torso band")
 
 
 MODEL_KINDS: dict[str, ModelKind] = {}
@@ -133,11 +139,17 @@ def kind_names() -> str:
     return " or ".join(names) if len(names) <= 2 else "one of " + ", ".join(names)
 
 
-def predict(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None) -> np.ndarray:
+def predict(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
+            torso: np.ndarray | None = None) -> np.ndarray:
     """(E, T, 3) m batch predictions of any checkpoint for (E, T, 18) IMU values (IMU_CHANNELS order);
     ``body``: (E, 3) or (3,) m (imureach.models.body), for a wrist model that takes it (default its
-    reference body), ignored by one that does not."""
-    return model_kind(checkpoint.kind).predict(checkpoint, imu, body)
+    reference body), ignored by one that does not; ``torso``: (E, T, 9) the torso band
+    (TORSO_CHANNELS order; None or NaN: absent), for a wrist model that reads it, ignored by any other
+    (a target model reads its wrist model on the two-band path)."""
+    kind = model_kind(checkpoint.kind)
+    if kind.takes_torso(checkpoint.model.config):
+        return kind.predict(checkpoint, imu, body, torso=torso)
+    return kind.predict(checkpoint, imu, body)
 
 
 # --- the built-in kinds ---------------------------------------------------------------------------
@@ -182,20 +194,34 @@ register(ModelKind(
 
 def _separated_examples(model: ArmVecMLP, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Samples around the training inputs; shoulders around the training mean (10 cm where it has
-    no spread), every other row NaN (the model's own estimate)."""
+    no spread), every other row NaN (the model's own estimate); with torso inputs the torso present
+    (flag 1) in every other row from the second, absent (flag 0, features NaN) in the others."""
     mean, std = model.shoulder_mean.numpy(), model.shoulder_std.numpy()
     shoulder = mean + np.where(std > 0, std, 0.1) * rng.standard_normal((batch, 3))
     shoulder[::2] = np.nan
-    return {**normal_inputs(lambda config: ())(model, batch, rng), "shoulder_m": shoulder.astype(np.float32)}
+    inputs = normal_inputs(lambda config: ())(model, batch, rng)
+    width = model.config.torso_width
+    if width:
+        samples = inputs[INPUT_NAME]
+        samples[:, -1] = np.arange(batch) % 2
+        samples[::2, -width:-1] = np.nan
+    return {**inputs, "shoulder_m": shoulder.astype(np.float32)}
+
+
+def _armvec_label(config: ArmVecModelConfig) -> str:
+    torso = f"+torso:{config.torso_features}" if config.torso_inputs else ""
+    extras = ("+body" if config.body_inputs else "") + torso
+    return f"armvec[{config.feature_set}{extras}]"
 
 
 register(ModelKind(
     name="armvec", family=WRIST, config_type=ArmVecModelConfig, build=ArmVecMLP,  # arm vector and shoulder apart
     channels=lambda config: feature_channels(config.feature_set),
-    n_inputs=lambda config, channels: len(channels) + (len(BODY_FIELDS) if config.body_inputs else 0),
-    predict=predict_wrist, label=lambda config: f"armvec[{config.feature_set}{'+body' if config.body_inputs else ''}]",
+    n_inputs=lambda config, channels: (len(channels) + (len(BODY_FIELDS) if config.body_inputs else 0)
+                                       + config.torso_width),
+    predict=predict_wrist, label=_armvec_label,
     example_inputs=_separated_examples, graph=SeparatedGraph, outputs=("wrist", "arm_vector", "shoulder"),
-    takes_shoulder=True, takes_body=lambda config: config.body_inputs,
+    takes_shoulder=True, takes_body=lambda config: config.body_inputs, takes_torso=lambda config: config.torso_inputs,
     # written before the shoulder head: the training mean is the shoulder
     upgrade_config=lambda data: {"shoulder_hidden_sizes": [], **data} if isinstance(data, dict) else data,
 ))

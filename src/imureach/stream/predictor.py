@@ -9,6 +9,7 @@ Loads a checkpoint; imports no training code.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
+from imureach.models.armvec.torso import torso_set, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.registry import WRIST, model_kind
@@ -29,6 +31,7 @@ from imureach.stream.sample import ImuSample
 from imureach.stream.threads import check_threads
 
 ONSET_MODES = ("detect", "none")
+log = logging.getLogger(__name__)
 
 
 class StreamError(ImureachError, ValueError):
@@ -88,7 +91,9 @@ class Prediction:
     reach: int  # reaches started since the last reset; -1 before the first
     reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
     compute_s: float  # model time for this sample
-    flags: frozenset[str] = frozenset()  # "onset", "moving", "gap", "filled", "held", "nonfinite"
+    # "onset", "moving", "gap", "filled", "held", "nonfinite", "no_torso" (a wrist model that reads the
+    # torso band had none for this sample: its two-band path)
+    flags: frozenset[str] = frozenset()
     # with a target, from a model that gives one (kind "posterior"): where the reach may end
     distribution: "CellDistribution | None" = None
 
@@ -123,6 +128,13 @@ class StreamingPredictor:
         # (3,) m, NaN for the model's own estimate; None: the wrist model takes no shoulder
         self.shoulder_m = _shoulder(self.wrist_model, config.shoulder_m)
         self.body_m = _body(self.wrist_model, config.body_m)  # (3,) m, or None: the model takes no body
+        # the torso feature set the wrist model reads (None: none); a target model's wrist model reads it
+        # absent, as the target model was trained on its estimates (imureach.models.registry.predict)
+        self._torso_set = torso_set(self.wrist_model.model) if self.wrist_model else None
+        self._reads_torso = self._torso_set is not None and checkpoint.family == WRIST
+        self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
+        self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
+        self._told_two_band = False
         self.offset_m: np.ndarray | None = None  # (3,) m added to the outputs (set_offset); None: none
         self.arm_scale = 1.0  # the arm vector's scale (set_arm_scale), an armvec model only
         self._raw_index = (_indices(self.target_model.channels)
@@ -177,21 +189,23 @@ class StreamingPredictor:
         """(18,) the newest sample's IMU values (None before the first)."""
         return self._last_values
 
-    def wrist_estimate(self, values, shoulder_m=None) -> np.ndarray:
+    def wrist_estimate(self, values, shoulder_m=None, torso=None) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample's (18,) IMU values, with ``shoulder_m``
-        given (an armvec model; the origin gives the arm vector itself; None: the model's own) and
-        no offset. Nothing of the predictor's state changes."""
+        given (an armvec model; the origin gives the arm vector itself; None: the model's own), the
+        sample's (9,) ``torso`` reading for a model that reads it (None: without it) and no offset.
+        Nothing of the predictor's state changes."""
         if self._wrist is None:
             raise StreamError("a plain LSTM has no wrist model to estimate the wrist with")
-        saved = self.shoulder_m
+        saved, saved_torso = self.shoulder_m, self._torso
         try:
             if shoulder_m is not None:
                 self.set_shoulder(shoulder_m)
             elif saved is not None:
                 self.shoulder_m = np.full(3, np.nan, np.float32)
+            self._torso = None if torso is None or not self._reads_torso else np.asarray(torso, np.float32)
             return np.asarray(self._wrist_of(np.asarray(values, np.float32)), np.float64)
         finally:
-            self.shoulder_m = saved
+            self.shoulder_m, self._torso = saved, saved_torso
 
     def reset(self) -> None:
         """Forget the history: the next sample starts a new reach (onset "none") or waits for one."""
@@ -210,6 +224,8 @@ class StreamingPredictor:
     def step(self, sample: ImuSample) -> Prediction:
         started = time.perf_counter()
         flags: set[str] = set()
+        if self._reads_torso and not self._take_torso(sample.torso):
+            flags.add("no_torso")
         if sample.lost_before:
             flags.add("gap")
             if self._bridge(sample.values, sample.lost_before):
@@ -237,6 +253,22 @@ class StreamingPredictor:
             wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
             compute_s=time.perf_counter() - started, flags=frozenset(flags), distribution=distribution,
         )
+
+    def _take_torso(self, torso: np.ndarray | None) -> bool:
+        """Keep the sample's torso reading for the wrist model (samples filled before it take it too);
+        False, counted, where it has none (None, or NaN: its two-band path)."""
+        present = torso is not None and bool(np.isfinite(torso).all())
+        self._torso = np.asarray(torso, dtype=np.float32) if present else None
+        if not present:
+            self.counters["no_torso_samples"] += 1
+            if self._torso_was_there:
+                self.counters["torso_gaps"] += 1
+            if torso is None and not self._told_two_band:  # a two-band stream: said once
+                self._told_two_band = True
+                log.warning("the wrist model reads the torso band, but this stream has none: predicting on its "
+                            "two-band path (counted in no_torso_samples)")
+        self._torso_was_there = present
+        return present
 
     def warm(self) -> None:
         """Run the models once on the latest inputs and discard the result: no state changes, but
@@ -312,10 +344,14 @@ class StreamingPredictor:
         self.arm_scale = float(scale)
 
     def _wrist_inputs(self, values: np.ndarray) -> tuple[np.ndarray, ...]:
-        """The wrist graph's inputs for a sample: (1, C) values, then the (1, 3) m shoulder if it takes one."""
+        """The wrist graph's inputs for a sample: (1, C) values (then the body, then the torso's
+        features where the model reads them), then the (1, 3) m shoulder if it takes one."""
         sample = values[self._wrist_index][None]
         if self.body_m is not None:
             sample = np.concatenate([sample, self.body_m[None]], axis=1)
+        if self._torso_set is not None:
+            torso = self._torso[None] if self._torso is not None else None
+            sample = with_torso(sample, values[None], torso, self._torso_set)
         return (sample,) if self.shoulder_m is None else (sample, self.shoulder_m[None])
 
     def _reach_samples(self) -> int:

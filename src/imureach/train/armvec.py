@@ -1,7 +1,9 @@
 """Training the arm-vector model: the wrist MLP's loop, curriculum and validation sessions, on the
 label wrist - shoulder; then its shoulder head, on the shoulder marker, trained directly (no
 curriculum: a stance is told as well at the first frame as at the last) and selected on the same
-held-out sessions; the estimate's spread there is its uncertainty."""
+held-out sessions; the estimate's spread there is its uncertainty. A model with torso inputs
+trains both on samples of which a share is shown without the torso (its flag 0, its features 0),
+and validates with the torso present."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from imureach.data.dataset import Dataset
 from imureach.errors import InputError
 from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
+from imureach.models.armvec.torso import with_torso
 from imureach.models.checkpoint import Checkpoint
 from imureach.train.data import EpisodeArrays, episode_arrays, split_by_session
 from imureach.train.loop import EpochHook
@@ -25,7 +28,39 @@ from imureach.train.wrist import WristTask, WristTrainConfig, fit_per_frame, sam
 SHOULDER = ("shoulder_x", "shoulder_y", "shoulder_z")
 
 
-class ArmVecTask(WristTask):
+class TorsoDropout:
+    """Shows ``share`` of a batch's samples without the torso: their last ``width`` inputs (the
+    torso features and the presence flag) set to 0, as a run time without the torso gives them."""
+
+    def __init__(self, share: float, width: int) -> None:
+        self.share, self.width = share, width
+
+    def __call__(self, samples: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        dropped = torch.rand(len(samples), generator=generator) < self.share
+        out = samples.clone()
+        out[dropped, -self.width:] = 0.0
+        return out
+
+
+class TorsoTask(WristTask):
+    """The wrist task (the shoulder head's); with ``dropout``, a share of each training batch without
+    the torso (from a generator of its own, drawn only then: without it the batches are as before)."""
+
+    def __init__(self, *args, dropout: TorsoDropout | None = None) -> None:
+        super().__init__(*args)
+        self.dropout = dropout
+
+    def batches(self, admitted: int, batch_size: int,
+                rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
+        if self.dropout is None:
+            yield from super().batches(admitted, batch_size, rng)
+            return
+        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        for batch in super().batches(admitted, batch_size, rng):
+            yield {**batch, "imu": self.dropout(batch["imu"], generator)}
+
+
+class ArmVecTask(TorsoTask):
     """The wrist task on the arm vector: its ``wrist`` arrays hold wrist - shoulder (m); batches
     give it as ``arm``, and the validation error is the arm vector's (what selects the epoch)."""
 
@@ -49,6 +84,8 @@ def train_armvec(
     on_epoch_end: EpochHook | None = None,
 ) -> Checkpoint:
     """Train on the dataset's training split, validating on held-out sessions' arm-vector error."""
+    if model_config.torso_inputs:
+        check_torso(dataset)
     arrays = episode_arrays(dataset, "train")
     shoulder = dataset.frames(SHOULDER, "train").astype(np.float32)
     train, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder),
@@ -63,8 +100,9 @@ def train_armvec(
     body = model_config.body_inputs
     if body:
         check_bodies_vary(arrays)
-    model, result = fit_per_frame(build, ArmVecTask, train, val, model_config.feature_set, train_config, state_dir,
-                                  progress, on_epoch_end, f"armvec[{model_config.feature_set}]", body)
+    task, label = task_type(model_config, ArmVecTask), f"armvec[{model_config.feature_set}]"
+    model, result = fit_per_frame(build, task, train, val, model_config.feature_set, train_config, state_dir,
+                                  progress, on_epoch_end, label, body, model_inputs(model_config))
     head = None
     if model.shoulder_head is not None:
         labels = dataclasses.replace(arrays, wrist=shoulder)
@@ -92,15 +130,43 @@ def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays
     epoch on ``val`` and set ``model.shoulder_std`` to its residual there (RMS per axis, m)."""
     config = dataclasses.replace(train_config, curriculum=dataclasses.replace(train_config.curriculum, enabled=False))
     feature_set = model.config.feature_set
-    body = model.config.body_inputs
-    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, WristTask, train, val, feature_set, config,
-                                 state_dir, progress, None, f"armvec[{feature_set}] shoulder", body)
+    inputs = model_inputs(model.config)
+    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, task_type(model.config, TorsoTask), train,
+                                 val, feature_set, config, state_dir, progress, None, f"armvec[{feature_set}] shoulder",
+                                 model.config.body_inputs, inputs)
     with torch.no_grad():
-        estimate = head.predict(torch.from_numpy(sample_features(val, feature_set, body))).numpy()
+        estimate = head.predict(torch.from_numpy(inputs(val))).numpy()
     residual = (estimate - val.wrist).reshape(-1, 3).astype(np.float64)
     model.set_shoulder_prior(model.shoulder_mean.numpy(), np.sqrt((residual**2).mean(axis=0)))
     best = min(result.history, key=lambda h: h["val_mm"])
     return {"val_mm": result.best_val_mm, "best_epoch": int(best["epoch"]), "epochs": len(result.history)}
+
+
+def model_inputs(config: ArmVecModelConfig):
+    """arrays -> (E, T, n_in) float32: the model's inputs, its channels, the body if it reads it,
+    then the torso's features if it reads them (imureach.models.armvec.torso)."""
+    def inputs(arrays: EpisodeArrays) -> np.ndarray:
+        samples = sample_features(arrays, config.feature_set, config.body_inputs)
+        if not config.torso_inputs:
+            return samples
+        return with_torso(samples, arrays.imu, arrays.torso, config.torso_features)
+    return inputs
+
+
+def task_type(config: ArmVecModelConfig, task: type[TorsoTask]):
+    """The task a fit builds: ``task`` with torso dropout where the model reads the torso."""
+    if not config.torso_inputs or not config.torso_dropout:
+        return task
+    dropout = TorsoDropout(config.torso_dropout, config.torso_width)
+    return lambda *args: task(*args, dropout=dropout)
+
+
+def check_torso(dataset: Dataset) -> None:
+    """A model with torso inputs learns from the torso band only where the dataset has one."""
+    if not dataset.has_torso:
+        raise InputError("torso inputs need a dataset recorded with the torso band; this one has only the arm's "
+                         "two bands; simulate or record it with the torso band (`imureach simulate --torso`), or "
+                         "drop --torso-inputs")
 
 
 def check_bodies_vary(arrays: EpisodeArrays, min_spread_m: float = 0.01) -> None:

@@ -23,6 +23,7 @@ class EpisodeArrays:
     target_cell: np.ndarray  # (E,) str
     episode_index: np.ndarray  # (E,)
     body_m: np.ndarray  # (E, 3) float32 m: each episode's participant's height, upper arm, forearm (models.body)
+    torso: np.ndarray | None = None  # (E, T, 9) float32, TORSO_CHANNELS order; None: a two-band dataset
 
     def __len__(self) -> int:
         return len(self.session)
@@ -33,7 +34,8 @@ class EpisodeArrays:
         return self.wrist[:, -1]
 
     def subset(self, mask: np.ndarray) -> "EpisodeArrays":
-        return EpisodeArrays(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        return EpisodeArrays(**{name: None if value is None else value[mask] for name, value in values.items()})
 
 
 def episode_arrays(dataset: Dataset, split: str | None) -> EpisodeArrays:
@@ -46,6 +48,7 @@ def episode_arrays(dataset: Dataset, split: str | None) -> EpisodeArrays:
         target_cell=info.target_cell,
         episode_index=info.episode_index,
         body_m=episode_bodies(dataset, info.participant),
+        torso=dataset.torso(split) if dataset.has_torso else None,
     )
 
 

@@ -72,11 +72,14 @@ class WristTask:
 
 def fit_per_frame(build: Callable[[int], torch.nn.Module], task_type: type[WristTask], train: EpisodeArrays,
                   val: EpisodeArrays, feature_set: str, train_config: TrainConfig, state_dir: Path | None,
-                  progress: bool, on_epoch_end: EpochHook | None, label: str, body: bool = False):
+                  progress: bool, on_epoch_end: EpochHook | None, label: str, body: bool = False,
+                  inputs: Callable[[EpisodeArrays], np.ndarray] | None = None):
     """Fit a model of one sample (``build(n_inputs)``) on ``train.wrist``, validating on ``val``:
     the shared body of the wrist MLP's and the arm-vector model's training; (model, fit result).
-    With ``body`` each sample ends with its participant's body (imureach.models.body)."""
-    features, val_features = (sample_features(arrays, feature_set, body) for arrays in (train, val))
+    With ``body`` each sample ends with its participant's body (imureach.models.body); ``inputs``
+    (arrays -> (E, T, n_in), the feature set's channels first) replaces ``sample_features``."""
+    make = inputs or (lambda arrays: sample_features(arrays, feature_set, body))
+    features, val_features = make(train), make(val)
     torch.manual_seed(train_config.seed)  # the seed fixes the initial weights too
     model = build(features.shape[-1])
     inputs, outputs = Normalizer().fit(features), Normalizer().fit(train.wrist)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from imureach.errors import InputError
+from imureach.models.armvec.torso import TORSO_FEATURE_SETS, torso_width
 from imureach.models.wrist.config import WristModelConfig
 
 
@@ -21,11 +23,29 @@ class ArmVecModelConfig(WristModelConfig):
     # the participant's height and segment lengths (imureach.models.body) as three more inputs of
     # both networks: for training on many bodies and running on people never seen
     body_inputs: bool = False
+    # the torso band (imureach.models.armvec.torso) as inputs of both networks after the body's: the
+    # features of ``torso_features``, then a presence flag; ``torso_dropout`` of the training samples
+    # are shown without it (flag 0), so that the model keeps a two-band path for a torso that drops out
+    torso_inputs: bool = False
+    torso_features: str = "attitude"
+    torso_dropout: float = 0.2
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.shoulder_hidden_sizes:
             self.shoulder_config()  # the same bounds as any wrist MLP's layers
+        if not isinstance(self.torso_inputs, bool):
+            raise InputError(f"armvec model: torso_inputs must be true or false, got {self.torso_inputs!r}")
+        if self.torso_features not in TORSO_FEATURE_SETS:
+            raise InputError(f"armvec model: unknown torso_features {self.torso_features!r}; "
+                             f"choose from {sorted(TORSO_FEATURE_SETS)}")
+        if not (isinstance(self.torso_dropout, (int, float)) and 0.0 <= self.torso_dropout < 1.0):
+            raise InputError(f"armvec model: torso_dropout must be in [0, 1), got {self.torso_dropout!r}")
+
+    @property
+    def torso_width(self) -> int:
+        """Inputs the torso adds after the channels and the body: its features and the flag (0 without)."""
+        return torso_width(self.torso_features) if self.torso_inputs else 0
 
     def shoulder_config(self) -> WristModelConfig:
         """The shoulder head's layers, as a wrist MLP's config (an MLP of one sample to a place)."""

@@ -6,9 +6,11 @@ one IMU sample; the shoulder is a separate, explicit estimate: a second MLP from
 (the arm's pose tells something of the stance: a seated person's upper arm hangs otherwise, a
 turned person's arm points across), or, without that head, the training split's mean shoulder.
 ``shoulder_std`` is the estimate's uncertainty per axis. With ``body_inputs`` the sample's last
-three values are the person's height and segment lengths (imureach.models.body). A run time that knows the shoulder
-better (calibration, a torso band) gives it in place of the estimate, row by row; NaN rows keep
-the model's own.
+three values are the person's height and segment lengths (imureach.models.body); with
+``torso_inputs`` the torso band's features and a presence flag come after them
+(imureach.models.armvec.torso), and both networks ignore the features of a sample whose flag is 0.
+A run time that knows the shoulder better (calibration) gives it in place of the estimate, row by
+row; NaN rows keep the model's own.
 """
 
 from __future__ import annotations
@@ -21,19 +23,42 @@ from imureach.models.armvec.config import ArmVecModelConfig
 from imureach.models.wrist.model import WristMLP
 
 
-class ArmVecMLP(WristMLP):
+class GatedMLP(WristMLP):
+    """A wrist MLP whose last ``torso_width`` inputs (0: none) are torso features and a presence
+    flag: where the flag is 0 the features count as their training mean, whatever they hold (NaN
+    included), and the flag enters the network as it is, 0 or 1."""
+
+    def __init__(self, config, n_inputs: int, torso_width: int = 0) -> None:
+        super().__init__(config, n_inputs)
+        self.torso_width = torso_width
+
+    def standardize(self, inputs: torch.Tensor) -> torch.Tensor:
+        standardized = super().standardize(inputs)
+        if not self.torso_width:
+            return standardized
+        present = inputs[..., -1:] > 0.5
+        features = standardized[..., -self.torso_width:-1]
+        gated = torch.where(present, features, torch.zeros_like(features))
+        return torch.cat([standardized[..., :-self.torso_width], gated, present.to(standardized.dtype)], dim=-1)
+
+
+class ArmVecMLP(GatedMLP):
     kind = "armvec"
 
     def __init__(self, config: ArmVecModelConfig, n_inputs: int) -> None:
-        super().__init__(config, n_inputs)  # the output normalisation is the arm vector's
+        super().__init__(config, n_inputs, config.torso_width)  # the output normalisation is the arm vector's
         self.register_buffer("shoulder_mean", torch.zeros(3))  # m, board frame: the training split's mean
         self.register_buffer("shoulder_std", torch.zeros(3))  # m, per axis: the estimate's uncertainty
-        self.shoulder_head = WristMLP(config.shoulder_config(), n_inputs) if config.shoulder_hidden_sizes else None
+        self.shoulder_head = (GatedMLP(config.shoulder_config(), n_inputs, config.torso_width)
+                              if config.shoulder_hidden_sizes else None)
 
     def reference_body(self) -> np.ndarray | None:
         """(3,) m: the training frames' mean body (imureach.models.body), which stands in where a
         run time gives none; None for a model without body inputs."""
-        return self.input_mean[-3:].numpy().copy() if self.config.body_inputs else None
+        if not self.config.body_inputs:
+            return None
+        end = self.input_mean.numel() - self.config.torso_width
+        return self.input_mean[end - 3:end].numpy().copy()
 
     def set_shoulder_prior(self, mean, std) -> None:
         """``mean``: (3,) m, board frame, the training split's mean shoulder; ``std``: (3,) m, the

@@ -1,0 +1,187 @@
+"""The armvec model with torso inputs: its features, its two-band path where the torso is absent,
+batch equal to streaming (torso present, dropping out mid-reach, and a two-band stream), export,
+and the dataset it needs."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from imureach.cli import main
+from imureach.data.dataset import Dataset, write_dataset
+from imureach.errors import InputError
+from imureach.models.armvec import ArmVecModelConfig
+from imureach.models.armvec.torso import torso_features
+from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from imureach.models.export import export_onnx
+from imureach.models.inference import predict_separated, wrist_inputs
+from imureach.models.registry import predict
+from imureach.sim.config import TorsoConfig
+from imureach.sim.simulator import simulate_dataset
+from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from imureach.stream.sample import ImuSample
+from imureach.train.armvec import TorsoDropout, train_armvec
+from imureach.train.curriculum import CurriculumConfig
+from imureach.train.data import episode_arrays
+from imureach.train.wrist import WristTrainConfig
+from tests.conftest import small_config
+
+TORSO = ArmVecModelConfig(hidden_sizes=(16,), shoulder_hidden_sizes=(16,), torso_inputs=True)
+TRAIN = WristTrainConfig(epochs=2, curriculum=CurriculumConfig(enabled=False))
+REPLAY = PredictorConfig(onset="none")
+DROPPED = slice(40, 61)  # frames of a test reach whose torso block drops out
+
+
+@pytest.fixture(scope="module")
+def torso_dataset() -> Dataset:
+    """The small campaign (84 / 42 reaches) with the sternum band."""
+    return simulate_dataset(small_config(torso=TorsoConfig(enabled=True)))
+
+
+@pytest.fixture(scope="module")
+def torso_model(torso_dataset: Dataset, tmp_path_factory: pytest.TempPathFactory) -> Checkpoint:
+    """A tiny torso model, saved, exported and loaded back."""
+    checkpoint = train_armvec(torso_dataset, TORSO, TRAIN, progress=False)
+    folder = save_checkpoint(checkpoint, tmp_path_factory.mktemp("torso") / "armvec")
+    export_onnx(load_checkpoint(folder))
+    return load_checkpoint(folder)
+
+
+def _yawed(yaw_deg: float) -> np.ndarray:
+    """(9,) a level torso band turned by ``yaw_deg`` (counter-clockwise from above) in a field
+    pointing north and down: sensor x up, z forward."""
+    yaw = np.radians(yaw_deg)
+    north_in_sensor = np.array([0.0, np.sin(yaw), np.cos(yaw)])  # the field's horizontal part (y right)
+    return np.concatenate([[0.0, 0.0, 0.0], [9.81, 0.0, 0.0], 20.0 * north_in_sensor + [-40.0, 0.0, 0.0]])
+
+
+def test_attitude_gives_the_torso_s_tilt_and_heading_and_absence_is_all_zero() -> None:
+    imu = np.zeros((3, 18), np.float32)
+    torso = np.stack([_yawed(0.0), _yawed(30.0), np.full(9, np.nan)]).astype(np.float32)
+    features = torso_features(imu, torso, "attitude")
+    np.testing.assert_allclose(features[0], [1, 0, 0, 1, 0, 1], atol=1e-6)  # up along x, heading 0, present
+    np.testing.assert_allclose(features[1, 3:5], [np.cos(np.pi / 6), np.sin(np.pi / 6)], atol=1e-6)
+    np.testing.assert_array_equal(features[2], np.zeros(6))  # NaN: absent, flag 0
+    np.testing.assert_array_equal(torso_features(imu, None, "raw"), np.zeros((3, 10)))
+
+
+def test_a_torso_model_reads_the_torso_and_ignores_absent_features(torso_model: Checkpoint,
+                                                                   torso_dataset: Dataset) -> None:
+    test = episode_arrays(torso_dataset, "test")
+    assert torso_model.kind == "armvec" and torso_model.model.input_mean.numel() == 18 + 6
+    with_torso = predict(torso_model, test.imu[:3], torso=test.torso[:3])
+    without = predict(torso_model, test.imu[:3])
+    assert np.abs(with_torso - without).max() > 1e-3  # the torso moves the estimate
+    # absent (flag 0): whatever the features hold, the two-band path
+    inputs = wrist_inputs(torso_model, test.imu[:3], torso=None)
+    garbage = inputs.clone()
+    garbage[:, -6:-1] = float("nan")
+    with torch.no_grad():
+        np.testing.assert_array_equal(torso_model.model.predict(garbage).numpy(), without.reshape(-1, 3))
+
+
+def _stream(predictor: StreamingPredictor, imu: np.ndarray, torso: np.ndarray | None):
+    predictor.reset()
+    return [predictor.step(ImuSample(values=v, received_s=float(t), torso=None if torso is None else torso[t]))
+            for t, v in enumerate(imu)]
+
+
+@pytest.mark.parametrize("runtime", ["torch", "onnx"])
+def test_streaming_equals_batch_with_the_torso_and_while_it_drops_out(torso_model: Checkpoint,
+                                                                      torso_dataset: Dataset, runtime: str) -> None:
+    test = episode_arrays(torso_dataset, "test")
+    imu, torso = test.imu[:1], test.torso[:1].copy()
+    predictor = StreamingPredictor(torso_model, dataclasses.replace(REPLAY, runtime=runtime))
+    whole = _stream(predictor, imu[0], torso[0])
+    np.testing.assert_allclose([p.wrist_m for p in whole], predict(torso_model, imu, torso=torso)[0], atol=1e-5)
+    assert not any("no_torso" in p.flags for p in whole) and predictor.counters["torso_gaps"] == 0
+
+    torso[0, DROPPED] = np.nan
+    dropping = _stream(predictor, imu[0], torso[0])
+    batch = predict(torso_model, imu, torso=torso)[0]
+    np.testing.assert_allclose([p.wrist_m for p in dropping], batch, atol=1e-5)
+    two_band = predict(torso_model, imu)[0]
+    np.testing.assert_allclose(batch[DROPPED], two_band[DROPPED], atol=1e-6)  # the two-band path there
+    flagged = [t for t, p in enumerate(dropping) if "no_torso" in p.flags]
+    assert flagged == list(range(DROPPED.start, DROPPED.stop))
+    assert predictor.counters["torso_gaps"] == 1 and predictor.counters["no_torso_samples"] == 21
+
+
+def test_a_two_band_stream_runs_the_two_band_path_and_says_so_once(
+        torso_model: Checkpoint, torso_dataset: Dataset, caplog: pytest.LogCaptureFixture) -> None:
+    imu = episode_arrays(torso_dataset, "test").imu[:2]
+    predictor = StreamingPredictor(torso_model, REPLAY)
+    with caplog.at_level(logging.WARNING, logger="imureach.stream.predictor"):
+        streamed = [_stream(predictor, episode, None) for episode in imu]
+    np.testing.assert_allclose([[p.wrist_m for p in e] for e in streamed], predict(torso_model, imu), atol=1e-5)
+    assert all("no_torso" in p.flags for e in streamed for p in e)
+    assert predictor.counters["no_torso_samples"] == 240 and predictor.counters["torso_gaps"] == 1
+    assert [r.getMessage() for r in caplog.records] == [
+        "the wrist model reads the torso band, but this stream has none: predicting on its two-band path "
+        "(counted in no_torso_samples)"]
+
+
+def test_a_model_without_torso_inputs_ignores_the_torso(tiny_armvec: Checkpoint, torso_dataset: Dataset) -> None:
+    test = episode_arrays(torso_dataset, "test")
+    np.testing.assert_array_equal(predict(tiny_armvec, test.imu[:2], torso=test.torso[:2]),
+                                  predict(tiny_armvec, test.imu[:2]))
+    predictor = StreamingPredictor(tiny_armvec, REPLAY)
+    steps = _stream(predictor, test.imu[0], None)
+    assert "no_torso" not in steps[0].flags and predictor.counters["no_torso_samples"] == 0
+
+
+def test_evaluation_passes_each_episode_s_torso(torso_model: Checkpoint, torso_dataset: Dataset) -> None:
+    from imureach.eval.evaluate import evaluate_checkpoint
+    from imureach.eval.metrics import errors_mm
+
+    result = evaluate_checkpoint(torso_model, torso_dataset)
+    test = episode_arrays(torso_dataset, "test")
+    own, arm = predict_separated(torso_model, test.imu, torso=test.torso)
+    assert result.name == "armvec[all+torso:attitude]"
+    assert result.summary.mean_mm == pytest.approx(float(errors_mm(own, test.wrist).mean()), rel=1e-6)
+
+
+def test_torso_dropout_drops_a_share_of_samples() -> None:
+    samples = torch.ones(10000, 24)
+    dropped = TorsoDropout(0.2, 6)(samples, torch.Generator().manual_seed(0))
+    gone = dropped[:, -1] == 0
+    assert 0.18 < float(gone.float().mean()) < 0.22
+    assert bool((dropped[gone, -6:] == 0).all()) and bool((dropped[:, :-6] == 1).all())
+    assert bool((dropped[~gone] == 1).all())
+
+
+def test_a_two_band_dataset_is_refused_for_torso_inputs(written_dataset: Dataset) -> None:
+    message = ("torso inputs need a dataset recorded with the torso band; this one has only the arm's two bands; "
+               "simulate or record it with the torso band (`imureach simulate --torso`), or drop --torso-inputs")
+    with pytest.raises(InputError) as error:
+        train_armvec(written_dataset, TORSO, TRAIN, progress=False)
+    assert str(error.value) == message
+
+
+def test_bad_torso_settings_are_refused() -> None:
+    with pytest.raises(InputError, match=r"^armvec model: unknown torso_features 'heading'; choose from "):
+        ArmVecModelConfig(torso_inputs=True, torso_features="heading")
+    with pytest.raises(InputError, match=r"^armvec model: torso_dropout must be in \[0, 1\), got 1.0"):
+        ArmVecModelConfig(torso_dropout=1.0)
+    assert ArmVecModelConfig().torso_width == 0 and TORSO.torso_width == 6
+
+
+def test_train_wrist_torso_inputs_from_the_command_line(torso_dataset: Dataset, small_dataset_dir: Path,
+                                                        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    data = tmp_path / "torso"
+    write_dataset(torso_dataset, data)
+    common = ["--hidden", "8", "--epochs", "1", "--no-curriculum", "--quiet", "--torso-inputs"]
+    assert main(["train", "wrist", "--kind", "armvec", "--data", str(data), "--out", str(tmp_path / "m"),
+                 *common]) == 0
+    assert load_checkpoint(tmp_path / "m").model.config.torso_inputs
+    capsys.readouterr()
+    assert main(["train", "wrist", "--kind", "armvec", "--data", str(small_dataset_dir),
+                 "--out", str(tmp_path / "n"), *common]) == 2
+    assert "drop --torso-inputs" in capsys.readouterr().err
+    assert main(["train", "wrist", "--data", str(data), "--out", str(tmp_path / "o"), *common]) == 2
+    assert "--torso-inputs is for an armvec model: add --kind armvec" in capsys.readouterr().err
