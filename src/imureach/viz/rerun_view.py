@@ -93,7 +93,7 @@ class RerunView:
         self._truth: dict | None = None
 
     def log_prediction(self, message: Mapping) -> None:
-        """One prediction message (imureach.prediction/1, or any dict: unreadable fields are skipped)."""
+        """One prediction message (imureach.prediction/1 or /2, or any dict: unreadable fields are skipped)."""
         self._set_times(message)
         flags = message.get("flags")
         if isinstance(flags, list) and "onset" in flags:
