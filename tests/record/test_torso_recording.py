@@ -19,7 +19,7 @@ from imureach.record.build import BuildConfig, build_dataset
 from imureach.record.recording import read_recording
 from imureach.sim.band import DeviceConfig
 from imureach.stream.sample import ImuSample
-from tests.record.sessions import CELLS, record, simulate_session
+from tests.record.sessions import CELLS, header_of, prompts_of, record, simulate_session
 from tests.record.test_build import motive_file
 
 
@@ -91,6 +91,15 @@ def test_a_short_torso_drop_out_is_filled_linearly(torso_session, tmp_path: Path
     np.testing.assert_allclose(dataset.torso()[0, middle - start:middle - start + 4], expected, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize("missing, filled", [(6, True), (7, False)])
+def test_drop_outs_of_up_to_a_tenth_of_a_second_are_filled(torso_session, tmp_path: Path, missing: int,
+                                                           filled: bool) -> None:
+    middle = torso_session.truth[2]["first"] + 30  # inside the third reach
+    folder = recorded_torso(tmp_path / "rec", with_gap(torso_session.samples, middle, missing))
+    dataset, report = build_dataset(read_recording(folder), [torso_session.take])
+    assert dataset.has_torso == filled and (report.torso_dropped is None) == filled
+
+
 def test_a_long_torso_drop_out_drops_the_band_or_the_episode(torso_session, tmp_path: Path,
                                                             capsys: pytest.CaptureFixture) -> None:
     middle = torso_session.truth[1]["first"] + 20  # in the second reach
@@ -112,3 +121,16 @@ def test_a_long_torso_drop_out_drops_the_band_or_the_episode(torso_session, tmp_
     assert "the dataset is built without the torso band: the torso band was absent longer than 0.1 s in 1 of 6 " \
            "episodes (first: prompt 1 (C3)); --torso-gaps drop-episodes keeps it" in capsys.readouterr().err
     assert not read_dataset(tmp_path / "ds").has_torso
+
+
+def test_a_recording_takes_the_bands_of_the_first_sample(torso_session, capsys: pytest.CaptureFixture) -> None:
+    from imureach.cli.record import _with_bands_of
+
+    header = header_of(prompts_of(CELLS))
+    three, two = torso_session.samples[0], dataclasses.replace(torso_session.samples[0], torso=None)
+    assert _with_bands_of(header, three, resume=False).torso and not _with_bands_of(header, two, resume=False).torso
+    assert _with_bands_of(header, three, resume=True) == header  # a resumed recording keeps its own bands
+    assert "the band now has a torso IMU, but this recording was started without one" in capsys.readouterr().err
+    with_torso = dataclasses.replace(header, torso=True)
+    assert _with_bands_of(with_torso, two, resume=True) == with_torso
+    assert "this recording's torso channels stay empty (NaN) from here on" in capsys.readouterr().err

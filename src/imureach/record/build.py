@@ -149,12 +149,13 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
 
 
 def _bridged_torso(segment: StreamPart, rate_hz: float, config: BuildConfig) -> StreamPart:
-    """The segment with the torso band's drop-outs up to ``max_torso_gap_s`` filled, each sensor's
-    block (3 channels, as the device drops them) on its own; longer ones stay NaN."""
+    """The segment with the torso band's drop-outs of up to ``max_torso_gap_s`` of samples filled,
+    each sensor's block (3 channels, as the device drops them) on its own; longer ones stay NaN."""
     if segment.torso is None:
         return segment
     time_s = segment.counter / rate_hz
-    blocks = [bridge_gaps(time_s, segment.torso[:, i:i + 3], config.max_torso_gap_s) for i in (0, 3, 6)]
+    between = config.max_torso_gap_s + 1.0 / rate_hz + 1e-9  # from the last sample before to the first after
+    blocks = [bridge_gaps(time_s, segment.torso[:, i:i + 3], between) for i in (0, 3, 6)]
     return dataclasses.replace(segment, torso=np.concatenate(blocks, axis=1))
 
 
