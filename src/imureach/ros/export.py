@@ -78,6 +78,7 @@ def export_dataset(dataset: Dataset, out: Path, episode: int | None = None) -> E
     labels, board = dataset.episodes(), dataset.meta.board
     times = dataset.frames(("timestamp",))[..., 0]  # (E, T) s since each episode's start
     imu, wrist = dataset.frames(IMU_CHANNELS), dataset.frames(WRIST_COLUMNS)  # (E, T, 18), (E, T, 3) m
+    torso = dataset.torso() if dataset.has_torso else None  # (E, T, 9) the torso band's readings
     target = dataset.frames(TARGET_COLUMNS)  # (E, T, 3) m, constant per episode
     stride = stride_s(dataset)
 
@@ -86,7 +87,7 @@ def export_dataset(dataset: Dataset, out: Path, episode: int | None = None) -> E
             stamps = [unix_ns(k * stride + float(t)) for t in times[e]]
             log.note(EPISODE_TOPIC, stamps[0], json.dumps(_dataset_label(labels, e)))
             for t, stamp in enumerate(stamps):
-                log.sample(stamp, imu[e, t])
+                log.sample(stamp, imu[e, t], None if torso is None else torso[e, t])
                 log.transform(stamp, board)
                 log.point(TRUE_WRIST_TOPIC, stamp, wrist[e, t])
                 log.point(TRUE_TARGET_TOPIC, stamp, target[e, t])
@@ -140,7 +141,7 @@ def export_recording(recording: Recording, out: Path, prompt: int | None = None)
                 if event is not None:
                     log.note(EPISODE_TOPIC, stamps[i], json.dumps(_recording_label(event)))
                     episodes += 1
-                log.sample(stamps[i], segment.values[i])
+                log.sample(stamps[i], segment.values[i], None if segment.torso is None else segment.torso[i])
                 log.transform(stamps[i], board)
                 samples += 1
         return episodes, samples

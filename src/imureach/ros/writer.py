@@ -10,7 +10,7 @@ from typing import BinaryIO
 import numpy as np
 
 from imureach.data.board import Board
-from imureach.data.schema import BANDS
+from imureach.data.schema import BANDS, TORSO_BAND
 from imureach.errors import InputError
 from imureach.ros import messages
 from imureach.ros.msgdefs import IMU, MAGNETIC_FIELD, POINT_STAMPED, STRING, TF_MESSAGE, definition
@@ -80,13 +80,24 @@ class McapLog:
                                    publish_time=stamp_ns, sequence=self.counts[topic])
         self.counts[topic] += 1
 
-    def sample(self, stamp_ns: int, values: np.ndarray) -> None:
+    def sample(self, stamp_ns: int, values: np.ndarray, torso: np.ndarray | None = None) -> None:
         """(18,) float, IMU_CHANNELS order, dataset units (rad/s, m/s^2, uT): each band's Imu
-        and MagneticField."""
+        and MagneticField; ``torso`` (9,) in TORSO_CHANNELS order, the torso band's, where the
+        sample has it (a message whose values the sample lacks, NaN, is left out: the gap)."""
         for band in BANDS:
             gyro, accel, mag = messages.band_slices(band)
             self.write(imu_topic(band), IMU, messages.imu(stamp_ns, band, values[gyro], values[accel]), stamp_ns)
             self.write(mag_topic(band), MAGNETIC_FIELD, messages.magnetic_field(stamp_ns, band, values[mag]),
+                       stamp_ns)
+        if torso is not None:
+            self._torso(stamp_ns, torso)
+
+    def _torso(self, stamp_ns: int, torso: np.ndarray) -> None:
+        gyro, accel, mag = torso[0:3], torso[3:6], torso[6:9]
+        if np.isfinite(torso[0:6]).all():
+            self.write(imu_topic(TORSO_BAND), IMU, messages.imu(stamp_ns, TORSO_BAND, gyro, accel), stamp_ns)
+        if np.isfinite(mag).all():
+            self.write(mag_topic(TORSO_BAND), MAGNETIC_FIELD, messages.magnetic_field(stamp_ns, TORSO_BAND, mag),
                        stamp_ns)
 
     def point(self, topic: str, stamp_ns: int, xyz_m) -> None:

@@ -128,11 +128,11 @@ class LslSink:
 
 class McapSink:
     """An MCAP file of ROS 2 messages (docs/ros.md): per predicted sample, both bands' Imu and
-    MagneticField, the wrist estimate and the target (PointStamped, board frame) and the board's
-    place in the world (/tf), all stamped with the message's ``unix_time_s``. Written in place,
-    chunk by chunk: a finished chunk (32 KiB, under half a second of samples) reaches the file whole
-    at once, so a kill loses at most the unfinished one and the index (``mcap recover`` rebuilds
-    it); ``close`` writes the index."""
+    MagneticField (the torso band's too, where the sample has it), the wrist estimate and the
+    target (PointStamped, board frame) and the board's place in the world (/tf), all stamped with
+    the message's ``unix_time_s``. Written in place, chunk by chunk: a finished chunk (32 KiB,
+    under half a second of samples) reaches the file whole at once, so a kill loses at most the
+    unfinished one and the index (``mcap recover`` rebuilds it); ``close`` writes the index."""
 
     CHUNK_BYTES = 32 * 1024
 
@@ -145,7 +145,7 @@ class McapSink:
         self._log = McapLog(self._file, chunk_size=self.CHUNK_BYTES)
 
     def publish_sample(self, sample: ImuSample, message: dict) -> None:
-        self._log.sample(unix_ns(message["unix_time_s"]), sample.values)
+        self._log.sample(unix_ns(message["unix_time_s"]), sample.values, sample.torso)
         self.publish(message)
         self._file.flush()  # a chunk finished by this sample goes to the OS now (no call while none did)
 
