@@ -70,19 +70,30 @@ def test_attitude_gives_the_torso_s_tilt_and_heading_and_absence_is_all_zero() -
     np.testing.assert_array_equal(torso_features(imu, None, "raw"), np.zeros((3, 10)))
 
 
-def test_a_torso_model_reads_the_torso_and_ignores_absent_features(torso_model: Checkpoint,
-                                                                   torso_dataset: Dataset) -> None:
+def test_a_torso_model_s_shoulder_head_reads_the_torso_and_ignores_absent_features(
+        torso_model: Checkpoint, torso_dataset: Dataset) -> None:
     test = episode_arrays(torso_dataset, "test")
-    assert torso_model.kind == "armvec" and torso_model.model.input_mean.numel() == 18 + 6
-    with_torso = predict(torso_model, test.imu[:3], torso=test.torso[:3])
-    without = predict(torso_model, test.imu[:3])
-    assert np.abs(with_torso - without).max() > 1e-3  # the torso moves the estimate
+    width = TORSO.torso_width
+    assert torso_model.kind == "armvec" and torso_model.model.input_mean.numel() == 18 + width
+    with_torso, arm = predict_separated(torso_model, test.imu[:3], torso=test.torso[:3])
+    without, arm_without = predict_separated(torso_model, test.imu[:3])
+    assert np.abs(with_torso - without).max() > 1e-3  # the torso moves the shoulder estimate
+    np.testing.assert_array_equal(arm, arm_without)  # and not the arm vector: what the arm's bands see
     # absent (flag 0): whatever the features hold, the two-band path
     inputs = wrist_inputs(torso_model, test.imu[:3], torso=None)
     garbage = inputs.clone()
-    garbage[:, -6:-1] = float("nan")
+    garbage[:, -width:-1] = float("nan")
     with torch.no_grad():
         np.testing.assert_array_equal(torso_model.model.predict(garbage).numpy(), without.reshape(-1, 3))
+
+
+def test_the_arm_vector_network_trains_as_without_torso_inputs(torso_model: Checkpoint,
+                                                               torso_dataset: Dataset) -> None:
+    plain = train_armvec(torso_dataset, dataclasses.replace(TORSO, torso_inputs=False), TRAIN, progress=False)
+    test = episode_arrays(torso_dataset, "test")
+    _, arm = predict_separated(torso_model, test.imu[:3], torso=test.torso[:3])
+    _, plain_arm = predict_separated(plain, test.imu[:3])
+    np.testing.assert_allclose(arm, plain_arm, atol=1e-6)  # the same network from the same seed
 
 
 def _stream(predictor: StreamingPredictor, imu: np.ndarray, torso: np.ndarray | None):
@@ -142,7 +153,7 @@ def test_evaluation_passes_each_episode_s_torso(torso_model: Checkpoint, torso_d
     result = evaluate_checkpoint(torso_model, torso_dataset)
     test = episode_arrays(torso_dataset, "test")
     own, arm = predict_separated(torso_model, test.imu, torso=test.torso)
-    assert result.name == "armvec[all+torso:attitude]"
+    assert result.name == "armvec[all+torso:raw]"
     assert result.summary.mean_mm == pytest.approx(float(errors_mm(own, test.wrist).mean()), rel=1e-6)
 
 
@@ -168,7 +179,9 @@ def test_bad_torso_settings_are_refused() -> None:
         ArmVecModelConfig(torso_inputs=True, torso_features="heading")
     with pytest.raises(InputError, match=r"^armvec model: torso_dropout must be in \[0, 1\), got 1.0"):
         ArmVecModelConfig(torso_dropout=1.0)
-    assert ArmVecModelConfig().torso_width == 0 and TORSO.torso_width == 6
+    with pytest.raises(InputError, match=r"^armvec model: torso inputs are read by the shoulder head; give it "):
+        ArmVecModelConfig(torso_inputs=True, shoulder_hidden_sizes=())
+    assert ArmVecModelConfig().torso_width == 0 and TORSO.torso_width == 10
 
 
 def test_train_wrist_torso_inputs_from_the_command_line(torso_dataset: Dataset, small_dataset_dir: Path,

@@ -1,9 +1,10 @@
 """Training the arm-vector model: the wrist MLP's loop, curriculum and validation sessions, on the
 label wrist - shoulder; then its shoulder head, on the shoulder marker, trained directly (no
 curriculum: a stance is told as well at the first frame as at the last) and selected on the same
-held-out sessions; the estimate's spread there is its uncertainty. A model with torso inputs
-trains both on samples of which a share is shown without the torso (its flag 0, its features 0),
-and validates with the torso present."""
+held-out sessions; the estimate's spread there is its uncertainty. With torso inputs the shoulder
+head (which alone reads them) trains on samples of which a share is shown without the torso (its
+flag 0, its features 0), and validates with the torso present; the arm vector's network trains as
+without them."""
 
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ class TorsoTask(WristTask):
             yield {**batch, "imu": self.dropout(batch["imu"], generator)}
 
 
-class ArmVecTask(TorsoTask):
+class ArmVecTask(WristTask):
     """The wrist task on the arm vector: its ``wrist`` arrays hold wrist - shoulder (m); batches
     give it as ``arm``, and the validation error is the arm vector's (what selects the epoch)."""
 
@@ -100,9 +101,9 @@ def train_armvec(
     body = model_config.body_inputs
     if body:
         check_bodies_vary(arrays)
-    task, label = task_type(model_config, ArmVecTask), f"armvec[{model_config.feature_set}]"
-    model, result = fit_per_frame(build, task, train, val, model_config.feature_set, train_config, state_dir,
-                                  progress, on_epoch_end, label, body, model_inputs(model_config))
+    model, result = fit_per_frame(build, ArmVecTask, train, val, model_config.feature_set, train_config, state_dir,
+                                  progress, on_epoch_end, f"armvec[{model_config.feature_set}]", body,
+                                  model_inputs(model_config))
     head = None
     if model.shoulder_head is not None:
         labels = dataclasses.replace(arrays, wrist=shoulder)
@@ -131,7 +132,7 @@ def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays
     config = dataclasses.replace(train_config, curriculum=dataclasses.replace(train_config.curriculum, enabled=False))
     feature_set = model.config.feature_set
     inputs = model_inputs(model.config)
-    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, task_type(model.config, TorsoTask), train,
+    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, shoulder_task(model.config), train,
                                  val, feature_set, config, state_dir, progress, None, f"armvec[{feature_set}] shoulder",
                                  model.config.body_inputs, inputs)
     with torch.no_grad():
@@ -153,12 +154,12 @@ def model_inputs(config: ArmVecModelConfig):
     return inputs
 
 
-def task_type(config: ArmVecModelConfig, task: type[TorsoTask]):
-    """The task a fit builds: ``task`` with torso dropout where the model reads the torso."""
+def shoulder_task(config: ArmVecModelConfig):
+    """The shoulder head's task: with torso dropout where the model reads the torso."""
     if not config.torso_inputs or not config.torso_dropout:
-        return task
+        return TorsoTask
     dropout = TorsoDropout(config.torso_dropout, config.torso_width)
-    return lambda *args: task(*args, dropout=dropout)
+    return lambda *args: TorsoTask(*args, dropout=dropout)
 
 
 def check_torso(dataset: Dataset) -> None:

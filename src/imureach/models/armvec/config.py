@@ -23,11 +23,11 @@ class ArmVecModelConfig(WristModelConfig):
     # the participant's height and segment lengths (imureach.models.body) as three more inputs of
     # both networks: for training on many bodies and running on people never seen
     body_inputs: bool = False
-    # the torso band (imureach.models.armvec.torso) as inputs of both networks after the body's: the
-    # features of ``torso_features``, then a presence flag; ``torso_dropout`` of the training samples
+    # the torso band (imureach.models.armvec.torso) as inputs of the shoulder head after the body's: the
+    # features of ``torso_features``, then a presence flag; ``torso_dropout`` of its training samples
     # are shown without it (flag 0), so that the model keeps a two-band path for a torso that drops out
     torso_inputs: bool = False
-    torso_features: str = "attitude"
+    torso_features: str = "raw"  # measured against the others: benchmarks/bench_torso.py
     torso_dropout: float = 0.2
 
     def __post_init__(self) -> None:
@@ -36,6 +36,9 @@ class ArmVecModelConfig(WristModelConfig):
             self.shoulder_config()  # the same bounds as any wrist MLP's layers
         if not isinstance(self.torso_inputs, bool):
             raise InputError(f"armvec model: torso_inputs must be true or false, got {self.torso_inputs!r}")
+        if self.torso_inputs and not self.shoulder_hidden_sizes:
+            raise InputError("armvec model: torso inputs are read by the shoulder head; give it layers "
+                             "(shoulder_hidden_sizes) or drop torso_inputs")
         if self.torso_features not in TORSO_FEATURE_SETS:
             raise InputError(f"armvec model: unknown torso_features {self.torso_features!r}; "
                              f"choose from {sorted(TORSO_FEATURE_SETS)}")

@@ -8,8 +8,9 @@ turned person's arm points across), or, without that head, the training split's 
 ``shoulder_std`` is the estimate's uncertainty per axis. With ``body_inputs`` the sample's last
 three values are the person's height and segment lengths (imureach.models.body); with
 ``torso_inputs`` the torso band's features and a presence flag come after them
-(imureach.models.armvec.torso), and both networks ignore the features of a sample whose flag is 0.
-A run time that knows the shoulder better (calibration) gives it in place of the estimate, row by
+(imureach.models.armvec.torso), read by the shoulder head alone (the arm vector is what the arm's
+bands see; the torso tells how the body is turned), which ignores the features of a sample whose
+flag is 0. A run time that knows the shoulder better (calibration) gives it in place of the estimate, row by
 row; NaN rows keep the model's own.
 """
 
@@ -42,11 +43,16 @@ class GatedMLP(WristMLP):
         return torch.cat([standardized[..., :-self.torso_width], gated, present.to(standardized.dtype)], dim=-1)
 
 
-class ArmVecMLP(GatedMLP):
+class ArmVecMLP(WristMLP):
     kind = "armvec"
 
     def __init__(self, config: ArmVecModelConfig, n_inputs: int) -> None:
-        super().__init__(config, n_inputs, config.torso_width)  # the output normalisation is the arm vector's
+        # the arm vector's network reads the inputs before the torso's: the same network, drawn from the
+        # same seed, as a model's without torso inputs; the output normalisation is the arm vector's
+        super().__init__(config, n_inputs - config.torso_width)
+        if config.torso_width:  # the input normalisation covers every input, the torso's too (one input tensor)
+            self.register_buffer("input_mean", torch.zeros(n_inputs))
+            self.register_buffer("input_scale", torch.ones(n_inputs))
         self.register_buffer("shoulder_mean", torch.zeros(3))  # m, board frame: the training split's mean
         self.register_buffer("shoulder_std", torch.zeros(3))  # m, per axis: the estimate's uncertainty
         self.shoulder_head = (GatedMLP(config.shoulder_config(), n_inputs, config.torso_width)
@@ -68,7 +74,10 @@ class ArmVecMLP(GatedMLP):
 
     def arm_vector(self, samples: torch.Tensor) -> torch.Tensor:
         """(..., C) IMU values of the feature set, physical units -> (..., 3) wrist - shoulder, m."""
-        return self.to_output(self.net(self.standardize(samples)))
+        standardized = self.standardize(samples)
+        if self.config.torso_width:
+            standardized = standardized[..., :-self.config.torso_width]
+        return self.to_output(self.net(standardized))
 
     def shoulder_estimate(self, samples: torch.Tensor) -> torch.Tensor:
         """(..., C) IMU values -> (..., 3) the model's own shoulder place, m, board frame."""
