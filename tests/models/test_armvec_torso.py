@@ -198,3 +198,20 @@ def test_train_wrist_torso_inputs_from_the_command_line(torso_dataset: Dataset, 
     assert "drop --torso-inputs" in capsys.readouterr().err
     assert main(["train", "wrist", "--data", str(data), "--out", str(tmp_path / "o"), *common]) == 2
     assert "--torso-inputs is for an armvec model: add --kind armvec" in capsys.readouterr().err
+
+
+def test_a_target_model_on_a_torso_wrist_model_reads_it_on_its_two_band_path(torso_model: Checkpoint,
+                                                                            torso_dataset: Dataset) -> None:
+    from imureach.models.inference import predict_targets
+    from imureach.train.target import train_target
+    from tests.trained_models import TINY_TARGET, TINY_TARGET_TRAIN
+
+    target = train_target(torso_dataset, torso_model, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)
+    test = episode_arrays(torso_dataset, "test")
+    expected = predict(target, test.imu[:1], torso=test.torso[:1])  # a target kind ignores the torso
+    np.testing.assert_array_equal(expected, predict_targets(target, test.imu[:1]))
+    predictor = StreamingPredictor(target, REPLAY)
+    steps = _stream(predictor, test.imu[0], test.torso[0])
+    window = TINY_TARGET.window
+    np.testing.assert_allclose([p.target_m for p in steps[window - 1:]], expected[0, window - 1:], atol=1e-6)
+    assert predictor.counters["no_torso_samples"] == 0 and not any("no_torso" in p.flags for p in steps)
