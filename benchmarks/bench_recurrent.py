@@ -3,7 +3,7 @@ nearest-neighbour baselines.
 
 One simulated campaign (SimulatorConfig(), 840 / 336 reaches); per seed a quick wrist model (the
 paper's MLP, WristTrainConfig(epochs=8)), LSTM-Pos on it (TargetTrainConfig()), the recurrent model
-and the cell-posterior model on positions and on raw+positions (RecurrentModelConfig(),
+and the cell-posterior model on raw channels and positions (RecurrentModelConfig(),
 PosteriorModelConfig(), RecurrentTrainConfig()), and the baselines on the same wrist model, from
 the first full window of H = 60 samples as LSTM-Pos and from H = 15 (a quarter second). Reports,
 on the test split, the mean error at 25 / 50 / 75 % of each reach's motion (its own onset and
@@ -57,9 +57,9 @@ from imureach.train.wrist import WristTrainConfig  # noqa: E402
 NAME = "recurrent"
 PHASES = (25.0, 50.0, 75.0)
 FROM_PHASE = tuple(float(p) for p in range(25, 101, 5))  # "at every phase from 25 % on"
-STATEFUL = (("recurrent_positions", RecurrentModelConfig()),
-            ("recurrent_raw_positions", RecurrentModelConfig(input="raw+positions")),
-            ("posterior_positions", PosteriorModelConfig()),
+# on raw channels and positions: the better input of both (one seed: the recurrent model at t = 1 s
+# 76.1 mm against 81.7 on positions alone, the posterior 82.0 against 93.2)
+STATEFUL = (("recurrent_raw_positions", RecurrentModelConfig(input="raw+positions")),
             ("posterior_raw_positions", PosteriorModelConfig(input="raw+positions")))
 BASELINES = ("mean_target", "min_jerk", "nearest_neighbour")
 BASELINE_WINDOWS = (60, 15)  # samples before a baseline's first prediction

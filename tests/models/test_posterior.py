@@ -164,3 +164,9 @@ def test_evaluation_scores_the_cells_and_regions_as_read_at_each_reach_s_own_pha
     fifty, ninety = scores["regions"]["pooled"]
     assert 0.0 <= fifty <= ninety <= 1.0
     assert "50 % / 90 % regions hold" in results_table([result])[-1]
+
+
+def test_a_bad_point_weight_is_refused() -> None:
+    with pytest.raises(InputError) as error:
+        PosteriorModelConfig(point_weight=-1)
+    assert str(error.value) == "posterior model: point_weight must be from 0 to 100, got -1"

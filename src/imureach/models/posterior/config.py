@@ -21,11 +21,17 @@ class PosteriorModelConfig(RecurrentModelConfig):
     offset_range_m: float = 0.10  # a cell's mean keeps within this of its anchor, per axis
     min_sd_m: float = 0.005  # no component narrower than this, per axis
     head_hidden: int = 64
+    # the loss's weight on the point's Euclidean error, per cm (beside the cells' cross-entropy and
+    # the true cell's negative log-likelihood, nats): the point is what a robot drives to
+    point_weight: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if isinstance(self.cells, bool) or not isinstance(self.cells, int) or not 2 <= self.cells <= MAX_CELLS:
             raise InputError(f"posterior model: cells must be a whole number from 2 to {MAX_CELLS}, got {self.cells!r}")
+        if isinstance(self.point_weight, bool) or not isinstance(self.point_weight, (int, float)) \
+                or not 0.0 <= self.point_weight <= 100.0:
+            raise InputError(f"posterior model: point_weight must be from 0 to 100, got {self.point_weight!r}")
         for name, low, high in (("offset_range_m", 0.001, 1.0), ("min_sd_m", 0.0001, 0.5)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:

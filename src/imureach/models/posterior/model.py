@@ -71,7 +71,8 @@ class CellPosterior(RecurrentTarget):
         """Training step on whole sequences: ``inputs`` (B, T, n_in), ``target`` (B, 3) m, ``cell``
         (B,) the true cell's index and the per-step ``weights`` (T,), mean 1. The loss: per step,
         the cells' cross-entropy plus the final wrist's negative log-likelihood under the true
-        cell's Gaussian (nats, the position in m), weighted."""
+        cell's Gaussian (nats, the position in m) plus ``point_weight`` times the point's
+        Euclidean error in cm, weighted."""
         hidden = self.hidden_sequence(batch["inputs"])
         logits, means, sds = self._raw_distribution(hidden)
         steps = logits.shape[1]
@@ -81,11 +82,11 @@ class CellPosterior(RecurrentTarget):
         mean, sd = means.gather(2, index)[:, :, 0], sds.gather(2, index)[:, :, 0]
         z = (batch["target"][:, None] - mean) / sd
         nll = (torch.log(sd) + 0.5 * z * z).sum(-1)
-        loss = ((cross_entropy.view_as(nll) + nll) * batch["weights"]).mean()
-        with torch.no_grad():
-            point = least_expected_distance(torch.softmax(logits, -1), means)
-            error_mm = 1000.0 * torch.linalg.vector_norm(point - batch["target"][:, None], dim=-1)
-        return loss, {"error_mm": float(error_mm.mean())}
+        point = least_expected_distance(torch.softmax(logits, -1), means)
+        error_mm = 1000.0 * torch.linalg.vector_norm(point - batch["target"][:, None], dim=-1)
+        per_step = cross_entropy.view_as(nll) + nll + self.config.point_weight * error_mm / 10.0
+        loss = (per_step * batch["weights"]).mean()
+        return loss, {"error_mm": float(error_mm.detach().mean())}
 
 
 @torch.no_grad()
