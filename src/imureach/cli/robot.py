@@ -73,6 +73,9 @@ def _add_rendezvous(commands) -> None:
     p.add_argument("--profile", type=Path, action="append", metavar="FILE",
                    help="a participant's profile from `imureach calibrate` (repeat for several): their session "
                         "starts with it instead of touches")
+    p.add_argument("--torso", action="store_true",
+                   help="the participants wear the third band, on the sternum (for a wrist model that reads it: "
+                        "`train wrist --kind armvec --torso-inputs`); the same reaches otherwise")
     _planner_options(p)
     _commit_options(p)
     from imureach.cli.view import add_rerun_option
@@ -94,7 +97,7 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args),
                          shoulder="known" if args.shoulder_known else "estimate", session=args.session,
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
-                         measured_body=args.measured_body, commit=_commit_config(args))
+                         measured_body=args.measured_body, commit=_commit_config(args), torso=args.torso)
     profiles = _profiles(args.profile or [])
     view = rerun_study_view(args.rerun)  # None without --rerun; a bad path is refused before any model is trained
     try:

@@ -66,7 +66,7 @@ def _run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show
     played: dict[str, Reaches] = {}
     bar = tqdm(total=config.reaches * len(config.participants), unit="reach", desc="rendezvous", disable=not progress)
     for name in config.participants:
-        session = study_reaches(name, config.reaches + config.touches, config.seed, config.session)
+        session = study_reaches(name, config.reaches + config.touches, config.seed, config.session, config.torso)
         predictor = make_predictor(checkpoint, config, participant_body(checkpoint, name))
         trials += run_participant(predictor, planner, session, config, bar, checkpoint, profiles.get(name), view)
         played[name] = session.drop_first(config.touches)

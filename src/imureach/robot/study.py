@@ -59,6 +59,9 @@ class StudyConfig:
     # height (imureach.calibration.apply.profile_from_body)
     measured_body: bool = False
     commit: CommitConfig = field(default_factory=CommitConfig)  # acting on a distribution (robot.commit)
+    # the participants wear the third band, on the sternum: its readings travel with every sample
+    # (the arm's are those of the same reaches without it), for a wrist model that reads it
+    torso: bool = False
 
     def __post_init__(self) -> None:
         if self.reaches < 1:
@@ -142,15 +145,17 @@ class Streamed:
 
 
 def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float,
-                       commit: CommitConfig = CommitConfig()) -> Streamed:
-    """One reach, sample by sample, from a fresh reach."""
+                       commit: CommitConfig = CommitConfig(), torso: np.ndarray | None = None) -> Streamed:
+    """One reach, sample by sample, from a fresh reach; ``torso``: its (T, 9) sternum band's
+    readings (None: a two-band set)."""
     predictor.reset()
     policy = CommitPolicy(commit)
     targets = np.full((len(imu), 3), np.nan)
     wrists, aims = targets.copy(), targets.copy()
     committed: list[str | None] = [None] * len(imu)
     for k, values in enumerate(imu):
-        prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k))
+        sternum = None if torso is None else torso[k]
+        prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k, torso=sternum))
         if prediction.target_m is not None:
             targets[k] = prediction.target_m
             aims[k] = policy.goal(prediction.target_m, from_prediction(prediction.distribution))
@@ -259,7 +264,8 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     for e in range(len(reaches)):
         if config.shoulder == "known":
             predictor.set_shoulder(reaches.shoulder[e, 0])
-        streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit)
+        torso = None if reaches.torso is None else reaches.torso[e]
+        streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit, torso)
         place = {"stance": int(blocks[e]), "in_stance": int(e - np.argmax(blocks == blocks[e]))}
         played = []
         for robot in ROBOTS:
