@@ -25,7 +25,7 @@ from imureach.sim.config import TorsoConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
-from imureach.train.armvec import TorsoDropout, train_armvec
+from imureach.train.armvec import TorsoAugment, train_armvec
 from imureach.train.curriculum import CurriculumConfig
 from imureach.train.data import episode_arrays
 from imureach.train.wrist import WristTrainConfig
@@ -52,22 +52,13 @@ def torso_model(torso_dataset: Dataset, tmp_path_factory: pytest.TempPathFactory
     return load_checkpoint(folder)
 
 
-def _yawed(yaw_deg: float) -> np.ndarray:
-    """(9,) a level torso band turned by ``yaw_deg`` (counter-clockwise from above) in a field
-    pointing north and down: sensor x up, z forward."""
-    yaw = np.radians(yaw_deg)
-    north_in_sensor = np.array([0.0, np.sin(yaw), np.cos(yaw)])  # the field's horizontal part (y right)
-    return np.concatenate([[0.0, 0.0, 0.0], [9.81, 0.0, 0.0], 20.0 * north_in_sensor + [-40.0, 0.0, 0.0]])
-
-
-def test_attitude_gives_the_torso_s_tilt_and_heading_and_absence_is_all_zero() -> None:
-    imu = np.zeros((3, 18), np.float32)
-    torso = np.stack([_yawed(0.0), _yawed(30.0), np.full(9, np.nan)]).astype(np.float32)
-    features = torso_features(imu, torso, "attitude")
-    np.testing.assert_allclose(features[0], [1, 0, 0, 1, 0, 1], atol=1e-6)  # up along x, heading 0, present
-    np.testing.assert_allclose(features[1, 3:5], [np.cos(np.pi / 6), np.sin(np.pi / 6)], atol=1e-6)
-    np.testing.assert_array_equal(features[2], np.zeros(6))  # NaN: absent, flag 0
-    np.testing.assert_array_equal(torso_features(imu, None, "raw"), np.zeros((3, 10)))
+def test_the_torso_inputs_are_its_readings_and_a_flag_zero_where_absent() -> None:
+    reading = np.arange(1.0, 10.0, dtype=np.float32)
+    torso = np.stack([reading, np.where(np.arange(9) == 4, np.nan, reading), np.full(9, np.inf)])
+    features = torso_features(torso, (3,))
+    np.testing.assert_array_equal(features[0], [*reading, 1.0])
+    np.testing.assert_array_equal(features[1:], np.zeros((2, 10)))  # NaN or infinity anywhere: absent
+    np.testing.assert_array_equal(torso_features(None, (2, 5)), np.zeros((2, 5, 10)))
 
 
 def test_a_torso_model_s_shoulder_head_reads_the_torso_and_ignores_absent_features(
@@ -153,17 +144,25 @@ def test_evaluation_passes_each_episode_s_torso(torso_model: Checkpoint, torso_d
     result = evaluate_checkpoint(torso_model, torso_dataset)
     test = episode_arrays(torso_dataset, "test")
     own, arm = predict_separated(torso_model, test.imu, torso=test.torso)
-    assert result.name == "armvec[all+torso:raw]"
+    assert result.name == "armvec[all+torso]"
     assert result.summary.mean_mm == pytest.approx(float(errors_mm(own, test.wrist).mean()), rel=1e-6)
 
 
-def test_torso_dropout_drops_a_share_of_samples() -> None:
-    samples = torch.ones(10000, 24)
-    dropped = TorsoDropout(0.2, 6)(samples, torch.Generator().manual_seed(0))
-    gone = dropped[:, -1] == 0
+def test_torso_augmentation_turns_the_band_and_drops_a_share_of_samples() -> None:
+    samples = torch.ones(10000, 28)
+    augmented = TorsoAugment(0.2, mount_deg=4.0)(samples, torch.Generator().manual_seed(0))
+    gone = augmented[:, -1] == 0
     assert 0.18 < float(gone.float().mean()) < 0.22
-    assert bool((dropped[gone, -6:] == 0).all()) and bool((dropped[:, :-6] == 1).all())
-    assert bool((dropped[~gone] == 1).all())
+    assert bool((augmented[gone, -10:] == 0).all()) and bool((augmented[:, :-10] == 1).all())
+    kept = augmented[~gone]
+    assert bool((kept[:, -1] == 1).all())
+    vectors = kept[:, -10:-1].reshape(-1, 3, 3)  # gyroscope, accelerometer, magnetometer, each turned
+    torch.testing.assert_close(torch.linalg.vector_norm(vectors, dim=-1), torch.full(vectors.shape[:2], 3**0.5))
+    turned_deg = torch.rad2deg(torch.arccos((vectors.sum(dim=-1) / 3).clamp(max=1.0)))  # from (1, 1, 1)
+    assert 2.0 < float(turned_deg.median()) < 8.0
+    torch.testing.assert_close(vectors[:, 0], vectors[:, 2])  # one rotation per sample for all three
+    plain = TorsoAugment(0.2)(samples, torch.Generator().manual_seed(0))
+    assert bool((plain[plain[:, -1] == 1] == 1).all())  # no mounting: dropped, never turned
 
 
 def test_a_two_band_dataset_is_refused_for_torso_inputs(written_dataset: Dataset) -> None:
@@ -175,8 +174,8 @@ def test_a_two_band_dataset_is_refused_for_torso_inputs(written_dataset: Dataset
 
 
 def test_bad_torso_settings_are_refused() -> None:
-    with pytest.raises(InputError, match=r"^armvec model: unknown torso_features 'heading'; choose from "):
-        ArmVecModelConfig(torso_inputs=True, torso_features="heading")
+    with pytest.raises(InputError, match=r"^armvec model: torso_mount_deg must be 0 to 30 deg, got -1"):
+        ArmVecModelConfig(torso_inputs=True, torso_mount_deg=-1)
     with pytest.raises(InputError, match=r"^armvec model: torso_dropout must be in \[0, 1\), got 1.0"):
         ArmVecModelConfig(torso_dropout=1.0)
     with pytest.raises(InputError, match=r"^armvec model: torso inputs are read by the shoulder head; give it "):
@@ -190,7 +189,7 @@ def test_train_wrist_torso_inputs_from_the_command_line(torso_dataset: Dataset, 
     write_dataset(torso_dataset, data)
     common = ["--hidden", "8", "--epochs", "1", "--no-curriculum", "--quiet", "--torso-inputs"]
     assert main(["train", "wrist", "--kind", "armvec", "--data", str(data), "--out", str(tmp_path / "m"),
-                 *common]) == 0
+                 *common, "--mount-augment"]) == 0
     assert load_checkpoint(tmp_path / "m").model.config.torso_inputs
     capsys.readouterr()
     assert main(["train", "wrist", "--kind", "armvec", "--data", str(small_dataset_dir),

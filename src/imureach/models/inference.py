@@ -11,7 +11,7 @@ import torch
 
 from imureach.data.schema import IMU_CHANNELS
 from imureach.features.sets import select_channels
-from imureach.models.armvec.torso import torso_set, with_torso
+from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import reference_body, with_body
 from imureach.models.target import TargetModelConfig, assemble_inputs
 
@@ -34,7 +34,7 @@ def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | N
                  torso: np.ndarray | None = None) -> torch.Tensor:
     """(E * T, n_in) float32: a wrist model's inputs for (E, T, 18) IMU values: its channels, then,
     for a model with body inputs, ``body`` ((E, 3) or (3,) m, imureach.models.body; default the
-    model's reference body), then, for a model with torso inputs, the features of ``torso``
+    model's reference body), then, for a model with torso inputs, ``torso`` and its presence flag
     ((E, T, 9) TORSO_CHANNELS order; None, or NaN in a frame: absent there,
     imureach.models.armvec.torso); a model without torso inputs ignores ``torso``."""
     index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
@@ -42,9 +42,8 @@ def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | N
     reference = reference_body(checkpoint.model)
     if reference is not None:
         samples = with_body(samples, reference if body is None else body)
-    feature_set = torso_set(checkpoint.model)
-    if feature_set is not None:
-        samples = with_torso(samples, imu, torso, feature_set)
+    if reads_torso(checkpoint.model):
+        samples = with_torso(samples, torso)
     return torch.from_numpy(np.ascontiguousarray(samples).reshape(-1, samples.shape[-1]))
 
 

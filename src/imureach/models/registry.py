@@ -209,8 +209,7 @@ def _separated_examples(model: ArmVecMLP, batch: int, rng: np.random.Generator) 
 
 
 def _armvec_label(config: ArmVecModelConfig) -> str:
-    torso = f"+torso:{config.torso_features}" if config.torso_inputs else ""
-    extras = ("+body" if config.body_inputs else "") + torso
+    extras = ("+body" if config.body_inputs else "") + ("+torso" if config.torso_inputs else "")
     return f"armvec[{config.feature_set}{extras}]"
 
 

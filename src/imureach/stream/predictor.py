@@ -19,7 +19,7 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
-from imureach.models.armvec.torso import torso_set, with_torso
+from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.registry import WRIST, model_kind
@@ -128,10 +128,10 @@ class StreamingPredictor:
         # (3,) m, NaN for the model's own estimate; None: the wrist model takes no shoulder
         self.shoulder_m = _shoulder(self.wrist_model, config.shoulder_m)
         self.body_m = _body(self.wrist_model, config.body_m)  # (3,) m, or None: the model takes no body
-        # the torso feature set the wrist model reads (None: none); a target model's wrist model reads it
-        # absent, as the target model was trained on its estimates (imureach.models.registry.predict)
-        self._torso_set = torso_set(self.wrist_model.model) if self.wrist_model else None
-        self._reads_torso = self._torso_set is not None and checkpoint.family == WRIST
+        # whether the wrist model reads the torso band; a target model's wrist model reads it absent, as
+        # the target model was trained on its estimates (imureach.models.registry.predict)
+        self._torso_inputs = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
+        self._reads_torso = self._torso_inputs and checkpoint.family == WRIST
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
@@ -349,9 +349,8 @@ class StreamingPredictor:
         sample = values[self._wrist_index][None]
         if self.body_m is not None:
             sample = np.concatenate([sample, self.body_m[None]], axis=1)
-        if self._torso_set is not None:
-            torso = self._torso[None] if self._torso is not None else None
-            sample = with_torso(sample, values[None], torso, self._torso_set)
+        if self._torso_inputs:
+            sample = with_torso(sample, None if self._torso is None else self._torso[None])
         return (sample,) if self.shoulder_m is None else (sample, self.shoulder_m[None])
 
     def _reach_samples(self) -> int:

@@ -3,8 +3,8 @@ label wrist - shoulder; then its shoulder head, on the shoulder marker, trained 
 curriculum: a stance is told as well at the first frame as at the last) and selected on the same
 held-out sessions; the estimate's spread there is its uncertainty. With torso inputs the shoulder
 head (which alone reads them) trains on samples of which a share is shown without the torso (its
-flag 0, its features 0), and validates with the torso present; the arm vector's network trains as
-without them."""
+flag 0, its readings 0), and, with mounting augmentation, with the torso band turned as if put on
+otherwise; it validates with the torso present. The arm vector's network trains as without them."""
 
 from __future__ import annotations
 
@@ -20,8 +20,9 @@ from imureach.data.dataset import Dataset
 from imureach.errors import InputError
 from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
-from imureach.models.armvec.torso import with_torso
+from imureach.models.armvec.torso import TORSO_WIDTH, with_torso
 from imureach.models.checkpoint import Checkpoint
+from imureach.train.augment import MountAugmentConfig, random_mounts
 from imureach.train.data import EpisodeArrays, episode_arrays, split_by_session
 from imureach.train.loop import EpochHook
 from imureach.train.wrist import WristTask, WristTrainConfig, fit_per_frame, sample_features
@@ -29,36 +30,42 @@ from imureach.train.wrist import WristTask, WristTrainConfig, fit_per_frame, sam
 SHOULDER = ("shoulder_x", "shoulder_y", "shoulder_z")
 
 
-class TorsoDropout:
-    """Shows ``share`` of a batch's samples without the torso: their last ``width`` inputs (the
-    torso features and the presence flag) set to 0, as a run time without the torso gives them."""
+class TorsoAugment:
+    """A batch's torso inputs (its last 10: gyroscope, accelerometer, magnetometer, flag) as if the
+    sternum band had been put on otherwise, each sample's three vectors turned by one random
+    rotation, N(0, ``mount_deg``) about each axis (0: not turned); then ``share`` of the samples
+    without the torso, every one of the 10 set to 0, as a run time without it gives them."""
 
-    def __init__(self, share: float, width: int) -> None:
-        self.share, self.width = share, width
+    def __init__(self, share: float, mount_deg: float = 0.0) -> None:
+        self.share, self.mount = share, MountAugmentConfig(axial_std_deg=mount_deg, tilt_std_deg=mount_deg)
 
     def __call__(self, samples: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-        dropped = torch.rand(len(samples), generator=generator) < self.share
         out = samples.clone()
-        out[dropped, -self.width:] = 0.0
+        if self.mount.axial_std_deg:
+            rotation = random_mounts(len(samples), self.mount, generator).to(samples.dtype)  # new axes in old
+            for start in range(-TORSO_WIDTH, -1, 3):
+                out[:, start:start + 3] = torch.einsum("bji,bj->bi", rotation, samples[:, start:start + 3])
+        dropped = torch.rand(len(samples), generator=generator) < self.share
+        out[dropped, -TORSO_WIDTH:] = 0.0
         return out
 
 
 class TorsoTask(WristTask):
-    """The wrist task (the shoulder head's); with ``dropout``, a share of each training batch without
-    the torso (from a generator of its own, drawn only then: without it the batches are as before)."""
+    """The wrist task (the shoulder head's); with ``torso``, each training batch's torso inputs
+    augmented (from a generator of its own, drawn only then: without it the batches are as before)."""
 
-    def __init__(self, *args, dropout: TorsoDropout | None = None) -> None:
+    def __init__(self, *args, torso: TorsoAugment | None = None) -> None:
         super().__init__(*args)
-        self.dropout = dropout
+        self.torso = torso
 
     def batches(self, admitted: int, batch_size: int,
                 rng: np.random.Generator) -> Iterator[dict[str, torch.Tensor]]:
-        if self.dropout is None:
+        if self.torso is None:
             yield from super().batches(admitted, batch_size, rng)
             return
         generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
         for batch in super().batches(admitted, batch_size, rng):
-            yield {**batch, "imu": self.dropout(batch["imu"], generator)}
+            yield {**batch, "imu": self.torso(batch["imu"], generator)}
 
 
 class ArmVecTask(WristTask):
@@ -132,7 +139,7 @@ def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays
     config = dataclasses.replace(train_config, curriculum=dataclasses.replace(train_config.curriculum, enabled=False))
     feature_set = model.config.feature_set
     inputs = model_inputs(model.config)
-    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, shoulder_task(model.config), train,
+    head, result = fit_per_frame(lambda n_inputs: model.shoulder_head, shoulder_task(model.config, config), train,
                                  val, feature_set, config, state_dir, progress, None, f"armvec[{feature_set}] shoulder",
                                  model.config.body_inputs, inputs)
     with torch.no_grad():
@@ -145,21 +152,23 @@ def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays
 
 def model_inputs(config: ArmVecModelConfig):
     """arrays -> (E, T, n_in) float32: the model's inputs, its channels, the body if it reads it,
-    then the torso's features if it reads them (imureach.models.armvec.torso)."""
+    then the torso's readings and flag if it reads them (imureach.models.armvec.torso)."""
     def inputs(arrays: EpisodeArrays) -> np.ndarray:
         samples = sample_features(arrays, config.feature_set, config.body_inputs)
         if not config.torso_inputs:
             return samples
-        return with_torso(samples, arrays.imu, arrays.torso, config.torso_features)
+        return with_torso(samples, arrays.torso)
     return inputs
 
 
-def shoulder_task(config: ArmVecModelConfig):
-    """The shoulder head's task: with torso dropout where the model reads the torso."""
-    if not config.torso_inputs or not config.torso_dropout:
+def shoulder_task(config: ArmVecModelConfig, train_config: WristTrainConfig):
+    """The shoulder head's task: its torso inputs augmented where the model reads them (turned only
+    where the training's mounting augmentation is on)."""
+    mount_deg = config.torso_mount_deg if train_config.mount_augment.enabled else 0.0
+    if not config.torso_inputs or not (config.torso_dropout or mount_deg):
         return TorsoTask
-    dropout = TorsoDropout(config.torso_dropout, config.torso_width)
-    return lambda *args: TorsoTask(*args, dropout=dropout)
+    torso = TorsoAugment(config.torso_dropout, mount_deg)
+    return lambda *args: TorsoTask(*args, torso=torso)
 
 
 def check_torso(dataset: Dataset) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from imureach.errors import InputError
-from imureach.models.armvec.torso import TORSO_FEATURE_SETS, torso_width
+from imureach.models.armvec.torso import TORSO_WIDTH
 from imureach.models.wrist.config import WristModelConfig
 
 
@@ -23,12 +23,14 @@ class ArmVecModelConfig(WristModelConfig):
     # the participant's height and segment lengths (imureach.models.body) as three more inputs of
     # both networks: for training on many bodies and running on people never seen
     body_inputs: bool = False
-    # the torso band (imureach.models.armvec.torso) as inputs of the shoulder head after the body's: the
-    # features of ``torso_features``, then a presence flag; ``torso_dropout`` of its training samples
-    # are shown without it (flag 0), so that the model keeps a two-band path for a torso that drops out
+    # the torso band's readings and a presence flag (imureach.models.armvec.torso) as inputs of the
+    # shoulder head after the body's; ``torso_dropout`` of its training samples are shown without them
+    # (flag 0), so that the model keeps a two-band path for a torso that drops out; with mounting
+    # augmentation the torso band's vectors turn by N(0, ``torso_mount_deg``) about each of its axes
+    # (the sternum strap's donning spread, 3 to 5 deg, docs/simulator.md)
     torso_inputs: bool = False
-    torso_features: str = "raw"  # measured against the others: benchmarks/bench_torso.py
     torso_dropout: float = 0.2
+    torso_mount_deg: float = 4.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -39,16 +41,15 @@ class ArmVecModelConfig(WristModelConfig):
         if self.torso_inputs and not self.shoulder_hidden_sizes:
             raise InputError("armvec model: torso inputs are read by the shoulder head; give it layers "
                              "(shoulder_hidden_sizes) or drop torso_inputs")
-        if self.torso_features not in TORSO_FEATURE_SETS:
-            raise InputError(f"armvec model: unknown torso_features {self.torso_features!r}; "
-                             f"choose from {sorted(TORSO_FEATURE_SETS)}")
         if not (isinstance(self.torso_dropout, (int, float)) and 0.0 <= self.torso_dropout < 1.0):
             raise InputError(f"armvec model: torso_dropout must be in [0, 1), got {self.torso_dropout!r}")
+        if not (isinstance(self.torso_mount_deg, (int, float)) and 0.0 <= self.torso_mount_deg <= 30.0):
+            raise InputError(f"armvec model: torso_mount_deg must be 0 to 30 deg, got {self.torso_mount_deg!r}")
 
     @property
     def torso_width(self) -> int:
         """Inputs the torso adds after the channels and the body: its features and the flag (0 without)."""
-        return torso_width(self.torso_features) if self.torso_inputs else 0
+        return TORSO_WIDTH if self.torso_inputs else 0
 
     def shoulder_config(self) -> WristModelConfig:
         """The shoulder head's layers, as a wrist MLP's config (an MLP of one sample to a place)."""
