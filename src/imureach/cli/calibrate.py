@@ -127,7 +127,7 @@ def _record_touches(args: argparse.Namespace, cells: list[str], board, body):
     """``body``: the parsed --body (height, upper arm, forearm, m), or None: the recording's default person."""
     from threading import Event
 
-    from imureach.cli.record import _from_first_sample
+    from imureach.cli.record import _from_first_sample, _with_bands_of
     from imureach.data.meta import Participant, check_sample_rate
     from imureach.outputs import RECORDING, check_into
     from imureach.record.calibrate import touch_prompts
@@ -150,9 +150,11 @@ def _record_touches(args: argparse.Namespace, cells: list[str], board, body):
                           decoder_options=decoder_options(args.protocol, args.legacy_units))
     source = make_source(args.source, stop, serial=serial, kinds=("serial",))
     try:
-        samples = _from_first_sample(source, args.source)
-        if samples is None:
+        first = _from_first_sample(source, args.source)
+        if first is None:
             raise InputError(f"no sample came from {args.source}: check the port, the cable and --protocol")
+        sample, samples = first
+        header = _with_bands_of(header, sample, resume=False)  # a three-band set's torso is recorded too
         print("stand where you will work, arm relaxed at your side; at each 'go', touch the cell with your palm "
               "and hold it there until the next prompt", flush=True)
         writer = RecordingWriter(folder, header)
