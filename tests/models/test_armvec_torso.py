@@ -199,18 +199,26 @@ def test_train_wrist_torso_inputs_from_the_command_line(torso_dataset: Dataset, 
     assert "--torso-inputs is for an armvec model: add --kind armvec" in capsys.readouterr().err
 
 
-def test_a_target_model_on_a_torso_wrist_model_reads_it_on_its_two_band_path(torso_model: Checkpoint,
-                                                                            torso_dataset: Dataset) -> None:
-    from imureach.models.inference import predict_targets
+def test_a_target_model_on_a_torso_wrist_model_trains_on_and_streams_with_the_torso(torso_model: Checkpoint,
+                                                                                   torso_dataset: Dataset) -> None:
+    from imureach.models.inference import predict_targets, predict_wrist
     from imureach.train.target import train_target
     from tests.trained_models import TINY_TARGET, TINY_TARGET_TRAIN
 
     target = train_target(torso_dataset, torso_model, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)
+    from imureach.train.data import split_by_session
+
+    train, _ = split_by_session(episode_arrays(torso_dataset, "train"), TINY_TARGET_TRAIN.val_sessions)
     test = episode_arrays(torso_dataset, "test")
-    expected = predict(target, test.imu[:1], torso=test.torso[:1])  # a target kind ignores the torso
-    np.testing.assert_array_equal(expected, predict_targets(target, test.imu[:1]))
+    # its training inputs were the wrist model's estimates with the torso
+    with_torso_mm = 1000 * np.linalg.norm(predict_wrist(torso_model, train.imu, train.body_m, torso=train.torso)
+                                          - train.wrist, axis=-1).mean()
+    assert target.metrics["wrist_inputs"]["train_mm"] == pytest.approx(with_torso_mm, abs=1e-3)
+    expected = predict(target, test.imu[:1], torso=test.torso[:1])
+    two_band = predict_targets(target, test.imu[:1])
+    window = TINY_TARGET.window
+    assert not np.allclose(expected[0, window - 1:], two_band[0, window - 1:])  # the torso reaches the target
     predictor = StreamingPredictor(target, REPLAY)
     steps = _stream(predictor, test.imu[0], test.torso[0])
-    window = TINY_TARGET.window
     np.testing.assert_allclose([p.target_m for p in steps[window - 1:]], expected[0, window - 1:], atol=1e-6)
     assert predictor.counters["no_torso_samples"] == 0 and not any("no_torso" in p.flags for p in steps)

@@ -144,12 +144,19 @@ def predict(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None =
     """(E, T, 3) m batch predictions of any checkpoint for (E, T, 18) IMU values (IMU_CHANNELS order);
     ``body``: (E, 3) or (3,) m (imureach.models.body), for a wrist model that takes it (default its
     reference body), ignored by one that does not; ``torso``: (E, T, 9) the torso band
-    (TORSO_CHANNELS order; None or NaN: absent), for a wrist model that reads it, ignored by any other
-    (a target model reads its wrist model on the two-band path)."""
+    (TORSO_CHANNELS order; None or NaN: absent), for a wrist model that reads it and a target model
+    whose wrist model does (trained on those estimates), ignored by any other."""
     kind = model_kind(checkpoint.kind)
-    if kind.takes_torso(checkpoint.model.config):
+    if reads_torso(checkpoint):
         return kind.predict(checkpoint, imu, body, torso=torso)
     return kind.predict(checkpoint, imu, body)
+
+
+def reads_torso(checkpoint: "Checkpoint") -> bool:
+    """Whether the checkpoint reads the torso band: a wrist model with torso inputs, or a target
+    model on one."""
+    wrist = checkpoint if model_kind(checkpoint.kind).family == WRIST else checkpoint.wrist
+    return wrist is not None and model_kind(wrist.kind).takes_torso(wrist.model.config)
 
 
 # --- the built-in kinds ---------------------------------------------------------------------------
@@ -167,9 +174,10 @@ def _target_inputs(config: TargetModelConfig, channels: Sequence[str]) -> int:
     return (len(channels) if config.uses_raw else 0) + (3 if config.uses_positions else 0)
 
 
-def _window_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None) -> np.ndarray:
+def _window_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
+                    torso: np.ndarray | None = None) -> np.ndarray:
     config = checkpoint.model.config
-    estimates = predict(checkpoint.wrist, imu, body) if config.uses_positions else None
+    estimates = predict(checkpoint.wrist, imu, body, torso) if config.uses_positions else None
     return predict_targets(checkpoint, imu, estimates)
 
 
@@ -229,9 +237,10 @@ register(ModelKind(
 # --- the recurrent target model: one GRU step per sample from the reach's start -------------------
 
 
-def _recurrent_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None) -> np.ndarray:
+def _recurrent_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
+                       torso: np.ndarray | None = None) -> np.ndarray:
     config = checkpoint.model.config
-    estimates = predict(checkpoint.wrist, imu, body) if config.uses_positions else None
+    estimates = predict(checkpoint.wrist, imu, body, torso) if config.uses_positions else None
     return predict_from_start(checkpoint.model, step_inputs(config, imu, estimates))
 
 

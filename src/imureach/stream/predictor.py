@@ -128,10 +128,10 @@ class StreamingPredictor:
         # (3,) m, NaN for the model's own estimate; None: the wrist model takes no shoulder
         self.shoulder_m = _shoulder(self.wrist_model, config.shoulder_m)
         self.body_m = _body(self.wrist_model, config.body_m)  # (3,) m, or None: the model takes no body
-        # whether the wrist model reads the torso band; a target model's wrist model reads it absent, as
-        # the target model was trained on its estimates (imureach.models.registry.predict)
+        # whether the wrist model reads the torso band (a target model on it was trained on its
+        # estimates with the torso: imureach.models.registry.predict)
         self._torso_inputs = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
-        self._reads_torso = self._torso_inputs and checkpoint.family == WRIST
+        self._reads_torso = self._torso_inputs
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
