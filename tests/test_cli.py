@@ -105,12 +105,26 @@ def test_demo_runs_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     assert main(["demo", "--out", str(tmp_path), "--profile", "tiny"]) == 0
     out = capsys.readouterr().out
     assert "[1/" in out and "[6/6]" in out and "imureach demo finished" in out
-    assert json.loads((tmp_path / "demo.json").read_text()) == {"seed": 0, "profile": "tiny"}
+    assert json.loads((tmp_path / "demo.json").read_text()) == {"seed": 0, "profile": "tiny", "torso": False}
     dataset = read_dataset(tmp_path / "dataset")
     assert dataset.meta.splits == {"train": 84, "test": 42}  # the tiny profile's smoke run: the tiny campaign
     for name in ("coverage", "episode_0", "episode_1", "episode_2"):
         assert_real_png(tmp_path / "figures" / f"{name}.png")
     assert np.isfinite(dataset.frames(("wrist_x",))).all()
+
+
+def test_the_demo_with_the_torso_band_simulates_the_same_campaign_with_it(tmp_path: Path) -> None:
+    # (`imureach demo --torso` end to end is run by hand; every stage's torso path
+    # has its own test: the campaign, torso training, the three-band device, the study's --torso)
+    import dataclasses
+
+    from imureach.demo import DemoContext, demo_campaign
+
+    for profile in ("tiny", "quick"):
+        two_band = demo_campaign(DemoContext(out=tmp_path, seed=3, profile=profile))
+        torso = demo_campaign(DemoContext(out=tmp_path, seed=3, profile=profile, torso=True))
+        assert torso.torso.enabled and not two_band.torso.enabled
+        assert dataclasses.replace(torso, torso=two_band.torso) == two_band
 
 
 def test_train_evaluate_and_baselines_from_the_command_line(tiny_dir: Path, tmp_path: Path,

@@ -23,7 +23,7 @@ from imureach.models.checkpoint import Checkpoint, load_checkpoint
 from imureach.models.registry import model_kind, predict
 from imureach.outputs import DEMO, check_into
 from imureach.sim.campaigns import campaign
-from imureach.sim.config import SimulatorConfig
+from imureach.sim.config import SimulatorConfig, TorsoConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.train.data import episode_arrays
 from imureach.train.default_models import target_folder, train_pair
@@ -43,11 +43,16 @@ class DemoContext:
     # rendezvous stages, or None
     view: object | None = None
     results: list[str] = dataclasses.field(default_factory=list)  # lines for the final summary
+    # `demo --torso`: the participants wear the third band, on the sternum: the campaign records it,
+    # the armvec model reads it, the simulated device sends it (framed protocol), the study wears it
+    torso: bool = False
 
 
 def demo_campaign(ctx: DemoContext) -> SimulatorConfig:
-    """The paper's protocol; the tiny profile's smoke run draws the tiny campaign (84 / 42 reaches)."""
-    return campaign("tiny", ctx.seed) if ctx.profile == "tiny" else SimulatorConfig(seed=ctx.seed)
+    """The paper's protocol; the tiny profile's smoke run draws the tiny campaign (84 / 42 reaches);
+    with the torso band where the demo has one (the arm's readings are the same)."""
+    config = campaign("tiny", ctx.seed) if ctx.profile == "tiny" else SimulatorConfig(seed=ctx.seed)
+    return dataclasses.replace(config, torso=TorsoConfig(enabled=True)) if ctx.torso else config
 
 
 def _simulate(ctx: DemoContext) -> None:
@@ -72,7 +77,8 @@ def _train(ctx: DemoContext) -> None:
     profile = training_profile(ctx.profile).with_seed(ctx.seed)
     wrists = {}
     for kind, label in (("wrist", "the paper's wrist MLP"), ("armvec", "armvec (arm vector + shoulder head)")):
-        wrist, target = train_pair(dataset, profile, ctx.out / "models", wrist_kind=kind)
+        wrist, target = train_pair(dataset, profile, ctx.out / "models", wrist_kind=kind,
+                                   torso_inputs=ctx.torso and kind == "armvec")
         wrists[kind] = wrist
         print(f"    {label}: {wrist.parameter_count} parameters; LSTM-Pos on it: validation error "
               f"{target.metrics['val_mm']:.1f} mm")
@@ -139,11 +145,12 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
     model = ctx.out / "models" / target_folder(ctx.chosen)
     export_onnx(load_checkpoint(model))
     truths: list[dict] = []
-    device = SimulatedDevice(DeviceConfig(protocol="legacy", reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000,
-                                          device_seed=ctx.seed),
+    protocol = "framed" if ctx.torso else "legacy"  # only the framed protocol carries a third band
+    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000,
+                                          device_seed=ctx.seed, torso=ctx.torso),
                              link=ctx.out / "device")
     port = device.plug()
-    source = SerialSource(SerialConfig(port=str(ctx.out / "device"), protocol="legacy"))
+    source = SerialSource(SerialConfig(port=str(ctx.out / "device"), protocol=protocol))
     predictions: list[list[float] | None] = []  # index = the device's sample number (nothing is lost on a pty)
     latencies: list[float] = []
     predictor = StreamingPredictor(load_checkpoint(model), PredictorConfig(runtime="onnx"))
@@ -202,11 +209,12 @@ def _rendezvous(ctx: DemoContext, reaches: int = 4) -> None:
 
     model = ctx.out / "models" / target_folder(ctx.chosen)
     checkpoint = load_checkpoint(model)
-    result = run_study(checkpoint, StudyConfig(reaches=reaches), ctx.out / "rendezvous", str(model),
+    result = run_study(checkpoint, StudyConfig(reaches=reaches, torso=ctx.torso), ctx.out / "rendezvous", str(model),
                        progress=False, view=_study_view(ctx.view))
     print("\n".join("    " + line for line in result.table))
     # the same reaches with each person's measures and self-calibration from the hand-overs (docs/calibration.md)
-    calibrated = run_study(checkpoint, StudyConfig(reaches=reaches, measured_body=True, self_calibrate=True),
+    calibrated = run_study(checkpoint, StudyConfig(reaches=reaches, measured_body=True, self_calibrate=True,
+                                                   torso=ctx.torso),
                            ctx.out / "rendezvous-calibrated", str(model), show_trials=1, progress=False)
     print("    with each person's measures and self-calibration from the hand-overs:")
     print("\n".join("    " + line for line in calibrated.table[1:]))
@@ -245,14 +253,15 @@ def _study_view(view):
     return StudyView(view)
 
 
-def run_demo(out: Path, seed: int = 0, profile: str = "quick", rerun: Path | None = None) -> int:
-    """``rerun``: an .rrd file for the 3-D recording of the streaming and rendezvous stages."""
-    ctx = DemoContext(out=Path(out), seed=seed, profile=profile)
+def run_demo(out: Path, seed: int = 0, profile: str = "quick", rerun: Path | None = None, torso: bool = False) -> int:
+    """``rerun``: an .rrd file for the 3-D recording of the streaming and rendezvous stages;
+    ``torso``: the participants wear the third band (DemoContext.torso)."""
+    ctx = DemoContext(out=Path(out), seed=seed, profile=profile, torso=torso)
     training_profile(profile)  # an unknown name is refused before anything is written
     # the demo replaces its own dataset/ and models/: only in a new or empty folder, or an earlier demo's
     check_into(ctx.out, DEMO, command="demo", strict=True)
     ctx.view = _open_view(rerun)  # a bad path, or no rerun-sdk, refused before any stage
-    write_json(ctx.out / DEMO.markers[0], {"seed": seed, "profile": profile})
+    write_json(ctx.out / DEMO.markers[0], {"seed": seed, "profile": profile, "torso": torso})
     started = time.perf_counter()
     try:
         _run_stages(ctx)

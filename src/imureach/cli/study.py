@@ -38,6 +38,9 @@ def _add_demo(commands) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--profile", default="quick",
                    help="training profile: quick (default) or tiny (a smoke run in well under a minute of training)")
+    p.add_argument("--torso", action="store_true",
+                   help="with the third band, on the sternum: simulated, read by the armvec model, sent by the "
+                        "simulated device (framed protocol) and worn in the rendezvous study")
     from imureach.cli.view import add_rerun_option
 
     add_rerun_option(p)  # the streaming and rendezvous stages in 3-D
@@ -47,7 +50,7 @@ def _add_demo(commands) -> None:
 def _run_demo(args: argparse.Namespace) -> int:
     from imureach.demo import run_demo
 
-    return run_demo(args.out, seed=args.seed, profile=args.profile, rerun=args.rerun)
+    return run_demo(args.out, seed=args.seed, profile=args.profile, rerun=args.rerun, torso=args.torso)
 
 
 def add_commands(commands) -> None:

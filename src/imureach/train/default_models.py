@@ -37,16 +37,17 @@ def best_wrist_training(training: WristTrainConfig) -> WristTrainConfig:
 
 
 def train_wrist_kind(dataset: Dataset, kind: str, training: WristTrainConfig, progress: bool = True,
-                     body_inputs: bool = False) -> Checkpoint:
+                     body_inputs: bool = False, torso_inputs: bool = False) -> Checkpoint:
     """A wrist model of ``kind`` (WRIST_KINDS): the paper's MLP as the paper trains it, or the
     armvec model (default sizes, its shoulder head; with ``body_inputs`` the participant's body as
-    inputs, for a population) trained as ``best_wrist_training`` says."""
-    if body_inputs and kind != "armvec":
-        raise InputError(f"body inputs are for the armvec wrist model, not {kind!r}")
+    inputs, for a population; with ``torso_inputs`` the torso band's readings) trained as
+    ``best_wrist_training`` says."""
+    if (body_inputs or torso_inputs) and kind != "armvec":
+        raise InputError(f"body and torso inputs are for the armvec wrist model, not {kind!r}")
     if kind == "wrist":
         return train_wrist(dataset, WristModelConfig(), training, progress=progress)
     if kind == "armvec":
-        config = ArmVecModelConfig(body_inputs=body_inputs)
+        config = ArmVecModelConfig(body_inputs=body_inputs, torso_inputs=torso_inputs)
         return train_armvec(dataset, config, best_wrist_training(training), progress=progress)
     raise InputError(f"unknown wrist kind {kind!r}; choose from {', '.join(WRIST_KINDS)}")
 
@@ -57,10 +58,11 @@ def target_folder(wrist_kind: str) -> str:
 
 
 def train_pair(dataset: Dataset, training: TrainingProfile, folder: Path, progress: bool = True,
-               wrist_kind: str = "wrist", body_inputs: bool = False) -> tuple[Checkpoint, Checkpoint]:
+               wrist_kind: str = "wrist", body_inputs: bool = False,
+               torso_inputs: bool = False) -> tuple[Checkpoint, Checkpoint]:
     """A wrist model of ``wrist_kind``, then LSTM-Pos on its estimates, both trained as
     ``training`` says; saved as ``folder/<wrist_kind>`` and ``folder/<target_folder(wrist_kind)>``."""
-    wrist = train_wrist_kind(dataset, wrist_kind, training.wrist, progress, body_inputs)
+    wrist = train_wrist_kind(dataset, wrist_kind, training.wrist, progress, body_inputs, torso_inputs)
     save_checkpoint(wrist, folder / wrist_kind)
     target = train_target(dataset, wrist, TargetModelConfig(), training.target, progress=progress)
     save_checkpoint(target, folder / target_folder(wrist_kind))
