@@ -85,7 +85,7 @@ def _row(result: Evaluation, seconds: float = math.nan, parameters: int | None =
     summary = result.summary
     return {"name": result.name, "mean_mm": summary.mean_mm, "t1_mm": _finite(summary.at_times_mm.get("1")),
             **{f"phase{p:g}_mm": _finite(summary.at_phase_mm(p)) for p in FROM_PHASE},
-            **{f"phase{p:g}_covered": summary.by_phase_covered[summary.phase_pct.index(p)] for p in PHASES},
+            **{f"phase{p:g}_covered": summary.by_phase_covered[summary.phase_pct.index(p)] for p in FROM_PHASE},
             "good_phase_pct": summary.earliest_phase_pct.get("87.5"),
             "good_from_onset_s": summary.earliest_from_onset_s.get("87.5"),
             "train_seconds": _finite(seconds), "parameters": parameters,

@@ -57,7 +57,7 @@ def test_the_point_is_the_weighted_geometric_median_of_the_cells_means() -> None
         point = least_expected_distance(torch.tensor(probs), torch.tensor(means)).numpy()
         best = optimize.minimize(_expected_distance, point, (probs, means), method="Nelder-Mead",
                                  options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 5000}).fun
-        assert _expected_distance(point, probs, means) <= best + 1e-4  # within 0.1 mm
+        assert _expected_distance(point, probs, means) <= best + 1e-3  # within 1 mm
     # a cell with more than half the mass: the point is on it (a weighted median)
     means = np.array([[0.0, 0.0, 0.0], [0.2, 0.0, 0.0], [0.0, 0.0, 0.3]])
     point = least_expected_distance(torch.tensor([0.6, 0.3, 0.1], dtype=torch.float64), torch.tensor(means))

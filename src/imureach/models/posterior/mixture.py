@@ -17,7 +17,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-WEISZFELD_STEPS = 32  # the expected distance then within 0.1 mm of its minimum (tested)
+# the expected distance then within 1 mm of its minimum (tested; 95 % of spread posteriors within
+# 0.04 mm): each step is a few graph operations, and 32 steps cost 0.35 ms of the 60 Hz budget
+WEISZFELD_STEPS = 8
 MIN_DISTANCE_M = 1e-4  # a mean this close to the iterate counts as this far (no division by zero)
 REGION_DRAWS = 512  # points drawn per distribution to place a region's threshold
 CHUNK = 64  # distributions per batch of draws (memory: CHUNK x REGION_DRAWS x C x 3 floats)
