@@ -222,3 +222,21 @@ def test_a_target_model_on_a_torso_wrist_model_trains_on_and_streams_with_the_to
     steps = _stream(predictor, test.imu[0], test.torso[0])
     np.testing.assert_allclose([p.target_m for p in steps[window - 1:]], expected[0, window - 1:], atol=1e-6)
     assert predictor.counters["no_torso_samples"] == 0 and not any("no_torso" in p.flags for p in steps)
+
+
+def test_a_hand_over_is_learnt_with_the_torso_where_the_model_reads_it(torso_model: Checkpoint,
+                                                                       torso_dataset: Dataset) -> None:
+    from imureach.calibration.fit import HOLD_S, held_estimate
+
+    predictor = StreamingPredictor(torso_model, REPLAY)
+    test = episode_arrays(torso_dataset, "test")
+    values, torso = test.imu[0], test.torso[0]
+    count = round(HOLD_S * 60.0)
+    with_torso = held_estimate(predictor, "shoulder", values, 60.0, torso=torso)
+    expected = np.mean([predictor.wrist_estimate(v, np.zeros(3), torso=t)
+                        for v, t in zip(values[-count:], torso[-count:])], axis=0)
+    np.testing.assert_allclose(with_torso, expected, atol=1e-7)
+    # the arm vector (space "shoulder") is the same network with or without the torso: the offset's
+    # estimate, the model's own shoulder, is where the torso shows
+    assert not np.allclose(held_estimate(predictor, "offset", values, 60.0, torso=torso),
+                           held_estimate(predictor, "offset", values, 60.0))

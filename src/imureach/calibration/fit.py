@@ -54,10 +54,14 @@ def implied_correction(predictor: StreamingPredictor, space: str, imu: np.ndarra
 
 
 def held_estimate(predictor: StreamingPredictor, space: str, imu: np.ndarray, rate_hz: float,
-                  hold_s: float = HOLD_S) -> np.ndarray:
-    """(3,) m: the uncorrected estimate (the arm vector, for space "shoulder") over the last ``hold_s``."""
+                  hold_s: float = HOLD_S, torso: np.ndarray | None = None) -> np.ndarray:
+    """(3,) m: the uncorrected estimate (the arm vector, for space "shoulder") over the last ``hold_s``;
+    ``torso``: the same samples' (T, 9) sternum band readings, for a wrist model that reads it (None:
+    its two-band path)."""
     shoulder = np.zeros(3) if space == "shoulder" else None
-    held = np.array([predictor.wrist_estimate(values, shoulder) for values in imu[-max(1, round(hold_s * rate_hz)):]])
+    count = max(1, round(hold_s * rate_hz))
+    sternum = [None] * count if torso is None else list(torso[-count:])
+    held = np.array([predictor.wrist_estimate(values, shoulder, torso=t) for values, t in zip(imu[-count:], sternum)])
     if not np.isfinite(held).all():
         raise InputError("the wrist model gave no estimate while the hand rested at the cell (a band absent, or "
                          "values out of range); touch the cell again")

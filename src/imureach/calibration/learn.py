@@ -47,7 +47,7 @@ class ContactLearner:
             self._learn(wrist, values)
 
     def _learn(self, wrist: list[float], values: np.ndarray) -> None:
-        update = self.correction.learn(wrist, values)
+        update = self.correction.learn(wrist, values, self.predictor.last_torso)  # the torso where the model reads it
         if not update.accepted:
             self.counters["contacts_rejected"] += 1
             return

@@ -272,8 +272,10 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
             trial = dataclasses.replace(run_trial(planner, robot, reaches, e, streamed, config), **place)
             if robot == "predictive" and config.self_calibrate:
                 contact = contact_of(reaches, e, trial.tcp_m, config.contact_mm, config.grasp_noise_mm, rng)
+                sternum = None if contact is None or reaches.torso is None else reaches.torso[contact.reach][
+                    contact.sample]
                 learned = contact is not None and learner.learn(
-                    contact.label_m, reaches.imu[contact.reach][contact.sample]).accepted
+                    contact.label_m, reaches.imu[contact.reach][contact.sample], sternum).accepted
                 trial = dataclasses.replace(trial, learned=learned)
             played.append(trial)
         trials += played

@@ -189,6 +189,12 @@ class StreamingPredictor:
         """(18,) the newest sample's IMU values (None before the first)."""
         return self._last_values
 
+    @property
+    def last_torso(self) -> np.ndarray | None:
+        """(9,) the newest sample's torso band reading, for a wrist model that reads it (None: absent,
+        or a model that does not)."""
+        return self._torso
+
     def wrist_estimate(self, values, shoulder_m=None, torso=None) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample's (18,) IMU values, with ``shoulder_m``
         given (an armvec model; the origin gives the arm vector itself; None: the model's own), the
