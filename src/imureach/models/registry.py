@@ -251,14 +251,21 @@ def _recurrent_examples(model: RecurrentTarget, batch: int, rng: np.random.Gener
     return {**normal_inputs(lambda config: ())(model, batch, rng), "state": state.astype(np.float32)}
 
 
+def _stateful_label(name: str) -> Callable[[RecurrentModelConfig], str]:
+    """A stateful kind's label, e.g. "recurrent[raw+positions:all]"."""
+    return lambda config: f"{name}[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]"
+
+
+def _state_stepper(run: Run, config: RecurrentModelConfig, n_inputs: int, lookback: int) -> StateStepper:
+    """A stateful kind online: its state starts at zeros."""
+    return StateStepper(run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback)
+
+
 register(ModelKind(
     name="recurrent", family=TARGET, config_type=RecurrentModelConfig, build=RecurrentTarget,
     channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
-    label=lambda config: f"recurrent[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]",
-    example_inputs=_recurrent_examples, graph=Step, outputs=(OUTPUT_NAME, "next_state"),
-    needs_wrist=lambda config: config.uses_positions,
-    stepper=lambda run, config, n_inputs, lookback: StateStepper(
-        run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback),
+    label=_stateful_label("recurrent"), example_inputs=_recurrent_examples, graph=Step,
+    outputs=(OUTPUT_NAME, "next_state"), needs_wrist=lambda config: config.uses_positions, stepper=_state_stepper,
 ))
 
 
@@ -269,9 +276,6 @@ POSTERIOR_OUTPUTS = (OUTPUT_NAME, "cell_probs", "cell_means", "cell_sds", "next_
 register(ModelKind(
     name="posterior", family=TARGET, config_type=PosteriorModelConfig, build=CellPosterior,
     channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
-    label=lambda config: f"posterior[{config.input}{'' if config.input == 'positions' else ':' + config.feature_set}]",
-    example_inputs=_recurrent_examples, graph=PosteriorStep, outputs=POSTERIOR_OUTPUTS,
-    needs_wrist=lambda config: config.uses_positions,
-    stepper=lambda run, config, n_inputs, lookback: StateStepper(
-        run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback),
+    label=_stateful_label("posterior"), example_inputs=_recurrent_examples, graph=PosteriorStep,
+    outputs=POSTERIOR_OUTPUTS, needs_wrist=lambda config: config.uses_positions, stepper=_state_stepper,
 ))

@@ -130,8 +130,7 @@ class StreamingPredictor:
         self.body_m = _body(self.wrist_model, config.body_m)  # (3,) m, or None: the model takes no body
         # whether the wrist model reads the torso band (a target model on it was trained on its
         # estimates with the torso: imureach.models.registry.predict)
-        self._torso_inputs = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
-        self._reads_torso = self._torso_inputs
+        self._reads_torso = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
@@ -355,7 +354,7 @@ class StreamingPredictor:
         sample = values[self._wrist_index][None]
         if self.body_m is not None:
             sample = np.concatenate([sample, self.body_m[None]], axis=1)
-        if self._torso_inputs:
+        if self._reads_torso:
             sample = with_torso(sample, None if self._torso is None else self._torso[None])
         return (sample,) if self.shoulder_m is None else (sample, self.shoulder_m[None])
 
