@@ -21,6 +21,7 @@ from imureach.models.wrist import WristModelConfig
 from imureach.sim.config import ProtocolConfig, SimulatorConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.train import oof
+from imureach.train import target as train_target_module
 from imureach.train.armvec import train_armvec
 from imureach.train.data import EpisodeArrays, episode_arrays, split_by_session
 from imureach.train.target import TargetTrainConfig, train_target
@@ -29,8 +30,6 @@ from tests.trained_models import DIRECT, TINY_TARGET, TINY_TARGET_TRAIN, TINY_WR
 
 # 84 training reaches in 4 sessions (3 to train on, 1 to validate), 42 test reaches
 FOUR_SESSIONS = ProtocolConfig(train_per_cell=2, test_per_cell=1, train_sessions=4, test_sessions=1)
-# train_target(FOUR_SESSIONS seed 7, TINY_WRIST, TINY_TARGET) weights before out-of-fold inputs existed
-IN_SAMPLE_WEIGHTS = "0692432347cc2bb5de9659280c032275779c9b8da14557d67128149fd52ee58d"
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +50,19 @@ def weights_digest(model: torch.nn.Module) -> str:
     return digest.hexdigest()
 
 
-def test_in_sample_inputs_train_the_same_weights_as_before(four_sessions: Dataset, small_wrist: Checkpoint) -> None:
-    target = train_target(four_sessions, small_wrist, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)
+def test_in_sample_inputs_are_the_wrist_models_own_estimates(four_sessions: Dataset, small_wrist: Checkpoint) -> None:
+    # the paper's inputs, as before out-of-fold estimates existed: the wrist model's estimates of the
+    # very episodes it trained on, nothing retrained (a pinned weights digest would hold only on one
+    # CPU's floating-point kernels; the same inputs and seed give the same weights on any one machine)
     assert TINY_TARGET_TRAIN.oof_folds == 0  # in-sample is the default, as the paper trains
-    assert weights_digest(target.model) == IN_SAMPLE_WEIGHTS
-    train, _ = split_by_session(episode_arrays(four_sessions, "train"), TINY_TARGET_TRAIN.val_sessions)
+    train, val = split_by_session(episode_arrays(four_sessions, "train"), TINY_TARGET_TRAIN.val_sessions)
+    made, _ = train_target_module.wrist_estimates(four_sessions, small_wrist, TINY_TARGET, TINY_TARGET_TRAIN,
+                                                  train, val, progress=False)
+    np.testing.assert_array_equal(made[0], predict_wrist(small_wrist, train.imu, train.body_m))
+    np.testing.assert_array_equal(made[1], predict_wrist(small_wrist, val.imu, val.body_m))
+    target = train_target(four_sessions, small_wrist, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)
+    again = train_target(four_sessions, small_wrist, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)
+    assert weights_digest(target.model) == weights_digest(again.model)
     inputs = target.metrics["wrist_inputs"]
     assert inputs["mode"] == "in_sample"
     assert inputs["train_mm"] == pytest.approx(oof.error_mm(predict_wrist(small_wrist, train.imu), train.wrist))
