@@ -20,6 +20,10 @@ def _add_reproduce(commands) -> None:
     p.add_argument("--wrist-kind", choices=("wrist", "armvec"), default="wrist",
                    help="the wrist model the target models and baselines (Tables 2-4) stand on: the paper's MLP "
                         "(default) or armvec (arm vector + shoulder); the armvec row of Table 1 is there either way")
+    p.add_argument("--torso", action="store_true",
+                   help="simulate the campaign with the third band, on the sternum: the armvec model is trained "
+                        "with and without it, and the targets on armvec stand on the one reading it (a --data "
+                        "dataset with the band is read so without this flag)")
     p.add_argument("--workers", type=int, help="parallel training processes (default: up to 2 cores)")
     p.add_argument("--force", action="store_true", help="recompute runs already in the report's cache")
     p.set_defaults(run=_run_reproduce)
@@ -29,7 +33,7 @@ def _run_reproduce(args: argparse.Namespace) -> int:
     from imureach.study.reproduce import reproduce
 
     return reproduce(args.profile, args.out, args.data, args.seeds, args.workers, args.force, args.command_line,
-                     args.wrist_threshold, args.wrist_kind)
+                     args.wrist_threshold, args.wrist_kind, args.torso)
 
 
 def _add_demo(commands) -> None:

@@ -24,7 +24,8 @@ from imureach.study.wrist_table import (
 )
 
 SELECTION = "every_epoch"  # the armvec model's rule, and the MLP's it is compared with
-LABEL = "armvec[{}] (arm vector + shoulder head, mounting augmentation, every-epoch selection)"
+LABEL = "armvec[{}] (arm vector + shoulder head, mounting augmentation, every-epoch selection{})"
+TORSO_NOTE = ", the sternum band read by the shoulder head"
 # the wrist with the true shoulder given errs exactly as the arm vector does, so it is not shown twice
 MEASURES = {"mean_mm": "wrist (its own shoulder)", "arm_vector_mm": "arm vector", "shoulder_mm": "shoulder"}
 
@@ -41,13 +42,20 @@ def seed_values(runs: list[dict[str, Any]], measure: str) -> SeedErrors:
     return values
 
 
-def armvec_feature_sets(results, profile) -> list[str]:
-    """All sensors (always: a failed run shows as failed), then every other feature set with armvec runs."""
-    return ["all"] + [fs for fs in profile.feature_sets if fs != "all" and results.runs(kind="armvec", feature_set=fs)]
+def armvec_variants(results, profile) -> list[tuple[str, bool]]:
+    """(feature set, reads the torso) of each armvec row: all sensors (always: a failed run shows as
+    failed; with the sternum band beside it, ``profile.torso``), then every other feature set with runs."""
+    variants = [("all", False)] + ([("all", True)] if profile.torso else [])
+    return variants + [(fs, torso) for torso in (False, True) for fs in profile.feature_sets
+                       if fs != "all" and results.runs(kind="armvec", feature_set=fs, torso=torso)]
 
 
-def _armvec(results, feature_set: str, measure: str = "mean_mm") -> SeedErrors:
-    return seed_values(results.runs(kind="armvec", feature_set=feature_set), measure)
+def variant_name(feature_set: str, torso: bool) -> str:
+    return f"armvec[{feature_set}{'+torso' if torso else ''}]"
+
+
+def _armvec(results, feature_set: str, measure: str = "mean_mm", torso: bool = False) -> SeedErrors:
+    return seed_values(results.runs(kind="armvec", feature_set=feature_set, torso=torso), measure)
 
 
 def _mlp(results, feature_set: str) -> SeedErrors:
@@ -58,9 +66,9 @@ def armvec_rows(results, profile, header: list[str]) -> list[list[str]]:
     """Table 1's armvec rows: the error under the every-epoch curriculum column, the rest blank."""
     column = header.index("ours, curriculum (every-epoch selection)")
     rows = []
-    for fs in armvec_feature_sets(results, profile):
-        row = [LABEL.format(fs)] + [""] * (len(header) - 1)
-        row[column] = errors_cell(_armvec(results, fs))
+    for fs, torso in armvec_variants(results, profile):
+        row = [LABEL.format(fs + ("+torso" if torso else ""), TORSO_NOTE if torso else "")] + [""] * (len(header) - 1)
+        row[column] = errors_cell(_armvec(results, fs, torso=torso))
         rows.append(row)
     return rows
 
@@ -69,9 +77,9 @@ def armvec_table(results, profile) -> list[list[str]]:
     """Each armvec run's wrist, arm-vector and shoulder errors, and its difference from the paper's MLP."""
     rows = [["Model", *MEASURES.values(), "paper's MLP, curriculum (every-epoch selection)",
              "armvec minus the MLP, paired by seed"]]
-    for fs in armvec_feature_sets(results, profile):
-        differences = paired_differences(_armvec(results, fs), _mlp(results, fs))
-        rows.append([f"armvec[{fs}]", *(errors_cell(_armvec(results, fs, m)) for m in MEASURES),
+    for fs, torso in armvec_variants(results, profile):
+        differences = paired_differences(_armvec(results, fs, torso=torso), _mlp(results, fs))
+        rows.append([variant_name(fs, torso), *(errors_cell(_armvec(results, fs, m, torso)) for m in MEASURES),
                      errors_cell(_mlp(results, fs)), difference_cell(differences)])
     return rows
 
@@ -100,3 +108,22 @@ def armvec_finding(results) -> str:
             f"({errors_cell(armvec)} against {errors_cell(mlp)} mm): armvec is {verdict(differences)}"
             + (" than the paper's MLP." if verdict(differences) != "not distinguishable" else
                " from the paper's MLP here."))
+
+
+def torso_finding(results) -> str:
+    """One sentence: the armvec model (all sensors) with the sternum band minus without, paired by seed."""
+    torso, two_band = _armvec(results, "all", torso=True), _armvec(results, "all")
+    differences = paired_differences(torso, two_band)
+    compared = "The armvec wrist model (all sensors) reading the sternum band minus the same model without it"
+    if not differences:
+        return f"{compared}: no seed with both runs counted, so no comparison."
+    interval = t_interval(differences)
+    shown = (f" [95 % interval {interval[0]:+.1f} to {interval[1]:+.1f} mm]" if interval
+             else " (one seed, so no interval)")
+    shoulder = paired_differences(_armvec(results, "all", "shoulder_mm", True), _armvec(results, "all", "shoulder_mm"))
+    shoulder_text = f"; the shoulder's error {np.mean(shoulder):+.1f} mm" if shoulder else ""
+    verdict_text = {"better": "lowers the error", "worse": "raises the error",
+                    "not distinguishable": "changes the error by no more than the seeds' spread"}[verdict(differences)]
+    return (f"{compared}: {np.mean(differences):+.1f} mm{shown} over {len(differences)} seed(s) "
+            f"({errors_cell(torso)} against {errors_cell(two_band)} mm{shoulder_text}): the torso band "
+            f"{verdict_text}.")

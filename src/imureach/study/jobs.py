@@ -7,6 +7,8 @@ so a repeated study reuses finished runs and recomputes exactly those whose inpu
 Two wrist models: the paper's MLP (job kind "wrist", both regimes) and the armvec model (kind
 "armvec": the arm vector and the shoulder apart, trained as imureach.train.default_models'
 ``best_wrist_training`` says). A target or baselines job's ``wrist`` names which one it stands on.
+On a dataset with the sternum band an armvec job's ``torso`` reads it (the shoulder head's torso
+inputs), and a target or baselines job's ``torso`` stands on that armvec model.
 """
 
 from __future__ import annotations
@@ -38,29 +40,35 @@ class Job:
     input: str = "positions"  # target jobs
     window: int = 60
     wrist: str = "wrist"  # the wrist model a target or baselines job stands on: "wrist" or "armvec"
+    torso: bool = False  # an armvec model reading the sternum band (armvec jobs, and jobs on one)
 
     def __post_init__(self) -> None:
         if self.wrist not in WRIST_JOBS:
             raise InputError(f"wrist kind {self.wrist!r}; choose from {', '.join(WRIST_JOBS)}")
         if self.wrist != "wrist" and not self.stands_on_a_wrist:
             raise InputError(f"a {self.kind} job with input {self.input!r} uses no wrist model; leave wrist 'wrist'")
+        if self.torso and self.kind != "armvec" and self.wrist != "armvec":
+            raise InputError(f"a {self.kind} job reads the torso band only through an armvec wrist model; "
+                             "set wrist 'armvec' or leave torso false")
 
     @property
     def stands_on_a_wrist(self) -> bool:
         return self.kind == "baselines" or (self.kind == "target" and self.input != "raw")
 
     def record(self) -> dict:
-        """The job as stored and hashed: ``wrist`` only where not the paper's MLP, so the paper's
-        jobs keep the keys and records they had before a second wrist model existed."""
-        return {k: v for k, v in self.__dict__.items() if k != "wrist" or v != "wrist"}
+        """The job as stored and hashed: ``wrist`` only where not the paper's MLP and ``torso`` only
+        where true, so the jobs keep the keys and records they had before either existed."""
+        return {k: v for k, v in self.__dict__.items()
+                if not (k == "wrist" and v == "wrist") and not (k == "torso" and not v)}
 
     @property
     def name(self) -> str:
-        on = "" if self.wrist == "wrist" else f" on {self.wrist}"
+        torso = "+torso" if self.torso else ""
+        on = "" if self.wrist == "wrist" else f" on {self.wrist}{torso}"
         if self.kind == "wrist":
             return f"wrist {self.feature_set} {'curriculum' if self.curriculum else 'direct'} seed {self.seed}"
         if self.kind == "armvec":
-            return f"armvec {self.feature_set} seed {self.seed}"
+            return f"armvec {self.feature_set}{torso} seed {self.seed}"
         if self.kind == "target":
             return f"target {self.input}:{self.feature_set} H={self.window}{on} seed {self.seed}"
         return f"baselines{on} seed {self.seed}"
@@ -72,7 +80,7 @@ class Job:
         if not self.stands_on_a_wrist:
             return None
         features = self.feature_set if self.kind == "target" and self.input == "raw+positions" else "all"
-        return Job(self.wrist, self.seed, features, True)
+        return Job(self.wrist, self.seed, features, True, torso=self.torso)
 
     def key(self, data_hash: str, profile: StudyProfile) -> str:
         payload = {"job": self.record(), "data": data_hash, "train": to_dict(self.training(profile)),
@@ -93,7 +101,8 @@ class Job:
 def plan_jobs(profile: StudyProfile, seeds: list[int] | None = None) -> list[Job]:
     """Every run of the study, for each seed (the profile's seeds unless given): the paper's runs
     with the targets on ``profile.wrist_kind``, and the armvec model on all sensors whatever it is
-    (Table 1's armvec row), with any other armvec model a target stands on."""
+    (Table 1's armvec row; with the sternum band, ``profile.torso``, beside it the armvec model
+    reading it, which the targets on armvec stand on), with any other armvec model a target stands on."""
     jobs: list[Job] = []
     for seed in profile.seeds if seeds is None else seeds:
         jobs += _seed_jobs(profile, seed)
@@ -102,16 +111,19 @@ def plan_jobs(profile: StudyProfile, seeds: list[int] | None = None) -> list[Job
 
 def _seed_jobs(profile: StudyProfile, seed: int) -> list[Job]:
     on = profile.wrist_kind
+    torso = profile.torso and on == "armvec"  # the targets on armvec stand on the one reading the torso
     jobs: list[Job] = []
     for features in profile.feature_sets:
         jobs += [Job("wrist", seed, features, True), Job("wrist", seed, features, False)]
     for features in profile.feature_sets:
         jobs += [Job("target", seed, features, input="raw", window=profile.window),
-                 Job("target", seed, features, input="raw+positions", window=profile.window, wrist=on)]
+                 Job("target", seed, features, input="raw+positions", window=profile.window, wrist=on,
+                     torso=torso)]
     for window in sorted(set(profile.windows) | {profile.window}):
-        jobs.append(Job("target", seed, "all", input="positions", window=window, wrist=on))
-    jobs.append(Job("baselines", seed, window=profile.window, wrist=on))
-    armvec = [Job("armvec", seed, "all")] + [j.wrist_dependency for j in jobs if j.wrist == "armvec"]
+        jobs.append(Job("target", seed, "all", input="positions", window=window, wrist=on, torso=torso))
+    jobs.append(Job("baselines", seed, window=profile.window, wrist=on, torso=torso))
+    armvec = [Job("armvec", seed, "all")] + ([Job("armvec", seed, "all", torso=True)] if profile.torso else [])
+    armvec += [j.wrist_dependency for j in jobs if j.wrist == "armvec"]
     return jobs + list(dict.fromkeys(d for d in armvec if d is not None))
 
 
@@ -177,15 +189,16 @@ def _run_wrist(job: Job, dataset, folder: Path, profile: StudyProfile) -> dict[s
 
 
 def _run_armvec(job: Job, dataset, folder: Path, profile: StudyProfile) -> dict[str, Any]:
-    """The armvec model on the job's feature set, trained as ``best_wrist_training`` says (the
-    profile's wrist curriculum, mounting augmentation, the epoch of lowest held-out error)."""
+    """The armvec model on the job's feature set (reading the sternum band for a ``torso`` job),
+    trained as ``best_wrist_training`` says (the profile's wrist curriculum, mounting augmentation,
+    the epoch of lowest held-out error)."""
     from imureach.eval.evaluate import evaluate_checkpoint
     from imureach.models.armvec import ArmVecModelConfig
     from imureach.models.checkpoint import save_checkpoint
     from imureach.train.armvec import train_armvec
 
-    checkpoint = train_armvec(dataset, ArmVecModelConfig(feature_set=job.feature_set), job.training(profile),
-                              progress=False)
+    config = ArmVecModelConfig(feature_set=job.feature_set, torso_inputs=job.torso)
+    checkpoint = train_armvec(dataset, config, job.training(profile), progress=False)
     save_checkpoint(checkpoint, folder / "model")
     return {"status": checkpoint.metrics["status"], "evaluations": [evaluate_checkpoint(checkpoint, dataset).to_dict()],
             "parameter_count": checkpoint.parameter_count, "epochs": len(checkpoint.history)}

@@ -23,6 +23,9 @@ class StudyProfile:
     window: int = 60  # H of every other target run
     seeds: tuple[int, ...] = (0, 1, 2)  # every run is repeated per seed: Table 1's t-intervals need 3 or more
     wrist_kind: str = "wrist"  # the wrist model Tables 2-4 stand on: the paper's MLP, or "armvec"
+    # the dataset carries the sternum band: the armvec model is trained with it too, and the
+    # targets on armvec stand on that one (imureach.study.jobs)
+    torso: bool = False
 
     def with_seed(self, seed: int) -> "StudyProfile":
         return dataclasses.replace(self, training=self.training.with_seed(seed))
@@ -34,6 +37,11 @@ class StudyProfile:
     def with_wrist_kind(self, kind: str) -> "StudyProfile":
         """The same study with the target models and baselines on the wrist model ``kind``."""
         return dataclasses.replace(self, wrist_kind=kind)
+
+    def with_torso(self, present: bool = True) -> "StudyProfile":
+        """The same study on data with (or without) the sternum band; the simulated campaign wears it."""
+        torso = dataclasses.replace(self.simulator.torso, enabled=present)
+        return dataclasses.replace(self, torso=present, simulator=dataclasses.replace(self.simulator, torso=torso))
 
     def with_wrist_threshold(self, rule: str, fraction: float | None = None) -> "StudyProfile":
         """The same study with the wrist curriculum's threshold rule (imureach.train.curriculum)."""

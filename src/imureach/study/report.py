@@ -14,7 +14,7 @@ from imureach.data.board import Board
 from imureach.eval import paper
 from imureach.eval.evaluate import Evaluation
 from imureach.features.sets import FEATURE_SET_LABELS
-from imureach.study.armvec_table import armvec_finding, armvec_rows, armvec_table
+from imureach.study.armvec_table import armvec_finding, armvec_rows, armvec_table, torso_finding
 from imureach.study.jobs import Job
 from imureach.study.profiles import StudyProfile
 from imureach.study.wrist_table import (
@@ -35,7 +35,9 @@ from imureach.viz.evaluation import (
 def wrist_label(profile: StudyProfile) -> str:
     """The wrist model the target tables stand on, in words."""
     if profile.wrist_kind == "armvec":
-        return "the armvec wrist model (arm vector + shoulder head, mounting augmentation, every-epoch selection)"
+        torso = ", reading the sternum band" if profile.torso else ""
+        return ("the armvec wrist model (arm vector + shoulder head, mounting augmentation, every-epoch selection"
+                f"{torso})")
     return f"the paper's wrist MLP (curriculum-trained, {SHORT_LABELS[profile.training.wrist.selection]})"
 
 
@@ -45,11 +47,13 @@ def _signature(job: dict[str, Any]) -> tuple:
 
 class Results:
     """Study results indexed by job (all seeds together); target and baselines jobs are looked up
-    on the wrist model ``wrist_kind`` unless a query names one."""
+    on the wrist model ``wrist_kind`` (an armvec one reading the sternum band where ``torso``)
+    unless a query names one."""
 
-    def __init__(self, results: list[dict[str, Any]], wrist_kind: str = "wrist") -> None:
+    def __init__(self, results: list[dict[str, Any]], wrist_kind: str = "wrist", torso: bool = False) -> None:
         self.all = results
         self.wrist_kind = wrist_kind
+        self.torso = torso and wrist_kind == "armvec"
         self.by_job: dict[tuple, list[dict[str, Any]]] = {}
         for result in results:
             self.by_job.setdefault(_signature(Job(**result["job"]).record()), []).append(result)
@@ -61,7 +65,7 @@ class Results:
     def _key(self, job: dict[str, Any]) -> tuple:
         query = Job(**{"seed": 0, **job})
         if query.stands_on_a_wrist and "wrist" not in job:
-            query = Job(**{**query.__dict__, "wrist": self.wrist_kind})
+            query = Job(**{**query.__dict__, "wrist": self.wrist_kind, "torso": self.torso})
         return _signature(query.record())
 
     def evaluations(self, **job: Any) -> list[Evaluation]:
@@ -71,7 +75,8 @@ class Results:
     def baselines(self) -> dict[str, list[Evaluation]]:
         out: dict[str, list[Evaluation]] = {}
         for runs in (v for k, v in self.by_job.items()
-                     if dict(k)["kind"] == "baselines" and dict(k).get("wrist", "wrist") == self.wrist_kind):
+                     if dict(k)["kind"] == "baselines" and dict(k).get("wrist", "wrist") == self.wrist_kind
+                     and dict(k).get("torso", False) == self.torso):
             for run in runs:
                 if run["status"] == "failed":
                     continue
@@ -181,6 +186,8 @@ def findings(results: Results, profile: StudyProfile) -> list[str]:
     verdicts = {rule: curriculum_verdict(results, profile, rule) for rule in SELECTIONS}
     lines = [curriculum_finding(verdicts[rule], rule) for rule in SELECTIONS]
     lines.append(armvec_finding(results))
+    if profile.torso:
+        lines.append(torso_finding(results))
     lines += _collapse_finding(results, profile)
     early = _positions_early(results, profile)
     falls = _error_falls(results, profile)
@@ -261,7 +268,7 @@ def _with_seeds(results: Results, **job: Any) -> list[Evaluation]:
 
 def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, board: Board, out: Path,
                  command: str, dataset_hash: str, wall_s: float | None = None) -> Path:
-    results = Results(results_list, profile.wrist_kind)
+    results = Results(results_list, profile.wrist_kind, profile.torso)
     out.mkdir(parents=True, exist_ok=True)
     figures = make_figures(results, profile, board, out / "figures")
     on = "" if profile.wrist_kind == "wrist" else f", on the {profile.wrist_kind} wrist model"
@@ -287,7 +294,7 @@ def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, boar
         header += f" Study wall time {wall_s / 60:.1f} min (runs reused from the cache take none)."
     failures = [f"{r['name']}: {r.get('error')}" for r in results.failures]
     (out / "results.json").write_text(json.dumps({"profile": profile.name, "seeds": seeds, "command": command,
-                                                  "wrist_kind": profile.wrist_kind,
+                                                  "wrist_kind": profile.wrist_kind, "torso": profile.torso,
                                                   "dataset": dataset_hash, "wall_s": wall_s, "runs": results_list,
                                                   "tables": tables, "findings": notes, "failures": failures},
                                                  indent=1) + "\n")

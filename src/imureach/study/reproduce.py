@@ -50,7 +50,7 @@ def study_profile(name: str, seeds: int | None = None, wrist_threshold: str | No
 
 def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int | None = None,
               workers: int | None = None, force: bool = False, command: str = "",
-              wrist_threshold: str | None = None, wrist_kind: str = "wrist") -> int:
+              wrist_threshold: str | None = None, wrist_kind: str = "wrist", torso: bool = False) -> int:
     """Run (or reuse) every run of the study and write the report; returns the exit status.
 
     ``seeds``: repeat every run with seeds 0 .. seeds-1 (default: the profile's seeds);
@@ -58,16 +58,28 @@ def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int
     on ``full``; ``baseline`` scales it with the data, imureach.train.curriculum);
     ``wrist_kind``: the wrist model the target models and baselines stand on (the paper's MLP,
     ``wrist``, or ``armvec``); the armvec model on all sensors is trained and reported either way.
+    ``torso``: simulate the campaign with the sternum band; a dataset ``data`` that has it is read
+    with it whatever ``torso`` says (the armvec model is then trained with and without it).
     """
     profile = study_profile(profile_name, seeds, wrist_threshold, wrist_kind)
     check_into(out, REPORT, command="reproduce")  # never into a dataset, a checkpoint or another command's folder
     cache = out / CACHE
     cache.mkdir(parents=True, exist_ok=True)
-    data_path = data or study_dataset(profile, cache)
-    dataset = read_dataset(data_path)
+    if data is None:
+        profile = profile.with_torso(torso)
+        data_path = study_dataset(profile, cache)
+        dataset = read_dataset(data_path)
+    else:
+        data_path, dataset = data, read_dataset(data)
+        if torso and not dataset.has_torso:
+            raise InputError(f"--torso: the dataset {data} has no torso band (two bands only); drop --torso, "
+                             "or give a dataset recorded or simulated with the sternum band (imureach simulate "
+                             "--torso)")
+        profile = dataclasses.replace(profile, torso=dataset.has_torso)
     jobs = plan_jobs(profile)
     workers = workers or max(1, min(os.cpu_count() or 1, 2))
-    print(f"reproduce: profile {profile_name}, seeds {list(profile.seeds)}, targets on {profile.wrist_kind}, "
+    bands = ", with the torso band" if profile.torso else ""
+    print(f"reproduce: profile {profile_name}{bands}, seeds {list(profile.seeds)}, targets on {profile.wrist_kind}, "
           f"{len(jobs)} runs on {workers} "
           f"worker(s), dataset {data_path}")
     started = time.perf_counter()
