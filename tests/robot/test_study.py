@@ -147,3 +147,14 @@ def test_rendezvous_refuses_an_unknown_participant(saved_target_dir: Path, tmp_p
                                                    capsys: pytest.CaptureFixture) -> None:
     assert main(["rendezvous", "--model", str(saved_target_dir), "--participants", "p9", "--out", str(tmp_path)]) == 2
     assert "unknown participant 'p9': use one of ['p1', 'p2', 'p3']" in capsys.readouterr().err
+
+
+def test_a_study_asked_to_draw_no_trials_writes_its_results_and_no_trial_figure(saved_target_dir: Path,
+                                                                                tmp_path: Path) -> None:
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.robot.rendezvous import run_study
+
+    result = run_study(load_checkpoint(saved_target_dir), StudyConfig(reaches=1, participants=("p1",)),
+                       tmp_path / "out", "tiny", show_trials=0, progress=False)
+    assert sorted(f.name for f in result.files) == ["distributions.png", "results.json"]
+    assert not (tmp_path / "out" / "trials.png").exists() and len(result.trials) == 2

@@ -74,8 +74,9 @@ def _run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show
     summary = summarize(trials)
     shown = [(played[t.participant], t) for t in _examples(trials, show_trials)]
     files = [write_results(summary, trials, config, model_note, out / "results.json"),
-             plot_distributions(trials, config, out / "distributions.png"),
-             plot_trial_frames(planner.panda, shown, out / "trials.png")]
+             plot_distributions(trials, config, out / "distributions.png")]
+    if shown:  # show_trials 0: no trials drawn
+        files.append(plot_trial_frames(planner.panda, shown, out / "trials.png"))
     return StudyResult(summary, success_table(summary, config), files, trials)
 
 
