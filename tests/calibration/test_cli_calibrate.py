@@ -141,3 +141,14 @@ def test_calibrate_with_measures_alone_scales_the_arm_and_moves_the_shoulder(tin
     profile = read_profile(out)
     assert profile.arm_scale == pytest.approx(0.638 / 0.575) and profile.body_m == pytest.approx((1.88, 0.335, 0.303))
     assert np.allclose(profile.value_m, [0.0, 0.0, 0.818 * 0.13], atol=1e-6)
+
+
+def test_a_known_shoulder_takes_the_place_of_the_measures_shoulder_shift_and_keeps_their_arm_scale(
+        tiny_armvec) -> None:
+    config = StudyConfig(reaches=1, shoulder="known", measured_body=True, participants=("p2",))
+    session = study_reaches("p2", 1, config.seed, "handover")
+    predictor = make_predictor(tiny_armvec, config)
+    run_participant(predictor, RendezvousPlanner(Panda(), config.planner), session, config, checkpoint=tiny_armvec)
+    assert predictor.offset_m is None  # the measures' shoulder height is not added on top of the true shoulder
+    np.testing.assert_allclose(predictor.shoulder_m, session.shoulder[0, 0], atol=1e-6)
+    assert predictor.arm_scale == pytest.approx(0.638 / 0.575)  # p2's arm over the training bodies' mean

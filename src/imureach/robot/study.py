@@ -262,7 +262,8 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     blocks = reaches.stance_block()
     trials = []
     for e in range(len(reaches)):
-        if config.shoulder == "known":
+        if config.shoulder == "known":  # in place of any calibrated place: no offset on top (a body's arm scale stays)
+            predictor.set_offset(None)
             predictor.set_shoulder(reaches.shoulder[e, 0])
         torso = None if reaches.torso is None else reaches.torso[e]
         streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit, torso)
