@@ -158,6 +158,12 @@ def test_a_known_shoulder_replaces_the_estimate_reach_by_reach_and_is_refused_wi
     with torch.no_grad():
         arm = body_checkpoint.model.arm_vector(samples).numpy()
     np.testing.assert_allclose(known, arm + shoulder, atol=1e-5)
+    # tracked: a shoulder given at every sample (a NaN row keeps the one before)
+    path = shoulder + np.linspace(0.0, 0.06, len(imu))[:, None] * np.array([0.0, 1.0, -0.5])
+    path[5] = np.nan
+    tracked = stream_predictions(predictor, imu, 60.0, shoulder_m=path).wrists
+    path[5] = path[4]
+    np.testing.assert_allclose(tracked, arm + path, atol=1e-5)
     predictor.set_shoulder(None)  # back to the model's own estimate
     np.testing.assert_allclose(stream_predictions(predictor, imu, 60.0).wrists, own, atol=0)
     with pytest.raises(InputError, match="^shoulder_m must be three finite coordinates"):
@@ -167,5 +173,7 @@ def test_a_known_shoulder_replaces_the_estimate_reach_by_reach_and_is_refused_wi
     assert str(error.value) == ("a known shoulder needs a wrist model that keeps the shoulder separate (kind armvec); "
                                 "this checkpoint has a 'wrist' wrist model: drop --shoulder-known, or use "
                                 "--wrist-kind armvec")
-    with pytest.raises(InputError, match="^shoulder must be one of estimate, known, got 'true'$"):
+    with pytest.raises(InputError, match="^shoulder must be one of estimate, known, tracked, got 'true'$"):
         StudyConfig(shoulder="true")
+    with pytest.raises(InputError, match="^a tracked shoulder leaves nothing to calibrate: drop --shoulder-tracked"):
+        StudyConfig(shoulder="tracked", self_calibrate=True)

@@ -37,6 +37,10 @@ def _commit_config(args: argparse.Namespace):
     return CommitConfig(commit_p=args.commit_p, release_p=args.release_p)
 
 
+def _shoulder(args: argparse.Namespace) -> str:
+    return "known" if args.shoulder_known else "tracked" if args.shoulder_tracked else "estimate"
+
+
 def _planner_config(args: argparse.Namespace):
     from imureach.robot.planner import PlannerConfig
 
@@ -55,9 +59,13 @@ def _add_rendezvous(commands) -> None:
     p.add_argument("--wrist-kind", default="armvec", choices=("armvec", "wrist"),
                    help="without --model: LSTM-Pos on the armvec wrist model (default, the best here) or on the "
                         "paper's MLP")
-    p.add_argument("--shoulder-known", action="store_true",
-                   help="give an armvec wrist model each reach's true shoulder (from motion capture), standing in "
-                        "for a calibration (default: the model's own estimate)")
+    shoulder = p.add_mutually_exclusive_group()
+    shoulder.add_argument("--shoulder-known", action="store_true",
+                          help="give an armvec wrist model each reach's true shoulder at its start (from motion "
+                               "capture), standing in for a calibration (default: the model's own estimate)")
+    shoulder.add_argument("--shoulder-tracked", action="store_true",
+                          help="give an armvec wrist model the true shoulder at every sample (the trunk's lean too): "
+                               "a perfect shoulder tracker's bound")
     p.add_argument("--session", default="handover", choices=("handover", "shuffled"),
                    help="each participant's reaches as one session in order, a stance kept for a block of reaches "
                         "(default), or picked at random from three donnings, a new stance every reach")
@@ -95,7 +103,7 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
     check_into(args.out, RENDEZVOUS, command="rendezvous")  # never into a dataset, a checkpoint or a report
     config = StudyConfig(reaches=args.reaches, participants=tuple(args.participants.split(",")), seed=args.seed,
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args),
-                         shoulder="known" if args.shoulder_known else "estimate", session=args.session,
+                         shoulder=_shoulder(args), session=args.session,
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
                          measured_body=args.measured_body, commit=_commit_config(args), torso=args.torso)
     profiles = _profiles(args.profile or [])

@@ -49,10 +49,11 @@ def participant_body(checkpoint, name: str) -> tuple[float, float, float] | None
 def check_shoulder_known(checkpoint, config: StudyConfig) -> None:
     """The known shoulder reaches the model through its shoulder input: refused without one."""
     wrist = checkpoint if checkpoint.family == WRIST else checkpoint.wrist
-    if config.shoulder == "known" and (wrist is None or not model_kind(wrist.kind).takes_shoulder):
+    if config.shoulder != "estimate" and (wrist is None or not model_kind(wrist.kind).takes_shoulder):
         kind = "no" if wrist is None else f"a {wrist.kind!r}"
-        raise InputError(f"a known shoulder needs a wrist model that keeps the shoulder separate (kind armvec); "
-                         f"this checkpoint has {kind} wrist model: drop --shoulder-known, or use --wrist-kind armvec")
+        raise InputError(f"a {config.shoulder} shoulder needs a wrist model that keeps the shoulder separate (kind "
+                         f"armvec); this checkpoint has {kind} wrist model: drop --shoulder-{config.shoulder}, or use "
+                         "--wrist-kind armvec")
 
 
 def _run_study(checkpoint, config: StudyConfig, out: Path, model_note: str, show_trials: int,

@@ -39,8 +39,10 @@ class StudyConfig:
     runtime: str = "torch"
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     # "estimate": the wrist model's own shoulder; "known": each reach's true shoulder (its place at
-    # the reach's first sample, from motion capture), standing in for a calibration; only for a
-    # wrist model that keeps the shoulder separate (kind armvec)
+    # the reach's first sample, from motion capture), standing in for a calibration; "tracked":
+    # the true shoulder at every sample (the stance and the trunk's lean during the reach), a
+    # perfect shoulder tracker's bound; both only for a wrist model that keeps the shoulder
+    # separate (kind armvec)
     shoulder: str = "estimate"
     # "handover": each participant's reaches are one session, in order, the person keeping a
     # stance for a block of reaches; "shuffled": reaches picked at random from up to three
@@ -77,14 +79,14 @@ class StudyConfig:
             raise InputError(f"session must be one of {', '.join(SESSIONS)}, got {self.session!r}")
         if self.touches < 0:
             raise InputError(f"touches must be 0 or more, got {self.touches}")
-        if self.shoulder == "known" and (self.touches or self.self_calibrate):
-            raise InputError("a known shoulder leaves nothing to calibrate: drop --shoulder-known, or the touches "
-                             "and self-calibration")
+        if self.shoulder != "estimate" and (self.touches or self.self_calibrate):
+            raise InputError(f"a {self.shoulder} shoulder leaves nothing to calibrate: drop "
+                             f"--shoulder-{self.shoulder}, or the touches and self-calibration")
         if self.contact_mm <= 0 or self.grasp_noise_mm < 0:
             raise InputError("contact_mm must be positive and grasp_noise_mm not negative")
 
 
-SHOULDERS = ("estimate", "known")
+SHOULDERS = ("estimate", "known", "tracked")
 
 
 @dataclass(frozen=True)
@@ -145,15 +147,19 @@ class Streamed:
 
 
 def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float,
-                       commit: CommitConfig = CommitConfig(), torso: np.ndarray | None = None) -> Streamed:
+                       commit: CommitConfig = CommitConfig(), torso: np.ndarray | None = None,
+                       shoulder_m: np.ndarray | None = None) -> Streamed:
     """One reach, sample by sample, from a fresh reach; ``torso``: its (T, 9) sternum band's
-    readings (None: a two-band set)."""
+    readings (None: a two-band set); ``shoulder_m``: (T, 3) m, the shoulder given at each sample
+    (a row of NaN keeps the one before; None: as the predictor has it)."""
     predictor.reset()
     policy = CommitPolicy(commit)
     targets = np.full((len(imu), 3), np.nan)
     wrists, aims = targets.copy(), targets.copy()
     committed: list[str | None] = [None] * len(imu)
     for k, values in enumerate(imu):
+        if shoulder_m is not None and np.isfinite(shoulder_m[k]).all():
+            predictor.set_shoulder(shoulder_m[k])
         sternum = None if torso is None else torso[k]
         prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k, torso=sternum))
         if prediction.target_m is not None:
@@ -262,11 +268,12 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     blocks = reaches.stance_block()
     trials = []
     for e in range(len(reaches)):
-        if config.shoulder == "known":  # in place of any calibrated place: no offset on top (a body's arm scale stays)
+        if config.shoulder != "estimate":  # in place of a calibrated place: no offset on top (the arm scale stays)
             predictor.set_offset(None)
             predictor.set_shoulder(reaches.shoulder[e, 0])
         torso = None if reaches.torso is None else reaches.torso[e]
-        streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit, torso)
+        tracked = reaches.shoulder[e] if config.shoulder == "tracked" else None
+        streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit, torso, tracked)
         place = {"stance": int(blocks[e]), "in_stance": int(e - np.argmax(blocks == blocks[e]))}
         played = []
         for robot in ROBOTS:
