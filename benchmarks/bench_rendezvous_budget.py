@@ -1,0 +1,177 @@
+"""Where the rendezvous loses its successes: the same reaches and the same models under shoulders
+from the model's own estimate to the true one at every sample.
+
+LSTM-Pos on the quick armvec wrist model (as `imureach demo` trains them, seed 0; the default
+campaign, which p2 and p3 are not in), 200 reaches per participant in one hand-over session each
+(seed 2000), predictive and reactive robots. Conditions, each a run of `imureach rendezvous`:
+
+- own: the model's own shoulder estimate (the shoulder prior);
+- measured: the person's measures (arm scale, shoulder height; `--measured-body`);
+- calibrated: the measures and self-calibration from every hand-over (`--self-calibrate`);
+- known: the measures' arm scale and each reach's true shoulder at its start (`--shoulder-known`);
+- tracked: the measures' arm scale and the true shoulder at every sample (`--shoulder-tracked`).
+
+With ``--torso`` the armvec model that reads the sternum band runs the own, calibrated and known
+conditions too (the participants wear the band). Success within 60 mm, % [Wilson 95 % CI]; the
+share from the second reach of a stance on (a hand-over in that stance seen before); the target
+error at the reach's end (median). What each shoulder costs is the difference to the next row.
+
+    python benchmarks/bench_rendezvous_budget.py [--reaches 200] [--torso]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import write_section  # noqa: E402
+
+NAME = "rendezvous-budget"
+PARTICIPANTS = ("p1", "p2", "p3")
+CONDITIONS = {
+    "own": {},
+    "measured": {"measured_body": True},
+    "calibrated": {"measured_body": True, "self_calibrate": True},
+    "known": {"measured_body": True, "shoulder": "known"},
+    "tracked": {"measured_body": True, "shoulder": "tracked"},
+}
+TORSO_CONDITIONS = ("own", "calibrated", "known")
+GOALS = {"own": (60, 55, 55), "known": (90, 85, 85)}  # the target issue's goals, p1 / p2 / p3, %
+
+
+def _train(folder: str, torso: bool) -> str:
+    """LSTM-Pos (quick) on the quick armvec model, reading the sternum band or not: its folder."""
+    import torch
+
+    from imureach.models.armvec import ArmVecModelConfig
+    from imureach.models.checkpoint import save_checkpoint
+    from imureach.models.target import TargetModelConfig
+    from imureach.sim.config import SimulatorConfig, TorsoConfig
+    from imureach.sim.simulator import simulate_dataset
+    from imureach.train.armvec import train_armvec
+    from imureach.train.default_models import best_wrist_training
+    from imureach.train.profiles import training_profile
+    from imureach.train.target import train_target
+
+    torch.set_num_threads(1)
+    dataset = simulate_dataset(SimulatorConfig(torso=TorsoConfig(enabled=torso)))
+    profile = training_profile("quick").with_seed(0)
+    wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso), best_wrist_training(profile.wrist),
+                         progress=False)
+    target = train_target(dataset, wrist, TargetModelConfig(), profile.target, progress=False)
+    return str(save_checkpoint(target, Path(folder) / ("lstm_pos_torso" if torso else "lstm_pos")))
+
+
+def _study(model: str, condition: str, torso: bool, reaches: int, folder: str) -> dict:
+    import torch
+
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.robot.rendezvous import run_study
+    from imureach.robot.study import StudyConfig
+
+    torch.set_num_threads(1)
+    started = time.perf_counter()
+    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[condition])
+    out = Path(folder) / f"{condition}{'_torso' if torso else ''}"
+    result = run_study(load_checkpoint(model), config, out, condition, show_trials=0, progress=False)
+    later = {}
+    for person in PARTICIPANTS:
+        mine = [t for t in result.trials if t.robot == "predictive" and t.participant == person and t.in_stance >= 1]
+        later[person] = {"successes": sum(t.success for t in mine), "n": len(mine)}
+    return {"condition": condition, "torso": torso, "summary": result.summary, "later": later,
+            "seconds": time.perf_counter() - started}
+
+
+def _wilson(successes: int, n: int) -> tuple[float, float]:
+    from imureach.robot.report import wilson
+
+    return wilson(successes, n)
+
+
+def _cell(rate: float, low: float, high: float) -> str:
+    return f"{100 * rate:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def _success(run: dict, person: str, robot: str = "predictive") -> float:
+    return run["summary"][person][robot]["success"]
+
+
+def report(runs: list[dict], reaches: int) -> str:
+    lines = ["LSTM-Pos on the quick armvec wrist model (seed 0, trained on p1's default campaign), "
+             f"{reaches} reaches per participant in one hand-over session each (seed 2000), the same reaches "
+             "in every condition. Success within 60 mm, % [Wilson 95 % CI]; *from 2nd*: the predictive robot's "
+             "success from the second reach of each stance on; *end error*: the predictive robot's target error "
+             "at the reach's end, median, mm. Conditions: own = the model's shoulder estimate; measured = the "
+             "person's measures; calibrated = measures + self-calibration from the hand-overs; known = measures' "
+             "arm scale + each reach's true shoulder at its start; tracked = the same + the true shoulder at every "
+             "sample (the trunk's lean too). Studies: "
+             + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
+             + " (2 shared cores).", "",
+             "| wrist model | condition | participant | predictive | reactive | from 2nd | end error |",
+             "|---|---|---|---:|---:|---:|---:|"]
+    for run in runs:
+        for person in PARTICIPANTS:
+            entry = run["summary"][person]
+            later = run["later"][person]
+            low, high = _wilson(later["successes"], later["n"])
+            rate = later["successes"] / later["n"] if later["n"] else math.nan
+            error = entry["predictive"]["target_error_mm_median"]
+            cells = [_cell(entry[r]["success"], *entry[r]["ci95"]) for r in ("predictive", "reactive")]
+            lines.append(f"| armvec{' + torso' if run['torso'] else ''} | {run['condition']} | {person} | "
+                         f"{cells[0]} | {cells[1]} | {_cell(rate, low, high)} | "
+                         f"{'-' if error is None else f'{error:.0f}'} |")
+    lines += ["", *findings(runs)]
+    return "\n".join(lines) + "\n"
+
+
+def findings(runs: list[dict]) -> list[str]:
+    """Computed from the table: what the shoulder costs at each step, and the goals."""
+    two_band = {r["condition"]: r for r in runs if not r["torso"]}
+    order = [c for c in CONDITIONS if c in two_band]
+    lines = []
+    for better, worse in zip(order[::-1], order[::-1][1:]):
+        gaps = ", ".join(f"{p} {100 * (_success(two_band[better], p) - _success(two_band[worse], p)):+.1f}"
+                         for p in PARTICIPANTS)
+        lines.append(f"- {better} minus {worse} (predictive success, points): {gaps}.")
+    for condition, goals in GOALS.items():
+        if condition in two_band:
+            met = [100 * _success(two_band[condition], p) >= g for p, g in zip(PARTICIPANTS, goals)]
+            shown = ", ".join(f"{p} {100 * _success(two_band[condition], p):.1f} % (goal {g})"
+                              for p, g in zip(PARTICIPANTS, goals))
+            verdict = "met" if all(met) else f"not met for {', '.join(p for p, m in zip(PARTICIPANTS, met) if not m)}"
+            lines.append(f"- Goal, {condition}: {shown}: {verdict}.")
+    torso = {r["condition"]: r for r in runs if r["torso"]}
+    for condition in torso:
+        gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(two_band[condition], p)):+.1f}"
+                          for p in PARTICIPANTS)
+        lines.append(f"- With the torso band minus without, {condition} (points): {gains}.")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reaches", type=int, default=200)
+    parser.add_argument("--torso", action="store_true", help="also the armvec model reading the sternum band")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        with ProcessPoolExecutor(max_workers=2) as pool:
+            bands = [False, True] if args.torso else [False]
+            models = dict(zip(bands, pool.map(_train, [folder] * len(bands), bands)))
+            plan = [(c, False) for c in CONDITIONS] + ([(c, True) for c in TORSO_CONDITIONS] if args.torso else [])
+            runs = list(pool.map(_study, [models[t] for _, t in plan], [c for c, _ in plan], [t for _, t in plan],
+                                 [args.reaches] * len(plan), [folder] * len(plan)))
+    body = report(runs, args.reaches)
+    print(body)
+    command = f"python benchmarks/bench_rendezvous_budget.py --reaches {args.reaches}" + (" --torso" * args.torso)
+    write_section(NAME, command, body, {"runs": runs})
+
+
+if __name__ == "__main__":
+    main()
