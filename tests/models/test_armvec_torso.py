@@ -240,3 +240,25 @@ def test_a_hand_over_is_learnt_with_the_torso_where_the_model_reads_it(torso_mod
     # estimate, the model's own shoulder, is where the torso shows
     assert not np.allclose(held_estimate(predictor, "offset", values, 60.0, torso=torso),
                            held_estimate(predictor, "offset", values, 60.0))
+
+
+def test_calibration_touches_are_estimated_with_the_torso_where_the_model_reads_it(
+        torso_model: Checkpoint, torso_dataset: Dataset, tmp_path: Path) -> None:
+    from imureach.calibration.apply import fit_profile
+    from imureach.calibration.fit import held_estimate, touch_label
+    from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS
+    from imureach.record.calibrate import touches_from_dataset
+
+    folder = tmp_path / "three-band"
+    write_dataset(torso_dataset, folder)
+    touches = touches_from_dataset(folder, torso_dataset.meta.participants[0].name, 3)
+    np.testing.assert_array_equal(touches[0].imu, torso_dataset.frames(IMU_CHANNELS)[0])
+    np.testing.assert_array_equal(touches[0].torso, torso_dataset.frames(TORSO_CHANNELS)[0])
+    predictor = StreamingPredictor(torso_model, REPLAY)
+    board = torso_dataset.meta.board
+    profile = fit_profile(predictor, torso_model, "p1", [(t.cell, t.imu, t.torso) for t in touches], 60.0, board)
+    expected = [touch_label(board, t.cell, 0.045) - held_estimate(predictor, "offset", t.imu, 60.0, torso=t.torso)
+                for t in touches]
+    np.testing.assert_allclose([touch.implied_m for touch in profile.touches], expected, atol=1e-6)
+    two_band = fit_profile(predictor, torso_model, "p1", [(t.cell, t.imu) for t in touches], 60.0, board)
+    assert not np.allclose(profile.value_m, two_band.value_m)  # the torso is read, not dropped

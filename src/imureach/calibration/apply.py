@@ -92,16 +92,19 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
                 hand_depth_m: float = 0.045, body_m=None, gate_m: float = GATE_M, space: str | None = None
                 ) -> Profile:
     """The profile of ``participant`` from touches: (cell, (T, 18) IMU values of the reach to it and
-    the hold there) each. ``predictor`` runs ``checkpoint``; it is left as it was."""
+    the hold there) each, or (cell, IMU values, (T, 9) sternum band readings or None) where the
+    third band was worn (a model that reads it estimates with it). ``predictor`` runs
+    ``checkpoint``; it is left as it was."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
     scale = arm_scale_for(checkpoint, body_m)
-    labels = [touch_label(board, cell, hand_depth_m) for cell, _ in touches]
+    touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
+    labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
     saved = predictor.arm_scale
     predictor.set_arm_scale(scale)
     try:
-        implied = np.array([implied_correction(predictor, space, imu, label, rate_hz)
-                            for (_, imu), label in zip(touches, labels)])
+        implied = np.array([implied_correction(predictor, space, imu, label, rate_hz, torso=torso)
+                            for (_, imu, torso), label in zip(touches, labels)])
     finally:
         predictor.set_arm_scale(saved)
     fit = robust_mean(implied, gate_m)
@@ -109,7 +112,7 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
         participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
         value_m=_tuple(fit.value_m), body_m=None if body_m is None else _tuple(body_m),
         touches=tuple(Touch(cell, _tuple(label), _tuple(value), bool(used))
-                      for (cell, _), label, value, used in zip(touches, labels, implied, fit.used)),
+                      for (cell, _, _), label, value, used in zip(touches, labels, implied, fit.used)),
         hand_depth_m=hand_depth_m, arm_scale=scale, updated_unix_s=time.time())
 
 

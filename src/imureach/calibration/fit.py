@@ -46,11 +46,12 @@ def touch_label(board: Board, cell: str, hand_depth_m: float) -> np.ndarray:
 
 
 def implied_correction(predictor: StreamingPredictor, space: str, imu: np.ndarray, label_m: np.ndarray,
-                       rate_hz: float, hold_s: float = HOLD_S) -> np.ndarray:
+                       rate_hz: float, hold_s: float = HOLD_S, torso: np.ndarray | None = None) -> np.ndarray:
     """(3,) m: the shoulder (space "shoulder") or offset (space "offset") that makes the model's
-    mean estimate over the touch's last ``hold_s`` ((T, 18) IMU values) equal its label. With the
-    shoulder given as the origin, an armvec model's estimate is the arm vector itself."""
-    return np.asarray(label_m, dtype=np.float64) - held_estimate(predictor, space, imu, rate_hz, hold_s)
+    mean estimate over the touch's last ``hold_s`` ((T, 18) IMU values; ``torso``: the same
+    samples' (T, 9) sternum band readings, or None) equal its label. With the shoulder given as
+    the origin, an armvec model's estimate is the arm vector itself."""
+    return np.asarray(label_m, dtype=np.float64) - held_estimate(predictor, space, imu, rate_hz, hold_s, torso)
 
 
 def held_estimate(predictor: StreamingPredictor, space: str, imu: np.ndarray, rate_hz: float,

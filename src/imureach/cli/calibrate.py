@@ -69,7 +69,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
         raise InputError("--source is needed for touches: serial:PORT (e.g. serial:/dev/ttyACM0) or replay:DATASET")
     cells = _cells(args, predictor.board)
     touches = _touches(args, cells, predictor.board, body)
-    profile = fit_profile(predictor, checkpoint, args.participant, [(t.cell, t.imu) for t in touches],
+    profile = fit_profile(predictor, checkpoint, args.participant, [(t.cell, t.imu, t.torso) for t in touches],
                           predictor.sample_rate_hz, predictor.board, args.hand_depth, body, space=args.correction)
     write_profile(profile, args.out)
     for touch in profile.touches:

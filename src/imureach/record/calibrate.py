@@ -16,7 +16,7 @@ import numpy as np
 
 from imureach.data.board import Board
 from imureach.data.dataset import read_dataset
-from imureach.data.schema import IMU_CHANNELS
+from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS
 from imureach.errors import InputError
 from imureach.record.build import BuildConfig, recorded_episodes
 from imureach.record.plan import Prompt
@@ -27,6 +27,7 @@ from imureach.record.recording import Recording
 class TouchEpisode:
     cell: str
     imu: np.ndarray  # (T, 18) IMU values, dataset units, from before the reach to the hold
+    torso: np.ndarray | None = None  # (T, 9) the sternum band's readings (NaN where it had none); None: two bands
 
 
 def spread_cells(board: Board, count: int) -> list[str]:
@@ -59,7 +60,8 @@ def touches_from_recording(recording: Recording) -> list[TouchEpisode]:
         first = int(np.searchsorted(segment.counter, episode.start_counter))
         counters = segment.counter[first:first + length]
         if len(counters) == length and (counters == episode.start_counter + np.arange(length)).all():
-            touches.append(TouchEpisode(str(episode.prompted_cell), segment.values[first:first + length]))
+            torso = None if segment.torso is None else segment.torso[first:first + length]
+            touches.append(TouchEpisode(str(episode.prompted_cell), segment.values[first:first + length], torso))
     if not touches:
         raise InputError(f"{recording.folder}: no whole touch recorded (each lost samples or none was made); "
                          "calibrate again")
@@ -82,4 +84,6 @@ def touches_from_dataset(folder: Path, participant: str, count: int, cells: list
         raise InputError(f"{folder} holds {len(mine)} episodes of {participant} to those cells, fewer than the "
                          f"{count} touches asked for; ask for fewer (--touches)")
     imu = dataset.frames(IMU_CHANNELS)
-    return [TouchEpisode(str(table.target_cell[e]), imu[e]) for e in mine[:count]]
+    torso = dataset.frames(TORSO_CHANNELS) if dataset.has_torso else None
+    return [TouchEpisode(str(table.target_cell[e]), imu[e], None if torso is None else torso[e])
+            for e in mine[:count]]

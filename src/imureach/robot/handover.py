@@ -33,9 +33,10 @@ def calibrate(predictor: StreamingPredictor, checkpoint, reaches: Reaches, touch
               body_m=None) -> Profile:
     """The participant's profile from their first ``touches`` reaches, labelled by their cells;
     ``body_m``: their measures, for the arm scale."""
+    torso = [None] * touches if reaches.torso is None else list(reaches.torso[:touches])
     return fit_profile(predictor, checkpoint, reaches.participant,
-                       [(str(reaches.cells[e]), reaches.imu[e]) for e in range(touches)], reaches.sample_rate_hz,
-                       predictor.board, body_m=body_m, space=space)
+                       [(str(reaches.cells[e]), reaches.imu[e], torso[e]) for e in range(touches)],
+                       reaches.sample_rate_hz, predictor.board, body_m=body_m, space=space)
 
 
 def contact_of(reaches: Reaches, e: int, tcp_m: np.ndarray, contact_mm: float, grasp_noise_mm: float,
