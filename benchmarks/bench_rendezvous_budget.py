@@ -11,8 +11,9 @@ campaign, which p2 and p3 are not in), 200 reaches per participant in one hand-o
 - known: the measures' arm scale and each reach's true shoulder at its start (`--shoulder-known`);
 - tracked: the measures' arm scale and the true shoulder at every sample (`--shoulder-tracked`).
 
-With ``--torso`` the armvec model that reads the sternum band runs the own, calibrated and known
-conditions too (the participants wear the band). Success within 60 mm, % [Wilson 95 % CI]; the
+With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
+it) runs the own, calibrated and known conditions too (the participants wear the band), the last
+two with and without the lean added to the given shoulder. Success within 60 mm, % [Wilson 95 % CI]; the
 share from the second reach of a stance on (a hand-over in that stance seen before); the target
 error at the reach's end (median). What each shoulder costs is the difference to the next row.
 
@@ -42,7 +43,10 @@ CONDITIONS = {
     "known": {"measured_body": True, "shoulder": "known"},
     "tracked": {"measured_body": True, "shoulder": "tracked"},
 }
-TORSO_CONDITIONS = ("own", "calibrated", "known")
+# with the sternum band: a given shoulder moves with the trunk's lean the model estimates from it;
+# "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`)
+TORSO_CONDITIONS = {"own": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False}, "known": {},
+                    "known, no lean": {"trunk_lean": False}}
 GOALS = {"own": (60, 55, 55), "known": (90, 85, 85)}  # the target issue's goals, p1 / p2 / p3, %
 
 
@@ -63,8 +67,8 @@ def _train(folder: str, torso: bool) -> str:
     torch.set_num_threads(1)
     dataset = simulate_dataset(SimulatorConfig(torso=TorsoConfig(enabled=torso)))
     profile = training_profile("quick").with_seed(0)
-    wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso), best_wrist_training(profile.wrist),
-                         progress=False)
+    wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso, trunk_lean=torso),
+                         best_wrist_training(profile.wrist), progress=False)
     target = train_target(dataset, wrist, TargetModelConfig(), profile.target, progress=False)
     return str(save_checkpoint(target, Path(folder) / ("lstm_pos_torso" if torso else "lstm_pos")))
 
@@ -78,8 +82,10 @@ def _study(model: str, condition: str, torso: bool, reaches: int, folder: str) -
 
     torch.set_num_threads(1)
     started = time.perf_counter()
-    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[condition])
-    out = Path(folder) / f"{condition}{'_torso' if torso else ''}"
+    base = condition.split(",")[0]
+    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[base], **(TORSO_CONDITIONS[condition] if torso
+                                                                             else {}))
+    out = Path(folder) / f"{condition.replace(', ', '_').replace(' ', '_')}{'_torso' if torso else ''}"
     result = run_study(load_checkpoint(model), config, out, condition, show_trials=0, progress=False)
     later = {}
     for person in PARTICIPANTS:
@@ -148,10 +154,21 @@ def findings(runs: list[dict]) -> list[str]:
             verdict = "met" if all(met) else f"not met for {', '.join(p for p, m in zip(PARTICIPANTS, met) if not m)}"
             lines.append(f"- Goal, {condition}: {shown}: {verdict}.")
     torso = {r["condition"]: r for r in runs if r["torso"]}
-    for condition in torso:
+    for condition in (c for c in torso if c in two_band):
         gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(two_band[condition], p)):+.1f}"
                           for p in PARTICIPANTS)
         lines.append(f"- With the torso band minus without, {condition} (points): {gains}.")
+    for condition in (c for c in torso if f"{c}, no lean" in torso):
+        plain = torso[f"{condition}, no lean"]
+        gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(plain, p)):+.1f}"
+                          for p in PARTICIPANTS)
+        lines.append(f"- The trunk's lean added to the given shoulder, {condition} (torso band; points): {gains}.")
+    if "known" in torso:
+        met = [100 * _success(torso["known"], p) >= g for p, g in zip(PARTICIPANTS, GOALS["known"])]
+        lines.append("- Goal, known, with the torso band and its lean: "
+                     + ", ".join(f"{p} {100 * _success(torso['known'], p):.1f} %" for p in PARTICIPANTS)
+                     + (": met." if all(met) else
+                        f": not met for {', '.join(p for p, m in zip(PARTICIPANTS, met) if not m)}."))
     return lines
 
 

@@ -262,3 +262,109 @@ def test_calibration_touches_are_estimated_with_the_torso_where_the_model_reads_
     np.testing.assert_allclose([touch.implied_m for touch in profile.touches], expected, atol=1e-6)
     two_band = fit_profile(predictor, torso_model, "p1", [(t.cell, t.imu) for t in touches], 60.0, board)
     assert not np.allclose(profile.value_m, two_band.value_m)  # the torso is read, not dropped
+
+
+# the trunk's lean (imureach.models.armvec.lean)
+
+LEAN = dataclasses.replace(TORSO, trunk_lean=True)
+
+
+@pytest.fixture(scope="module")
+def lean_model(torso_dataset: Dataset, tmp_path_factory: pytest.TempPathFactory) -> Checkpoint:
+    """A tiny torso model with the trunk's lean, saved and loaded back."""
+    checkpoint = train_armvec(torso_dataset, LEAN, TRAIN, progress=False)
+    return load_checkpoint(save_checkpoint(checkpoint, tmp_path_factory.mktemp("lean") / "armvec"))
+
+
+def test_the_lean_fit_recovers_a_linear_relation_and_measures_from_each_episode_start() -> None:
+    from imureach.models.armvec.lean import N_FEATURES, fit_lean, lean_features
+
+    rng = np.random.default_rng(3)
+    torso = rng.normal(0.0, 1.0, (40, 30, 9)) + np.array([0, 0, 0, 0, 0, 9.8, 20, 0, -30])
+    truth = rng.normal(0.0, 0.01, (N_FEATURES, 3))
+    shoulder = lean_features(torso, torso[:, :1]) @ truth + rng.normal(0, 0.3, (40, 1, 3))  # + each episode's place
+    fit = fit_lean(torso, shoulder, ridge=1e-9)
+    lean = shoulder - shoulder[:, :1]
+    np.testing.assert_allclose(fit.predict(torso, torso[:, :1]), lean, atol=1e-6)
+    with pytest.raises(InputError, match=r"need \(E, T, 9\) readings and \(E, T, 3\) shoulder positions"):
+        fit_lean(torso[0], shoulder[0])
+
+
+def test_a_lean_model_round_trips_and_older_torso_models_have_none(lean_model: Checkpoint,
+                                                                   torso_model: Checkpoint) -> None:
+    fit = lean_model.model.lean()
+    assert fit is not None and np.abs(fit.weights).max() > 0
+    report = lean_model.metrics["trunk_lean"]
+    assert report["val_end_mm"] < report["val_end_without_mm"]  # it explains some of the lean on held-out sessions
+    assert torso_model.model.lean() is None and "trunk_lean" not in torso_model.metrics
+    from imureach.robot.study import StudyConfig, make_predictor
+
+    assert make_predictor(lean_model, StudyConfig(shoulder="known"))._lean is not None
+    for config in (StudyConfig(shoulder="tracked"), StudyConfig(trunk_lean=False)):  # tracked has its lean already
+        assert make_predictor(lean_model, config)._lean is None
+    with pytest.raises(InputError, match="the trunk's lean is estimated from the torso band; set torso_inputs"):
+        ArmVecModelConfig(trunk_lean=True)
+
+
+def test_a_given_shoulder_moves_with_the_lean_since_the_reach_began(lean_model: Checkpoint,
+                                                                    torso_dataset: Dataset) -> None:
+    test = episode_arrays(torso_dataset, "test")
+    imu, torso = test.imu[0], test.torso[0]
+    given = np.array([0.05, -0.45, 0.30], np.float32)
+    _, arm = predict_separated(lean_model, imu[None], torso=torso[None])
+    lean = lean_model.model.lean().predict(torso, torso[0])
+    assert np.abs(lean).max() > 0.002  # the test can tell
+
+    def streamed(config: PredictorConfig, sternum=torso) -> np.ndarray:
+        predictor = StreamingPredictor(lean_model, config)
+        return np.array([predictor.step(ImuSample(values=v, received_s=k / 60.0, seq=k, torso=t)).wrist_m
+                         for k, (v, t) in enumerate(zip(imu, sternum))])
+
+    with_lean = streamed(dataclasses.replace(REPLAY, shoulder_m=tuple(given)))
+    np.testing.assert_allclose(with_lean, given + lean + arm[0], atol=2e-5)
+    without = streamed(dataclasses.replace(REPLAY, shoulder_m=tuple(given), trunk_lean=False))
+    np.testing.assert_allclose(without, given + arm[0], atol=2e-5)
+    own, _ = predict_separated(lean_model, imu[None], torso=torso[None])
+    np.testing.assert_allclose(streamed(REPLAY), own[0], atol=2e-5)  # the model's own shoulder: no lean added
+    # where the torso drops out the given shoulder holds (no reading, no lean), and the lean resumes after
+    dropped = torso.copy()
+    dropped[DROPPED] = np.nan
+    gap = streamed(dataclasses.replace(REPLAY, shoulder_m=tuple(given)), dropped)
+    np.testing.assert_allclose(gap[DROPPED], given + arm[0][DROPPED], atol=2e-5)
+    after = slice(DROPPED.stop, None)
+    np.testing.assert_allclose(gap[after], with_lean[after], atol=2e-5)
+    # one estimate measures the lean from the start it is given
+    predictor = StreamingPredictor(lean_model, REPLAY)
+    single = predictor.wrist_estimate(imu[-1], np.zeros(3), torso=torso[-1], start=torso[0])
+    np.testing.assert_allclose(single, lean[-1] + arm[0][-1], atol=2e-5)
+
+
+def test_under_onset_detection_the_lean_is_measured_from_the_rest_and_held_while_moving(
+        lean_model: Checkpoint, torso_dataset: Dataset) -> None:
+    test = episode_arrays(torso_dataset, "test")
+    predictor = StreamingPredictor(lean_model, PredictorConfig(onset="detect", shoulder_m=(0.0, -0.45, 0.3)))
+    starts, moving = [], []
+    for k, (values, torso) in enumerate(zip(test.imu[0], test.torso[0])):
+        predictor.step(ImuSample(values=values, received_s=k / 60.0, seq=k, torso=torso))
+        starts.append(predictor._lean_start.copy())
+        moving.append(predictor._detector.moving)
+    starts, moving = np.array(starts), np.array(moving)
+    assert moving.any() and not moving[0]
+    held = np.flatnonzero(moving[:-1]) + 1  # each sample after one where the arm moved
+    np.testing.assert_array_equal(starts[held], starts[held - 1])
+    still = np.flatnonzero(~moving[:-1]) + 1
+    assert not np.array_equal(starts[still], starts[still - 1])  # at rest it follows the readings
+
+
+def test_a_touch_implies_the_shoulder_before_the_reach(lean_model: Checkpoint, torso_dataset: Dataset) -> None:
+    from imureach.calibration.fit import HOLD_S, implied_correction
+
+    test = episode_arrays(torso_dataset, "test")
+    imu, torso = test.imu[0], test.torso[0]
+    predictor = StreamingPredictor(lean_model, REPLAY)
+    label = np.array([0.1, -0.05, 0.4])
+    implied = implied_correction(predictor, "shoulder", imu, label, 60.0, torso=torso)
+    count = round(HOLD_S * 60.0)
+    _, arm = predict_separated(lean_model, imu[None], torso=torso[None])
+    lean = lean_model.model.lean().predict(torso, torso[0])
+    np.testing.assert_allclose(implied, label - (arm[0][-count:] + lean[-count:]).mean(axis=0), atol=2e-5)

@@ -48,21 +48,28 @@ def touch_label(board: Board, cell: str, hand_depth_m: float) -> np.ndarray:
 def implied_correction(predictor: StreamingPredictor, space: str, imu: np.ndarray, label_m: np.ndarray,
                        rate_hz: float, hold_s: float = HOLD_S, torso: np.ndarray | None = None) -> np.ndarray:
     """(3,) m: the shoulder (space "shoulder") or offset (space "offset") that makes the model's
-    mean estimate over the touch's last ``hold_s`` ((T, 18) IMU values; ``torso``: the same
-    samples' (T, 9) sternum band readings, or None) equal its label. With the shoulder given as
-    the origin, an armvec model's estimate is the arm vector itself."""
-    return np.asarray(label_m, dtype=np.float64) - held_estimate(predictor, space, imu, rate_hz, hold_s, torso)
+    mean estimate over the touch's last ``hold_s`` ((T, 18) IMU values, from the reach's start;
+    ``torso``: the same samples' (T, 9) sternum band readings, or None) equal its label. With the
+    shoulder given as the origin, an armvec model's estimate is the arm vector itself, and, with
+    the trunk's lean estimated, the lean since the touch's first sample: the shoulder implied is
+    where it stood before the reach."""
+    start = None if torso is None else torso[0]
+    return np.asarray(label_m, dtype=np.float64) - held_estimate(predictor, space, imu, rate_hz, hold_s, torso,
+                                                                 start)
 
 
 def held_estimate(predictor: StreamingPredictor, space: str, imu: np.ndarray, rate_hz: float,
-                  hold_s: float = HOLD_S, torso: np.ndarray | None = None) -> np.ndarray:
+                  hold_s: float = HOLD_S, torso: np.ndarray | None = None, start: np.ndarray | None = None
+                  ) -> np.ndarray:
     """(3,) m: the uncorrected estimate (the arm vector, for space "shoulder") over the last ``hold_s``;
     ``torso``: the same samples' (T, 9) sternum band readings, for a wrist model that reads it (None:
-    its two-band path)."""
+    its two-band path); ``start``: the (9,) reading at the reach's start, which a model's trunk lean
+    is measured from (None: the predictor's current reach's)."""
     shoulder = np.zeros(3) if space == "shoulder" else None
     count = max(1, round(hold_s * rate_hz))
     sternum = [None] * count if torso is None else list(torso[-count:])
-    held = np.array([predictor.wrist_estimate(values, shoulder, torso=t) for values, t in zip(imu[-count:], sternum)])
+    held = np.array([predictor.wrist_estimate(values, shoulder, torso=t, start=start)
+                     for values, t in zip(imu[-count:], sternum)])
     if not np.isfinite(held).all():
         raise InputError("the wrist model gave no estimate while the hand rested at the cell (a band absent, or "
                          "values out of range); touch the cell again")

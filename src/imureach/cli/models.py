@@ -23,7 +23,8 @@ def _add_train(commands) -> None:
                        help="armvec: the participant's height and segment lengths as inputs (train on a population)")
     wrist.add_argument("--torso-inputs", action="store_true",
                        help="armvec: the torso band's tilt and heading as inputs, with a two-band path where it is "
-                            "absent (a dataset simulated or recorded with the torso band)")
+                            "absent, and the trunk's lean from it (a dataset simulated or recorded with the torso "
+                            "band)")
     wrist.add_argument("--mount-augment", action="store_true",
                        help="train on samples turned as if the bands had been put on otherwise (12 deg about the "
                             "segment, 3 deg about each cross axis)")
@@ -120,8 +121,8 @@ def _run_train_wrist(args: argparse.Namespace) -> int:
     for flag, given in (("--body-inputs", args.body_inputs), ("--torso-inputs", args.torso_inputs)):
         if given and args.kind != "armvec":
             raise InputError(f"{flag} is for an armvec model: add --kind armvec")
-    extra = {name: True for name, given in (("body_inputs", args.body_inputs), ("torso_inputs", args.torso_inputs))
-             if given}
+    extra = {name: True for name, given in (("body_inputs", args.body_inputs), ("torso_inputs", args.torso_inputs),
+                                            ("trunk_lean", args.torso_inputs)) if given}
     model_config = config_type(feature_set=args.feature_set, hidden_sizes=hidden, **extra)
     train_config = _train_config(args, WristTrainConfig())
     if args.mount_augment:

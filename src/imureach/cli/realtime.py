@@ -111,6 +111,9 @@ def _add_stream(commands) -> None:
                    help="stop with an error after this long without samples (default: wait until stopped)")
     p.add_argument("--shoulder", metavar="X,Y,Z", help="the shoulder's place, m, board frame, for an armvec "
                    "wrist model (default: the model's own estimate)")
+    p.add_argument("--no-trunk-lean", action="store_true",
+                   help="keep a given shoulder (--shoulder, a profile, hand-overs) where it is through a reach, not "
+                        "moved with the trunk's lean that a torso model estimates")
     _body_options(p)
     p.add_argument("--profile", type=Path, metavar="FILE", help="the participant's profile from `imureach calibrate` "
                    "(their correction to this model; refused for another model or, with --participant, person)")
@@ -244,7 +247,8 @@ def _run_stream(args: argparse.Namespace) -> int:
     stop = Event()
     checkpoint = load_checkpoint(args.model)
     config = PredictorConfig(runtime=args.runtime, onset=args.onset, onnx_threads=args.threads,
-                             shoulder_m=_shoulder(args.shoulder), body_m=_stream_body(args, checkpoint))
+                             shoulder_m=_shoulder(args.shoulder), body_m=_stream_body(args, checkpoint),
+                             trunk_lean=not args.no_trunk_lean)
     predictor = StreamingPredictor(checkpoint, config)
     if args.learn_from is not None and args.profile is None:
         raise InputError("--learn-from needs --profile FILE, the profile it corrects (`imureach calibrate --touches 0` "

@@ -84,6 +84,9 @@ def _add_rendezvous(commands) -> None:
     p.add_argument("--torso", action="store_true",
                    help="the participants wear the third band, on the sternum (for a wrist model that reads it: "
                         "`train wrist --kind armvec --torso-inputs`); the same reaches otherwise")
+    p.add_argument("--no-trunk-lean", action="store_true",
+                   help="keep a given shoulder (calibration, hand-overs, --shoulder-known) where it was at the "
+                        "reach's start, not moved with the trunk's lean that a torso model estimates")
     _planner_options(p)
     _commit_options(p)
     from imureach.cli.view import add_rerun_option
@@ -105,7 +108,8 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args),
                          shoulder=_shoulder(args), session=args.session,
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
-                         measured_body=args.measured_body, commit=_commit_config(args), torso=args.torso)
+                         measured_body=args.measured_body, commit=_commit_config(args), torso=args.torso,
+                         trunk_lean=not args.no_trunk_lean)
     profiles = _profiles(args.profile or [])
     view = rerun_study_view(args.rerun)  # None without --rerun; a bad path is refused before any model is trained
     try:

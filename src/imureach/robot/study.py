@@ -64,6 +64,9 @@ class StudyConfig:
     # the participants wear the third band, on the sternum: its readings travel with every sample
     # (the arm's are those of the same reaches without it), for a wrist model that reads it
     torso: bool = False
+    # a given shoulder (calibration, hand-overs, "known") moves with the trunk's lean where the
+    # wrist model estimates it from the torso band (PredictorConfig.trunk_lean); never "tracked"'s
+    trunk_lean: bool = True
 
     def __post_init__(self) -> None:
         if self.reaches < 1:
@@ -310,4 +313,6 @@ def make_predictor(checkpoint, config: StudyConfig, body_m: tuple[float, float, 
                    ) -> StreamingPredictor:
     """Reaches start at the episode's first sample, as the models were trained (onset none);
     ``body_m``: the participant's body, for a wrist model with body inputs."""
-    return StreamingPredictor(checkpoint, PredictorConfig(runtime=config.runtime, onset="none", body_m=body_m))
+    lean = config.trunk_lean and config.shoulder != "tracked"  # a tracked shoulder has its lean already
+    return StreamingPredictor(checkpoint, PredictorConfig(runtime=config.runtime, onset="none", body_m=body_m,
+                                                          trunk_lean=lean))

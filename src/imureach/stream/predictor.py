@@ -31,6 +31,9 @@ from imureach.stream.sample import ImuSample
 from imureach.stream.threads import check_threads
 
 ONSET_MODES = ("detect", "none")
+# onset "detect": the trunk lean's start reading follows the sternum band while the arm is still
+# with this weight per sample (about 0.25 s at 60 Hz): the rest before a reach, not one sample's noise
+LEAN_START_WEIGHT = 1.0 / 15.0
 log = logging.getLogger(__name__)
 
 
@@ -57,6 +60,10 @@ class PredictorConfig:
     # (kind "armvec"): the one run-time input that replaces the model's own estimate
     # (calibration, a torso band); None: the model's estimate. Refused for a model without one
     shoulder_m: tuple[float, float, float] | None = None
+    # a given shoulder (shoulder_m, a profile, hand-overs) is its place at the reach's start; where
+    # the wrist model estimates the trunk's lean from the torso band (ArmVecModelConfig.trunk_lean),
+    # add the lean since then (False: the given place all through the reach)
+    trunk_lean: bool = True
     # the participant's (height, upper arm, forearm), m, for a wrist model with body inputs
     # (imureach.models.body); None: the model's reference body (its training mean). Refused for
     # a model without body inputs
@@ -132,6 +139,8 @@ class StreamingPredictor:
         # estimates with the torso: imureach.models.registry.predict)
         self._reads_torso = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
+        lean = getattr(self.wrist_model.model, "lean", None) if self.wrist_model else None
+        self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
         self.offset_m: np.ndarray | None = None  # (3,) m added to the outputs (set_offset); None: none
@@ -194,23 +203,27 @@ class StreamingPredictor:
         or a model that does not)."""
         return self._torso
 
-    def wrist_estimate(self, values, shoulder_m=None, torso=None) -> np.ndarray:
+    def wrist_estimate(self, values, shoulder_m=None, torso=None, start=None) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample's (18,) IMU values, with ``shoulder_m``
         given (an armvec model; the origin gives the arm vector itself; None: the model's own), the
         sample's (9,) ``torso`` reading for a model that reads it (None: without it) and no offset.
+        A given shoulder moves with the trunk's lean where the model estimates it: since ``start``,
+        the (9,) torso reading at the reach's start (None: the current reach's, else none).
         Nothing of the predictor's state changes."""
         if self._wrist is None:
             raise StreamError("a plain LSTM has no wrist model to estimate the wrist with")
-        saved, saved_torso = self.shoulder_m, self._torso
+        saved, saved_torso, saved_start = self.shoulder_m, self._torso, self._lean_start
         try:
             if shoulder_m is not None:
                 self.set_shoulder(shoulder_m)
             elif saved is not None:
                 self.shoulder_m = np.full(3, np.nan, np.float32)
-            self._torso = None if torso is None or not self._reads_torso else np.asarray(torso, np.float32)
+            self._torso = _present(torso) if self._reads_torso else None
+            if start is not None:
+                self._lean_start = _present(start)
             return np.asarray(self._wrist_of(np.asarray(values, np.float32)), np.float64)
         finally:
-            self.shoulder_m, self._torso = saved, saved_torso
+            self.shoulder_m, self._torso, self._lean_start = saved, saved_torso, saved_start
 
     def reset(self) -> None:
         """Forget the history: the next sample starts a new reach (onset "none") or waits for one."""
@@ -219,6 +232,7 @@ class StreamingPredictor:
         self._reach_start: int | None = 0 if self.config.onset == "none" else None
         self._reach = 0 if self.config.onset == "none" else -1
         self._last_values: np.ndarray | None = None
+        self._lean_start: np.ndarray | None = None  # (9,) the torso reading the trunk's lean is measured from
         self._held: np.ndarray | None = None
         self._last_target: np.ndarray | None = None
         self._held_extras: tuple[np.ndarray, ...] = ()  # the distribution with the held target
@@ -235,6 +249,8 @@ class StreamingPredictor:
             flags.add("gap")
             if self._bridge(sample.values, sample.lost_before):
                 flags.add("filled")
+        if self._lean is not None:
+            self._follow_lean_start()
         wrist, onset = self._take(sample.values)
         if onset:
             flags.add("onset")
@@ -275,6 +291,17 @@ class StreamingPredictor:
         self._torso_was_there = present
         return present
 
+    def _follow_lean_start(self) -> None:
+        """The reading the trunk's lean is measured from: the reach's first with the torso (onset
+        "none"), or, with onset detection, the readings' running mean while the arm is still,
+        held while it moves."""
+        if self._torso is None:
+            return
+        if self._lean_start is None:
+            self._lean_start = self._torso.copy()
+        elif self.config.onset == "detect" and not self._detector.moving:
+            self._lean_start += np.float32(LEAN_START_WEIGHT) * (self._torso - self._lean_start)
+
     def warm(self) -> None:
         """Run the models once on the latest inputs and discard the result: no state changes, but
         the next sample finds the weights in cache."""
@@ -292,6 +319,7 @@ class StreamingPredictor:
                 self._take(self._last_values + (values - self._last_values) * (k / (lost + 1)))
             return True
         self._history_start = self._count
+        self._lean_start = None  # the reach (onset none) or the rest (detect) begins again after the gap
         self._held = self._last_target = None
         if self._reach_start is not None:
             self._reach_start = self._count if self.config.onset == "none" else None
@@ -328,15 +356,28 @@ class StreamingPredictor:
         return wrist, onset
 
     def _wrist_of(self, values: np.ndarray) -> np.ndarray:
-        """(3,) m: the wrist model's estimate for one sample, its arm vector scaled by ``arm_scale``."""
+        """(3,) m: the wrist model's estimate for one sample, its arm vector scaled by ``arm_scale``;
+        a given shoulder moved by the trunk's lean where the model estimates it."""
+        lean = self._trunk_lean()
         if self.arm_scale == 1.0:
-            return self._wrist(*self._wrist_inputs(values))[0][0]
+            wrist = self._wrist(*self._wrist_inputs(values))[0][0]
+            return wrist if lean is None else wrist + lean
         sample = self._wrist_inputs(values)[0]
         arm = self._wrist(sample, np.zeros((1, 3), np.float32))[0][0]  # the shoulder at the origin: the arm vector
         shoulder = self.shoulder_m
         if not np.isfinite(shoulder).all():  # the model's own shoulder
             shoulder = self._wrist(sample, shoulder[None])[0][0] - arm
+        elif lean is not None:
+            shoulder = shoulder + lean
         return shoulder + np.float32(self.arm_scale) * arm
+
+    def _trunk_lean(self) -> np.ndarray | None:
+        """(3,) m: the trunk's lean since the reach's start, for a given shoulder; None where there
+        is none to add (the model's own shoulder, no estimator, no torso reading or start)."""
+        if (self._lean is None or self._torso is None or self._lean_start is None
+                or not np.isfinite(self.shoulder_m).all()):
+            return None
+        return self._lean.predict(self._torso, self._lean_start).astype(np.float32)
 
     def set_arm_scale(self, scale: float) -> None:
         """From the next sample on, the arm vector times ``scale``: a person whose arm is ``scale``
@@ -423,6 +464,14 @@ def _stepper(target: Checkpoint, config: PredictorConfig, lookback: int) -> Step
     run = make_runtime(config.runtime, target, target.path, config.onnx_threads)
     n_inputs = int(target.model.input_mean.numel())
     return model_kind(target.kind).stepper(run, target.model.config, n_inputs, lookback)
+
+
+def _present(torso) -> np.ndarray | None:
+    """(9,) float32 torso reading, or None where there is none (None, NaN or infinity)."""
+    if torso is None:
+        return None
+    torso = np.asarray(torso, np.float32)
+    return torso if np.isfinite(torso).all() else None
 
 
 def _finite_or_none(position: np.ndarray | None) -> np.ndarray | None:

@@ -20,6 +20,7 @@ from imureach.data.dataset import Dataset
 from imureach.errors import InputError
 from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
+from imureach.models.armvec.lean import select_lean
 from imureach.models.armvec.torso import TORSO_WIDTH, with_torso
 from imureach.models.checkpoint import Checkpoint
 from imureach.train.augment import MountAugmentConfig, random_mounts
@@ -116,6 +117,7 @@ def train_armvec(
         labels = dataclasses.replace(arrays, wrist=shoulder)
         head = fit_shoulder_head(model, *split_by_session(labels, train_config.val_sessions), train_config,
                                  None if state_dir is None else state_dir / "shoulder", progress)
+    lean = fit_trunk_lean(model, arrays, shoulder, train_config.val_sessions) if model_config.trunk_lean else None
     return Checkpoint(
         model=model, kind="armvec", channels=feature_channels(model_config.feature_set),
         sample_rate_hz=dataset.meta.sample_rate_hz, data_hash=dataset.meta.content_hash,
@@ -128,8 +130,20 @@ def train_armvec(
                  # length is measured against (imureach.calibration: the arm scale)
                  "training_body_m": train.body_m.astype(np.float64).mean(axis=0).tolist(),
                  **({} if head is None else {"shoulder": head}),
+                 **({} if lean is None else {"trunk_lean": lean}),
                  "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
     )
+
+
+def fit_trunk_lean(model: ArmVecMLP, arrays: EpisodeArrays, shoulder: np.ndarray, val_sessions: int) -> dict:
+    """Fit the model's trunk-lean estimator in place on the training sessions' torso readings and
+    shoulder marker, its ridge chosen on the held-out sessions (their error at the reach's end
+    against no lean, mm RMS); where none beats no lean the estimator stays zero (no lean added)."""
+    fit_on, held_out = split_by_session(dataclasses.replace(arrays, wrist=shoulder), val_sessions)
+    fit, report = select_lean((fit_on.torso, fit_on.wrist), (held_out.torso, held_out.wrist))
+    if fit is not None:
+        model.set_lean(fit)
+    return report
 
 
 def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays, train_config: WristTrainConfig,

@@ -47,7 +47,7 @@ def train_wrist_kind(dataset: Dataset, kind: str, training: WristTrainConfig, pr
     if kind == "wrist":
         return train_wrist(dataset, WristModelConfig(), training, progress=progress)
     if kind == "armvec":
-        config = ArmVecModelConfig(body_inputs=body_inputs, torso_inputs=torso_inputs)
+        config = ArmVecModelConfig(body_inputs=body_inputs, torso_inputs=torso_inputs, trunk_lean=torso_inputs)
         return train_armvec(dataset, config, best_wrist_training(training), progress=progress)
     raise InputError(f"unknown wrist kind {kind!r}; choose from {', '.join(WRIST_KINDS)}")
 

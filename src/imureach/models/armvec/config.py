@@ -31,6 +31,9 @@ class ArmVecModelConfig(WristModelConfig):
     torso_inputs: bool = False
     torso_dropout: float = 0.2
     torso_mount_deg: float = 4.0
+    # with torso inputs: also the trunk's lean since the reach began, from the torso band
+    # (imureach.models.armvec.lean), which moves a shoulder given at run time with the trunk
+    trunk_lean: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -41,6 +44,11 @@ class ArmVecModelConfig(WristModelConfig):
         if self.torso_inputs and not self.shoulder_hidden_sizes:
             raise InputError("armvec model: torso inputs are read by the shoulder head; give it layers "
                              "(shoulder_hidden_sizes) or drop torso_inputs")
+        if not isinstance(self.trunk_lean, bool):
+            raise InputError(f"armvec model: trunk_lean must be true or false, got {self.trunk_lean!r}")
+        if self.trunk_lean and not self.torso_inputs:
+            raise InputError("armvec model: the trunk's lean is estimated from the torso band; set torso_inputs "
+                             "or drop trunk_lean")
         if not (isinstance(self.torso_dropout, (int, float)) and 0.0 <= self.torso_dropout < 1.0):
             raise InputError(f"armvec model: torso_dropout must be in [0, 1), got {self.torso_dropout!r}")
         if not (isinstance(self.torso_mount_deg, (int, float)) and 0.0 <= self.torso_mount_deg <= 30.0):

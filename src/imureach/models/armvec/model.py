@@ -11,7 +11,8 @@ three values are the person's height and segment lengths (imureach.models.body);
 (imureach.models.armvec.torso), read by the shoulder head alone (the arm vector is what the arm's
 bands see; the torso tells how the body is turned), which ignores the features of a sample whose
 flag is 0. A run time that knows the shoulder better (calibration) gives it in place of the estimate, row by
-row; NaN rows keep the model's own.
+row; NaN rows keep the model's own. With ``trunk_lean`` the model also holds the trunk's lean
+estimator (imureach.models.armvec.lean), which the streaming predictor adds to a given shoulder.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import torch
 from torch import nn
 
 from imureach.models.armvec.config import ArmVecModelConfig
+from imureach.models.armvec.lean import N_FEATURES, LeanFit
 from imureach.models.wrist.model import WristMLP
 
 
@@ -57,6 +59,21 @@ class ArmVecMLP(WristMLP):
         self.register_buffer("shoulder_std", torch.zeros(3))  # m, per axis: the estimate's uncertainty
         self.shoulder_head = (GatedMLP(config.shoulder_config(), n_inputs, config.torso_width)
                               if config.shoulder_hidden_sizes else None)
+        if config.trunk_lean:  # the lean estimator (imureach.models.armvec.lean), fitted after training
+            self.register_buffer("lean_mean", torch.zeros(N_FEATURES))
+            self.register_buffer("lean_scale", torch.ones(N_FEATURES))
+            self.register_buffer("lean_weights", torch.zeros(N_FEATURES + 1, 3))
+
+    def set_lean(self, fit: LeanFit) -> None:
+        for name, value in (("lean_mean", fit.mean), ("lean_scale", fit.scale), ("lean_weights", fit.weights)):
+            getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
+
+    def lean(self) -> LeanFit | None:
+        """The trunk's lean estimator, or None for a model without one."""
+        if not self.config.trunk_lean:
+            return None
+        return LeanFit(*(getattr(self, name).detach().cpu().numpy().astype(np.float64)
+                         for name in ("lean_mean", "lean_scale", "lean_weights")))
 
     def reference_body(self) -> np.ndarray | None:
         """(3,) m: the training frames' mean body (imureach.models.body), which stands in where a
