@@ -12,8 +12,8 @@ campaign, which p2 and p3 are not in), 200 reaches per participant in one hand-o
 - tracked: the measures' arm scale and the true shoulder at every sample (`--shoulder-tracked`).
 
 With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
-it) runs the own, calibrated and known conditions too (the participants wear the band), the last
-two with and without the lean added to the given shoulder. Success within 60 mm, % [Wilson 95 % CI]; the
+it) runs the own, measured, calibrated and known conditions too (the participants wear the band),
+the last two with and without the lean added to the given shoulder. Success within 60 mm, % [Wilson 95 % CI]; the
 share from the second reach of a stance on (a hand-over in that stance seen before); the target
 error at the reach's end (median). What each shoulder costs is the difference to the next row.
 
@@ -45,8 +45,8 @@ CONDITIONS = {
 }
 # with the sternum band: a given shoulder moves with the trunk's lean the model estimates from it;
 # "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`)
-TORSO_CONDITIONS = {"own": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False}, "known": {},
-                    "known, no lean": {"trunk_lean": False}}
+TORSO_CONDITIONS = {"own": {}, "measured": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False},
+                    "known": {}, "known, no lean": {"trunk_lean": False}}
 GOALS = {"own": (60, 55, 55), "known": (90, 85, 85)}  # the target issue's goals, p1 / p2 / p3, %
 
 
