@@ -47,7 +47,9 @@ CONDITIONS = {
 # "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`)
 TORSO_CONDITIONS = {"own": {}, "measured": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False},
                     "known": {}, "known, no lean": {"trunk_lean": False}}
-GOALS = {"own": (60, 55, 55), "known": (90, 85, 85)}  # the target issue's goals, p1 / p2 / p3, %
+# the goals, p1 / p2 / p3, %: with the shoulder prior (measures or not), and with the shoulder known
+# or calibrated
+GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "calibrated": (90, 85, 85), "known": (90, 85, 85)}
 
 
 def _train(folder: str, torso: bool) -> str:
@@ -146,13 +148,6 @@ def findings(runs: list[dict]) -> list[str]:
         gaps = ", ".join(f"{p} {100 * (_success(two_band[better], p) - _success(two_band[worse], p)):+.1f}"
                          for p in PARTICIPANTS)
         lines.append(f"- {better} minus {worse} (predictive success, points): {gaps}.")
-    for condition, goals in GOALS.items():
-        if condition in two_band:
-            met = [100 * _success(two_band[condition], p) >= g for p, g in zip(PARTICIPANTS, goals)]
-            shown = ", ".join(f"{p} {100 * _success(two_band[condition], p):.1f} % (goal {g})"
-                              for p, g in zip(PARTICIPANTS, goals))
-            verdict = "met" if all(met) else f"not met for {', '.join(p for p, m in zip(PARTICIPANTS, met) if not m)}"
-            lines.append(f"- Goal, {condition}: {shown}: {verdict}.")
     torso = {r["condition"]: r for r in runs if r["torso"]}
     for condition in (c for c in torso if c in two_band):
         gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(two_band[condition], p)):+.1f}"
@@ -163,13 +158,24 @@ def findings(runs: list[dict]) -> list[str]:
         gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(plain, p)):+.1f}"
                           for p in PARTICIPANTS)
         lines.append(f"- The trunk's lean added to the given shoulder, {condition} (torso band; points): {gains}.")
-    if "known" in torso:
-        met = [100 * _success(torso["known"], p) >= g for p, g in zip(PARTICIPANTS, GOALS["known"])]
-        lines.append("- Goal, known, with the torso band and its lean: "
-                     + ", ".join(f"{p} {100 * _success(torso['known'], p):.1f} %" for p in PARTICIPANTS)
-                     + (": met." if all(met) else
-                        f": not met for {', '.join(p for p, m in zip(PARTICIPANTS, met) if not m)}."))
+    for band, by_condition in (("", two_band), (", with the torso band", torso)):
+        for condition in (c for c in GOALS if c in by_condition):
+            lines.append(_goal_line(by_condition[condition], f"{condition}{band}", GOALS[condition]))
+        if "calibrated" in by_condition:  # from the second hand-over of a stance on: at least 90 % each
+            later = by_condition["calibrated"]["later"]
+            rates = {p: later[p]["successes"] / later[p]["n"] for p in PARTICIPANTS if later[p]["n"]}
+            missed = [p for p, rate in rates.items() if rate < 0.9]
+            lines.append(f"- Goal, calibrated{band}, from the second reach of a stance on: "
+                         + ", ".join(f"{p} {100 * rate:.1f} %" for p, rate in rates.items()) + " (goal 90): "
+                         + ("met." if not missed else f"not met for {', '.join(missed)}."))
     return lines
+
+
+def _goal_line(run: dict, label: str, goals: tuple[int, ...]) -> str:
+    met = [100 * _success(run, p) >= g for p, g in zip(PARTICIPANTS, goals)]
+    shown = ", ".join(f"{p} {100 * _success(run, p):.1f} % (goal {g})" for p, g in zip(PARTICIPANTS, goals))
+    missed = [p for p, m in zip(PARTICIPANTS, met) if not m]
+    return f"- Goal, {label}: {shown}: " + ("met." if not missed else f"not met for {', '.join(missed)}.")
 
 
 def main() -> None:
