@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from imureach.cli import main
 from imureach.data.dataset import write_dataset
 from imureach.errors import InputError
 from imureach.models.checkpoint import load_checkpoint
@@ -52,9 +53,14 @@ def test_with_the_torso_the_plan_adds_a_torso_armvec_model_that_the_targets_on_a
         Job("target", 0, torso=True)
 
 
-def test_a_two_band_dataset_asked_for_the_torso_is_refused(small_dataset_dir: Path, tmp_path: Path) -> None:
+def test_a_two_band_dataset_asked_for_the_torso_is_refused(small_dataset_dir: Path, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(InputError, match=r"--torso: the dataset .* has no torso band \(two bands only\); drop --torso"):
         reproduce("tiny", tmp_path / "report", data=small_dataset_dir, torso=True)
+    out = tmp_path / "cli"
+    assert main(["reproduce", "--profile", "tiny", "--data", str(small_dataset_dir), "--torso", "--out",
+                 str(out)]) == 2
+    assert "has no torso band (two bands only); drop --torso" in capsys.readouterr().err
 
 
 def test_the_torso_jobs_read_the_band_and_the_report_sets_them_beside_the_two_band_ones(
