@@ -61,6 +61,7 @@ def test_a_two_band_dataset_asked_for_the_torso_is_refused(small_dataset_dir: Pa
     assert main(["reproduce", "--profile", "tiny", "--data", str(small_dataset_dir), "--torso", "--out",
                  str(out)]) == 2
     assert "has no torso band (two bands only); drop --torso" in capsys.readouterr().err
+    assert not out.exists()  # nothing written
 
 
 def test_the_torso_jobs_read_the_band_and_the_report_sets_them_beside_the_two_band_ones(

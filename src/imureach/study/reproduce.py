@@ -48,6 +48,15 @@ def study_profile(name: str, seeds: int | None = None, wrist_threshold: str | No
     return profile.with_wrist_threshold(wrist_threshold) if wrist_threshold is not None else profile
 
 
+def _given_dataset(data: Path, torso: bool):
+    """The dataset ``data``; refused where the torso band is asked for and it has none."""
+    dataset = read_dataset(data)
+    if torso and not dataset.has_torso:
+        raise InputError(f"--torso: the dataset {data} has no torso band (two bands only); drop --torso, or give a "
+                         "dataset recorded or simulated with the sternum band (imureach simulate --torso)")
+    return dataset
+
+
 def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int | None = None,
               workers: int | None = None, force: bool = False, command: str = "",
               wrist_threshold: str | None = None, wrist_kind: str = "wrist", torso: bool = False) -> int:
@@ -63,18 +72,15 @@ def reproduce(profile_name: str, out: Path, data: Path | None = None, seeds: int
     """
     profile = study_profile(profile_name, seeds, wrist_threshold, wrist_kind)
     check_into(out, REPORT, command="reproduce")  # never into a dataset, a checkpoint or another command's folder
+    given = None if data is None else _given_dataset(data, torso)  # refused before anything is written
     cache = out / CACHE
     cache.mkdir(parents=True, exist_ok=True)
-    if data is None:
+    if given is None:
         profile = profile.with_torso(torso)
         data_path = study_dataset(profile, cache)
         dataset = read_dataset(data_path)
     else:
-        data_path, dataset = data, read_dataset(data)
-        if torso and not dataset.has_torso:
-            raise InputError(f"--torso: the dataset {data} has no torso band (two bands only); drop --torso, "
-                             "or give a dataset recorded or simulated with the sternum band (imureach simulate "
-                             "--torso)")
+        data_path, dataset = data, given
         profile = dataclasses.replace(profile, torso=dataset.has_torso)
     jobs = plan_jobs(profile)
     workers = workers or max(1, min(os.cpu_count() or 1, 2))
