@@ -95,6 +95,35 @@ def test_the_learner_saves_each_accepted_contact_and_counts_what_it_cannot_read(
         publisher.close()
 
 
+def test_a_contact_is_estimated_over_the_hold_before_it(wrist_model: Checkpoint, written_dataset: Dataset,
+                                                        tmp_path: Path) -> None:
+    predictor = StreamingPredictor(wrist_model, PredictorConfig(onset="none"))
+    path = write_profile(Profile("p1", wrist_model.model_hash, "wrist", "offset", None), tmp_path / "p1.json")
+    address = f"tcp://127.0.0.1:{free_port()}"
+    publisher = Publisher(address)
+    learner = ContactLearner(address, predictor, wrist_model, read_profile(path), path)
+    frames = written_dataset.frames(IMU_CHANNELS)[0, -12:].astype(np.float32)
+    try:
+        for k, values in enumerate(frames):  # the stream polls once a sample (and may poll again)
+            predictor.step(ImuSample(values=values, received_s=k / 60.0))
+            learner.poll(predictor.last_values)
+            learner.poll(predictor.last_values)
+        time.sleep(0.3)
+        hold = held_estimate(predictor, "offset", frames, 60.0)  # the mean over the last HOLD_S: 9 samples
+        assert not np.allclose(hold, held_estimate(predictor, "offset", frames[-1:], 60.0))  # the test can tell
+        publisher.send(CONTACT_TOPIC, contact_message(hold + [0.03, 0.0, 0.0] + 0.02 * TOWARDS_ROBOT,
+                                                      0.02 * TOWARDS_ROBOT, 0))
+        deadline = time.monotonic() + 3
+        while not learner.counters and time.monotonic() < deadline:
+            learner.poll(predictor.last_values)
+            time.sleep(0.02)
+        assert dict(learner.counters) == {"contacts_accepted": 1}
+        assert np.allclose(read_profile(path).value_m, [0.03, 0.0, 0.0], atol=1e-5)
+    finally:
+        learner.close()
+        publisher.close()
+
+
 @pytest.mark.slow
 def test_band_stream_and_robot_learn_the_profile_from_hand_overs_as_processes(saved_target_dir: Path,
                                                                              tmp_path: Path) -> None:

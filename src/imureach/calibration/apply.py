@@ -152,10 +152,12 @@ class OnlineCorrection:
 
     def learn(self, wrist_m, values: np.ndarray, torso: np.ndarray | None = None) -> Update:
         """A hand-over: the wrist was at ``wrist_m`` ((3,) m, board frame) when the band sent
-        ``values`` ((18,) IMU values) and, with the third band, ``torso`` ((9,), None: none)."""
-        sternum = None if torso is None else np.asarray(torso)[None]
-        held = held_estimate(self.predictor, self.space, np.asarray(values)[None], self.predictor.sample_rate_hz,
-                             torso=sternum)
+        ``values``, (18,) IMU values or the (K, 18) of the hold up to it (their estimates averaged
+        over its last calibration.fit.HOLD_S), and, with the third band, ``torso`` ((9,) or (K, 9),
+        None: none)."""
+        sternum = None if torso is None else np.atleast_2d(np.asarray(torso))
+        held = held_estimate(self.predictor, self.space, np.atleast_2d(np.asarray(values)),
+                             self.predictor.sample_rate_hz, torso=sternum)
         update = self.tracker.add(np.asarray(wrist_m, dtype=np.float64) - held)
         if update.accepted:
             self.predictor.set_offset(None)  # the stance's correction holds all the person's

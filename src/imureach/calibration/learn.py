@@ -4,12 +4,13 @@ loses nothing learnt."""
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from pathlib import Path
 
 import numpy as np
 
 from imureach.calibration.apply import OnlineCorrection, with_value
+from imureach.calibration.fit import HOLD_S
 from imureach.calibration.profile import Profile, write_profile
 from imureach.models.checkpoint import Checkpoint
 from imureach.stream.contact import contact_wrist
@@ -28,12 +29,19 @@ class ContactLearner:
         self.correction = OnlineCorrection(predictor, checkpoint, profile)
         self.profile, self.path = profile, Path(path)
         self.counters: Counter[str] = Counter()  # contacts_accepted, contacts_rejected, contacts_malformed
+        # the newest samples' (values, torso): the hold before a contact, as a touch's is averaged over
+        self._hold: deque = deque(maxlen=max(1, round(HOLD_S * predictor.sample_rate_hz)))
+        self._newest: np.ndarray | None = None
 
     def poll(self, values: np.ndarray | None) -> None:
         """Take every contact that arrived; ``values``: the newest sample's (18,) IMU values, the
-        arm at the hand-over (None before the first sample: contacts wait)."""
+        arm at the hand-over (None before the first sample: contacts wait), called once a sample:
+        the hold's last samples are kept for the estimate."""
         if values is None:
             return
+        if values is not self._newest:  # a new sample (polling again before the next one keeps the hold)
+            self._newest = values
+            self._hold.append((np.asarray(values, np.float32), self.predictor.last_torso))
         while True:
             try:
                 parts = self.socket.recv_multipart(flags=self._zmq.NOBLOCK)
@@ -44,10 +52,14 @@ class ContactLearner:
             if wrist is None:
                 self.counters["contacts_malformed"] += 1
                 continue
-            self._learn(wrist, values)
+            self._learn(wrist)
 
-    def _learn(self, wrist: list[float], values: np.ndarray) -> None:
-        update = self.correction.learn(wrist, values, self.predictor.last_torso)  # the torso where the model reads it
+    def _learn(self, wrist: list[float]) -> None:
+        values = np.stack([v for v, _ in self._hold])
+        torso = [t for _, t in self._hold]
+        sternum = None if all(t is None for t in torso) else np.stack(
+            [np.full(9, np.nan, np.float32) if t is None else t for t in torso])  # the torso where the model reads it
+        update = self.correction.learn(wrist, values, sternum)
         if not update.accepted:
             self.counters["contacts_rejected"] += 1
             return

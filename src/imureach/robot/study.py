@@ -283,10 +283,10 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
             trial = dataclasses.replace(run_trial(planner, robot, reaches, e, streamed, config), **place)
             if robot == "predictive" and config.self_calibrate:
                 contact = contact_of(reaches, e, trial.tcp_m, config.contact_mm, config.grasp_noise_mm, rng)
-                sternum = None if contact is None or reaches.torso is None else reaches.torso[contact.reach][
-                    contact.sample]
+                held = None if contact is None else hold_before(contact.sample, reaches.sample_rate_hz)
+                sternum = None if contact is None or reaches.torso is None else reaches.torso[contact.reach][held]
                 learned = contact is not None and learner.learn(
-                    contact.label_m, reaches.imu[contact.reach][contact.sample], sternum).accepted
+                    contact.label_m, reaches.imu[contact.reach][held], sternum).accepted
                 trial = dataclasses.replace(trial, learned=learned)
             played.append(trial)
         trials += played
@@ -295,6 +295,14 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
         if progress is not None:
             progress.update(1)
     return trials
+
+
+def hold_before(sample: int, rate_hz: float) -> slice:
+    """The samples of a hand-over's hold up to ``sample``: the hand rests at the robot's as it takes
+    hold, so its estimate is averaged over them, as a calibration touch's is (calibration.fit.HOLD_S)."""
+    from imureach.calibration.fit import HOLD_S
+
+    return slice(max(0, sample - max(1, round(HOLD_S * rate_hz)) + 1), sample + 1)
 
 
 def participant_measures(name: str) -> tuple[float, float, float]:
