@@ -24,7 +24,7 @@ from imureach.study.wrist_table import (
 )
 
 SELECTION = "every_epoch"  # the armvec model's rule, and the MLP's it is compared with
-LABEL = "armvec[{}] (arm vector + shoulder head, mounting augmentation, every-epoch selection{})"
+LABEL = "{} (arm vector + shoulder head, mounting augmentation, every-epoch selection{})"
 TORSO_NOTE = ", the sternum band read by the shoulder head"
 # the wrist with the true shoulder given errs exactly as the arm vector does, so it is not shown twice
 MEASURES = {"mean_mm": "wrist (its own shoulder)", "arm_vector_mm": "arm vector", "shoulder_mm": "shoulder"}
@@ -67,7 +67,7 @@ def armvec_rows(results, profile, header: list[str]) -> list[list[str]]:
     column = header.index("ours, curriculum (every-epoch selection)")
     rows = []
     for fs, torso in armvec_variants(results, profile):
-        row = [LABEL.format(fs + ("+torso" if torso else ""), TORSO_NOTE if torso else "")] + [""] * (len(header) - 1)
+        row = [LABEL.format(variant_name(fs, torso), TORSO_NOTE if torso else "")] + [""] * (len(header) - 1)
         row[column] = errors_cell(_armvec(results, fs, torso=torso))
         rows.append(row)
     return rows

@@ -26,7 +26,7 @@ import numpy as np
 from imureach.errors import InputError
 from imureach.models.armvec.torso import N_TORSO
 
-GYRO, VECTORS = slice(0, 3), slice(3, 9)  # the band's gyroscope; its accelerometer and magnetometer
+VECTORS = slice(3, 9)  # the band's accelerometer and magnetometer (after its gyroscope)
 N_FEATURES = 2 * N_TORSO + 6 * 6  # changes, start readings, products of the vector changes and starts
 RIDGE = 1.0  # on standardized features: the default campaign's 100 000 frames make it a light touch
 # the ridges tried on the held-out sessions (select_lean); frames of one reach are much alike, so a

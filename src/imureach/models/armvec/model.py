@@ -69,8 +69,9 @@ class ArmVecMLP(WristMLP):
             getattr(self, name).copy_(torch.as_tensor(np.asarray(value), dtype=torch.float32))
 
     def lean(self) -> LeanFit | None:
-        """The trunk's lean estimator, or None for a model without one."""
-        if not self.config.trunk_lean:
+        """The trunk's lean estimator, or None for a model without one (or whose weights stayed
+        zero: none beat adding no lean, so the 60 Hz path skips it)."""
+        if not self.config.trunk_lean or not bool(self.lean_weights.any()):
             return None
         return LeanFit(*(getattr(self, name).detach().cpu().numpy().astype(np.float64)
                          for name in ("lean_mean", "lean_scale", "lean_weights")))
