@@ -8,7 +8,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from imureach.calibration.fit import GATE_M, held_estimate, implied_correction, robust_mean, touch_label
+from imureach.calibration.fit import (
+    GATE_M,
+    arm_scale_from_touches,
+    held_estimate,
+    implied_correction,
+    robust_mean,
+    touch_label,
+)
 from imureach.calibration.online import OnlineConfig, StanceTracker, Update
 from imureach.calibration.profile import Profile, Touch, check_profile, space_for, wrist_of
 from imureach.data.board import Board
@@ -75,7 +82,8 @@ def profile_from_body(checkpoint: Checkpoint, participant: str, body_m, space: s
     value = shift if space == "offset" else prior_of(checkpoint, "shoulder") + shift
     return Profile(participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
                    value_m=_tuple(value) if np.any(value) else None,
-                   body_m=None if body_m is None else _tuple(body_m), arm_scale=arm_scale_for(checkpoint, body_m))
+                   body_m=None if body_m is None else _tuple(body_m), arm_scale=arm_scale_for(checkpoint, body_m),
+                   body_source=None if body_m is None else "measured")
 
 
 def prior_of(checkpoint: Checkpoint, space: str) -> np.ndarray:
@@ -94,26 +102,94 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     """The profile of ``participant`` from touches: (cell, (T, 18) IMU values of the reach to it and
     the hold there) each, or (cell, IMU values, (T, 9) sternum band readings or None) where the
     third band was worn (a model that reads it estimates with it). ``predictor`` runs
-    ``checkpoint``; it is left as it was."""
+    ``checkpoint``; it is left as it was.
+
+    An armvec model that records its training body and touch slope, with no measures given
+    (``body_m`` None), takes the person's body from the touches (body_from_touches): their arm's
+    length from the touches' differences, the rest in the training body's proportions, corrected
+    as measures would correct it. Touches all made in one stance cannot tell where that stance put
+    the shoulder from where the person's shoulder is in every stance, so the stance they measure is
+    not kept (hand-overs measure each stance, robot.handover). Any other model, or one given the
+    measures, gets the touches' robust mean correction."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
-    scale = arm_scale_for(checkpoint, body_m)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
-    saved = predictor.arm_scale
-    predictor.set_arm_scale(scale)
-    try:
-        implied = np.array([implied_correction(predictor, space, imu, label, rate_hz, torso=torso)
-                            for (_, imu, torso), label in zip(touches, labels)])
-    finally:
-        predictor.set_arm_scale(saved)
+    if body_m is None and _touch_slope(wrist) is not None:
+        return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
+                                 gate_m, space)
+    scale = arm_scale_for(checkpoint, body_m)
+    implied = _implied(predictor, space, touches, labels, rate_hz, scale)
     fit = robust_mean(implied, gate_m)
     return Profile(
         participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
         value_m=_tuple(fit.value_m), body_m=None if body_m is None else _tuple(body_m),
-        touches=tuple(Touch(cell, _tuple(label), _tuple(value), bool(used))
-                      for (cell, _, _), label, value, used in zip(touches, labels, implied, fit.used)),
-        hand_depth_m=hand_depth_m, arm_scale=scale, updated_unix_s=time.time())
+        touches=_touch_records(touches, labels, implied, fit.used), hand_depth_m=hand_depth_m, arm_scale=scale,
+        body_source=None if body_m is None else "measured", updated_unix_s=time.time())
+
+
+def body_from_touches(predictor: StreamingPredictor, checkpoint: Checkpoint, participant: str, touches: list,
+                      labels: list[np.ndarray], rate_hz: float, hand_depth_m: float, gate_m: float, space: str
+                      ) -> Profile:
+    """The profile of a person's body as the touches measure it (fit_profile): a touch far from the
+    others' stance (a wrong cell) is left out first, at the training arm's scale; the arm scale is
+    fitted on the rest (calibration.fit.arm_scale_from_touches); height and segment lengths are
+    the training body's times that scale; the correction is the one those measures give
+    (profile_from_body). The touches record the correction each implies at the fitted scale."""
+    wrist = wrist_of(checkpoint)
+    used = robust_mean(_implied(predictor, space, touches, labels, rate_hz, 1.0), gate_m).used
+    arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso) for _, imu, torso in touches))
+    arms, reached = np.array(arms), np.array(labels) - np.array(leans)
+    scale = arm_scale_from_touches(reached[used], arms[used], _touch_slope(wrist))
+    body = tuple(float(scale * length) for length in _training_body(wrist))
+    profile = profile_from_body(checkpoint, participant, body, space)
+    implied = _implied(predictor, space, touches, labels, rate_hz, profile.arm_scale)
+    return dataclasses.replace(profile, touches=_touch_records(touches, labels, implied, used),
+                               hand_depth_m=hand_depth_m, body_source="touches", updated_unix_s=time.time())
+
+
+def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: list[np.ndarray], rate_hz: float,
+             scale: float) -> np.ndarray:
+    """(K, 3) m: the correction each touch implies with the arm vector at ``scale``."""
+    saved = predictor.arm_scale
+    predictor.set_arm_scale(scale)
+    try:
+        return np.array([implied_correction(predictor, space, imu, label, rate_hz, torso=torso)
+                         for (_, imu, torso), label in zip(touches, labels)])
+    finally:
+        predictor.set_arm_scale(saved)
+
+
+def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) m each: a touch's arm vector (at scale 1) and the trunk's lean since its first sample,
+    over the hold. The estimate with the shoulder at the origin is lean + scale * arm vector: its
+    values at scales 1 and 2 give both."""
+    start = None if torso is None else torso[0]
+    saved = predictor.arm_scale
+    try:
+        predictor.set_arm_scale(1.0)
+        one = held_estimate(predictor, "shoulder", imu, rate_hz, torso=torso, start=start)
+        predictor.set_arm_scale(2.0)
+        two = held_estimate(predictor, "shoulder", imu, rate_hz, torso=torso, start=start)
+    finally:
+        predictor.set_arm_scale(saved)
+    return two - one, 2.0 * one - two
+
+
+def _touch_slope(wrist: Checkpoint) -> float | None:
+    """The model's touch slope (imureach.train.armvec.touch_slope), where it can fit a body from
+    touches: an armvec model without body inputs that records its training body; None otherwise."""
+    if _training_body(wrist) is None or not isinstance(wrist.metrics, dict):
+        return None
+    slope = (wrist.metrics.get("touch_slope") or {}).get("slope")
+    return float(slope) if isinstance(slope, (int, float)) and 0.5 <= slope <= 2.0 else None
+
+
+def _touch_records(touches: list, labels: list[np.ndarray], implied: np.ndarray, used: np.ndarray
+                   ) -> tuple[Touch, ...]:
+    return tuple(Touch(cell, _tuple(label), _tuple(value), bool(ok))
+                 for (cell, _, _), label, value, ok in zip(touches, labels, implied, used))
 
 
 def with_value(profile: Profile, value_m, accepted: int, rejected: int, space: str | None = None) -> Profile:

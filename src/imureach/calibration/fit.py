@@ -21,6 +21,12 @@ from imureach.stream.predictor import StreamingPredictor
 
 GATE_M = 0.12
 HOLD_S = 0.15  # the hand rests at the touched cell at least this long before the episode ends
+# A person's arm over the model's training arm before any touch: the population's spread (heights
+# 1.50-1.95 m, each segment's ratio to height 3 % apart; imureach.sim.population), about 8 %, one SD
+ARM_SCALE_PRIOR_SD = 0.08
+# One touch's scatter per axis about where the person's arm vector puts it: the hand's place in
+# the cell (up to 30 mm from its centre) and the arm vector estimate's error (about 30 mm RMS)
+TOUCH_SD_M = 0.025
 
 
 @dataclass(frozen=True)
@@ -38,6 +44,23 @@ def robust_mean(points_m: np.ndarray, gate_m: float = GATE_M) -> RobustMean:
     median = np.median(points_m, axis=0)
     used = np.linalg.norm(points_m - median, axis=1) <= gate_m
     return RobustMean(points_m[used].mean(axis=0) if used.any() else median, used)
+
+
+def arm_scale_from_touches(labels_m: np.ndarray, arms_m: np.ndarray, slope: float,
+                           prior_sd: float = ARM_SCALE_PRIOR_SD, touch_sd_m: float = TOUCH_SD_M) -> float:
+    """A person's arm over the model's training arm, from touches made in one stance: the wrist at
+    touch k is the shoulder S plus the arm vector, so ``labels_m[k]`` ((K, 3) m, board frame, less
+    any trunk lean the model estimates) = S + scale * slope * ``arms_m[k]`` ((K, 3) m: the model's
+    arm vector at scale 1) + noise. The touches' differences remove S, the stance, which one
+    stance's touches cannot tell from the person; ``slope`` (the model's ``touch_slope`` metric,
+    imureach.train.armvec) undoes how its arm vectors are pulled towards their mean. The posterior
+    mean with a normal prior about 1 (``prior_sd``), so that one touch, or touches of one cell,
+    leave it there; kept within 0.5 to 2."""
+    labels_m, arms_m = np.asarray(labels_m, np.float64).reshape(-1, 3), np.asarray(arms_m, np.float64).reshape(-1, 3)
+    d_label, d_arm = labels_m - labels_m.mean(axis=0), slope * (arms_m - arms_m.mean(axis=0))
+    precision = 1.0 / prior_sd**2
+    scale = ((d_arm * d_label).sum() / touch_sd_m**2 + precision) / ((d_arm**2).sum() / touch_sd_m**2 + precision)
+    return float(np.clip(scale, 0.5, 2.0))
 
 
 def touch_label(board: Board, cell: str, hand_depth_m: float) -> np.ndarray:

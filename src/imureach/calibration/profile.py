@@ -27,6 +27,7 @@ from imureach.textfile import read_json
 SCHEMA = "imureach.profile/1"
 SPACES = ("shoulder", "offset")
 DEFAULT_SPACE = "offset"
+BODY_SOURCES = (None, "measured", "touches")
 
 
 class ProfileError(InputError):
@@ -57,6 +58,9 @@ class Profile:
     # the arm vector's scale: the person's arm (upper arm + forearm) over the model's training arm
     # (an armvec model, from body_m); 1: none
     arm_scale: float = 1.0
+    # where body_m came from: "measured" (the person's measures), "touches" (the arm's length fitted
+    # from calibration touches, the rest in the training body's proportions); None: no body
+    body_source: str | None = None
     contacts: int = 0  # hand-overs that updated it (online self-calibration)
     rejected_contacts: int = 0  # hand-overs left out as outliers
     updated_unix_s: float = field(default_factory=time.time)
@@ -66,6 +70,9 @@ class Profile:
             raise ProfileError(f"profile space must be one of {', '.join(SPACES)}, got {self.space!r}")
         if self.value_m is not None and not (len(self.value_m) == 3 and np.isfinite(self.value_m).all()):
             raise ProfileError(f"profile value_m must be three finite numbers in m, got {self.value_m!r}")
+        if self.body_source not in BODY_SOURCES:
+            raise ProfileError(f"profile body_source must be one of measured, touches or null, "
+                               f"got {self.body_source!r}")
         if not 0.5 <= self.arm_scale <= 2.0:
             raise ProfileError(f"profile arm_scale must be 0.5 to 2 (their arm over the model's), "
                                f"got {self.arm_scale!r}")
@@ -110,7 +117,8 @@ def to_json(profile: Profile) -> dict:
     return {
         "schema": SCHEMA, "participant": profile.participant, "model_hash": profile.model_hash,
         "wrist_kind": profile.wrist_kind, "space": profile.space, "value_m": _list(profile.value_m),
-        "body_m": _list(profile.body_m), "hand_depth_m": profile.hand_depth_m, "arm_scale": profile.arm_scale,
+        "body_m": _list(profile.body_m), "body_source": profile.body_source,
+        "hand_depth_m": profile.hand_depth_m, "arm_scale": profile.arm_scale,
         "touches": [{"cell": t.cell, "label_m": _list(t.label_m), "implied_m": _list(t.implied_m), "used": t.used}
                     for t in profile.touches],
         "contacts": profile.contacts, "rejected_contacts": profile.rejected_contacts,
@@ -143,6 +151,7 @@ def read_profile(path: str | Path) -> Profile:
             participant=_text(data, "participant"), model_hash=_text(data, "model_hash"),
             wrist_kind=_text(data, "wrist_kind"), space=_text(data, "space"),
             value_m=_xyz(data.get("value_m"), "value_m"), body_m=_body(data.get("body_m")),
+            body_source=data.get("body_source"),
             touches=tuple(_touch(t) for t in _items(data.get("touches", []), "touches")),
             hand_depth_m=_number(data.get("hand_depth_m", 0.045), "hand_depth_m"),
             arm_scale=_number(data.get("arm_scale", 1.0), "arm_scale"),

@@ -84,6 +84,10 @@ class ArmVecTask(WristTask):
         return float(1000.0 * torch.linalg.vector_norm(predicted - self.val_wrist, dim=-1).mean())
 
 
+# frames the hand rests at the touched cell that calibration averages over (calibration.fit.HOLD_S at 60 Hz)
+TOUCH_HOLD_FRAMES = 9
+
+
 def train_armvec(
     dataset: Dataset,
     model_config: ArmVecModelConfig = ArmVecModelConfig(),
@@ -118,6 +122,8 @@ def train_armvec(
         head = fit_shoulder_head(model, *split_by_session(labels, train_config.val_sessions), train_config,
                                  None if state_dir is None else state_dir / "shoulder", progress)
     lean = fit_trunk_lean(model, arrays, shoulder, train_config.val_sessions) if model_config.trunk_lean else None
+    slope = touch_slope(model, val, split_by_session(dataclasses.replace(arrays, wrist=shoulder),
+                                                     train_config.val_sessions)[1].wrist)
     return Checkpoint(
         model=model, kind="armvec", channels=feature_channels(model_config.feature_set),
         sample_rate_hz=dataset.meta.sample_rate_hz, data_hash=dataset.meta.content_hash,
@@ -131,6 +137,7 @@ def train_armvec(
                  "training_body_m": train.body_m.astype(np.float64).mean(axis=0).tolist(),
                  **({} if head is None else {"shoulder": head}),
                  **({} if lean is None else {"trunk_lean": lean}),
+                 "touch_slope": slope,
                  "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
     )
 
@@ -144,6 +151,37 @@ def fit_trunk_lean(model: ArmVecMLP, arrays: EpisodeArrays, shoulder: np.ndarray
     if fit is not None:
         model.set_lean(fit)
     return report
+
+
+def touch_slope(model: ArmVecMLP, val: EpisodeArrays, shoulder: np.ndarray, hold: int = TOUCH_HOLD_FRAMES) -> dict:
+    """How much farther apart the wrists of two reaches end than the model's arm vectors there say,
+    on the held-out sessions (``val.wrist``: the arm vector, ``shoulder``: the (E, T, 3) m shoulder
+    marker): the least-squares slope of the true wrist's change over the last ``hold`` frames,
+    less the shoulder's place at the reach's start (and the trunk's lean the model estimates),
+    against the model's arm vector there, both centred per session.
+
+    Calibration touches measure a person's arm from these differences (imureach.calibration.fit:
+    the arm scale); a model's estimates are pulled towards their mean (about 10 % on the default
+    campaign), and the trunk carries the shoulder a little towards far targets, so the raw ratio
+    overstates every arm by this slope, which the fit divides out."""
+    inputs = torch.from_numpy(model_inputs(model.config)(val)[:, -hold:])
+    with torch.no_grad():
+        arm = model.arm_vector(inputs).numpy().astype(np.float64).mean(axis=1)
+    reached = (val.wrist[:, -hold:] + shoulder[:, -hold:]).astype(np.float64).mean(axis=1) - shoulder[:, 0]
+    fit = model.lean()
+    if fit is not None and val.torso is not None:
+        reached -= fit.predict(val.torso[:, -hold:], val.torso[:, :1]).mean(axis=1)
+    centred_arm, centred_reached = _centred(arm, val.session), _centred(reached, val.session)
+    slope = float((centred_arm * centred_reached).sum() / (centred_arm**2).sum())
+    return {"slope": slope, "episodes": int(len(arm)), "hold_frames": hold}
+
+
+def _centred(values: np.ndarray, session: np.ndarray) -> np.ndarray:
+    """(E, 3) values less their session's mean."""
+    out = np.array(values, dtype=np.float64)
+    for s in np.unique(session):
+        out[session == s] -= out[session == s].mean(axis=0)
+    return out
 
 
 def fit_shoulder_head(model: ArmVecMLP, train: EpisodeArrays, val: EpisodeArrays, train_config: WristTrainConfig,

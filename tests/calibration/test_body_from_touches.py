@@ -1,0 +1,147 @@
+"""A person's body from calibration touches, against the simulator's truth: the touches' differences
+measure the arm's length whatever the stance; one touch leaves the prior; a model's touch slope is
+what the fit divides out."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imureach.calibration.apply import SHOULDER_HEIGHT_FRACTION, fit_profile
+from imureach.calibration.fit import arm_scale_from_touches, touch_label
+from imureach.calibration.profile import read_profile, to_json, write_profile
+from imureach.data.board import Board
+from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from imureach.sim.config import PAPER_PARTICIPANTS
+from imureach.sim.reaches import study_reaches
+from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from imureach.train.armvec import touch_slope
+from imureach.train.data import episode_arrays, split_by_session
+
+TRAINING_ARM_M = 0.29 + 0.285  # p1's, the small campaign's only body
+
+
+def _arm(name: str) -> float:
+    person = PAPER_PARTICIPANTS[name]
+    return person.upper_arm_m + person.forearm_m
+
+
+def _five_touches(name: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first five reaches of a hand-over session of ``name`` (one stance), each labelled by its
+    cell's centre as calibration labels it (the hand lands 1-6 cm from it), the trunk's lean removed
+    as a torso model's estimate removes it; and a perfect arm vector of the training body's length
+    (the person's scaled to it), pulled 10 % towards its mean as a trained model's is."""
+    reaches = study_reaches(name, 5, seed, "handover")
+    end = slice(-9, None)
+    lean = reaches.shoulder[:, end].mean(axis=1) - reaches.shoulder[:, 0]
+    true_arm = reaches.wrist[:, end].mean(axis=1) - reaches.shoulder[:, end].mean(axis=1)
+    model_arm = true_arm * TRAINING_ARM_M / _arm(name)
+    pulled = model_arm.mean(axis=0) + (model_arm - model_arm.mean(axis=0)) / 1.1
+    labels = np.array([touch_label(Board(), str(cell), 0.045) for cell in reaches.cells]) - lean
+    return labels, pulled
+
+
+def test_five_touches_measure_the_persons_arm_within_10_percent() -> None:
+    # ten sessions of each participant: the arm scale's error stays under 10 % (about 4 % on average:
+    # the hand's place in the cell is the noise, and the prior pulls towards the training arm), for
+    # the unseen people under half of what assuming the training arm costs
+    for name in ("p1", "p2", "p3"):
+        scale = _arm(name) / TRAINING_ARM_M
+        errors = np.array([arm_scale_from_touches(*_five_touches(name, seed), slope=1.1) - scale
+                           for seed in range(2000, 2010)])
+        assert np.abs(errors).max() < 0.10 and np.abs(errors).mean() < 0.05, (name, errors)
+        if name != "p1":
+            assert np.abs(errors).mean() < 0.5 * abs(scale - 1.0), (name, errors)
+    # with the slope ignored the arm comes out about 10 % too long
+    labels, arms = _five_touches("p1", 2000)
+    assert arm_scale_from_touches(labels, arms, slope=1.0) > 1.05
+
+
+def test_one_touch_or_one_cell_leaves_the_prior() -> None:
+    arms = np.array([[0.1, 0.4, 0.2], [0.3, 0.4, -0.1]])
+    assert arm_scale_from_touches(arms[:1] + 0.2, arms[:1], slope=1.0) == 1.0
+    assert arm_scale_from_touches(np.repeat(arms[:1] * 1.3, 4, axis=0), np.repeat(arms[:1], 4, axis=0), 1.0) == 1.0
+    # touches of a 30 % longer arm, exactly: the mean of the data's 1.3 and the prior's 1, weighted by
+    # their precisions (the arm vectors' spread over the touch's scatter, 25 mm per axis; 1 / 0.08^2)
+    spread = np.array([[0.3, 0.4, 0.2], [-0.3, 0.4, 0.2], [0.3, 0.4, -0.2], [-0.3, 0.4, -0.2]])
+    data, prior = 4 * (0.3**2 + 0.2**2) / 0.025**2, 1 / 0.08**2
+    fitted = arm_scale_from_touches(1.3 * spread + [0.1, -0.2, 1.4], spread, slope=1.0)
+    assert fitted == pytest.approx((data * 1.3 + prior) / (data + prior))
+    # touches twice as far apart pull it closer to the data's
+    assert fitted < arm_scale_from_touches(2.6 * spread, 2 * spread, slope=1.0) < 1.3
+
+
+def test_the_touch_slope_is_the_fit_of_true_changes_on_the_models(tiny_armvec: Checkpoint, written_dataset) -> None:
+    metric = tiny_armvec.metrics["touch_slope"]
+    assert metric["hold_frames"] == 9 and metric["episodes"] > 0 and np.isfinite(metric["slope"])
+    arrays = episode_arrays(written_dataset, "train")
+    shoulder = written_dataset.frames(("shoulder_x", "shoulder_y", "shoulder_z"), "train").astype(np.float32)
+    _, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder), 1)
+    _, val_shoulder = split_by_session(dataclasses.replace(arrays, wrist=shoulder), 1)
+    model = tiny_armvec.model
+    assert touch_slope(model, val, val_shoulder.wrist)["slope"] == pytest.approx(metric["slope"], rel=1e-6)
+    # a model whose arm vectors are half as far apart has twice the slope
+    original = model.arm_vector
+    try:
+        model.arm_vector = lambda samples: 0.5 * original(samples)
+        assert touch_slope(model, val, val_shoulder.wrist)["slope"] == pytest.approx(2 * metric["slope"], rel=1e-5)
+    finally:
+        del model.arm_vector
+
+
+@pytest.fixture()
+def armvec(tiny_armvec: Checkpoint, tmp_path: Path) -> Checkpoint:
+    """A copy of the tiny armvec model (its metrics may be changed), with a plausible touch slope."""
+    copy = load_checkpoint(save_checkpoint(tiny_armvec, tmp_path / "armvec"))
+    copy.metrics["touch_slope"] = {"slope": 1.1, "episodes": 42, "hold_frames": 9}
+    return copy
+
+
+def _touches(name: str, count: int) -> list[tuple[str, np.ndarray]]:
+    reaches = study_reaches(name, count, 2000, "handover")
+    return [(str(reaches.cells[e]), reaches.imu[e]) for e in range(count)]
+
+
+def test_touches_give_a_body_corrected_as_measures_would(armvec: Checkpoint, tmp_path: Path) -> None:
+    predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
+    profile = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0)
+    trained = np.array(armvec.metrics["training_body_m"])
+    assert profile.body_source == "touches" and predictor.arm_scale == 1.0  # the predictor left as it was
+    assert np.allclose(profile.body_m, profile.arm_scale * trained, atol=1e-6)  # the training body's proportions
+    assert profile.value_m is None or np.allclose(
+        profile.value_m, [0.0, 0.0, SHOULDER_HEIGHT_FRACTION * (profile.body_m[0] - trained[0])], atol=1e-6)
+    assert len(profile.touches) == 5 and all(t.used for t in profile.touches)
+    assert to_json(read_profile(write_profile(profile, tmp_path / "p2.json"))) == to_json(profile)
+    # one touch says nothing of the arm: the training body, no correction
+    one = fit_profile(predictor, armvec, "p2", _touches("p2", 1), 60.0)
+    assert one.arm_scale == 1.0 and one.value_m is None and np.allclose(one.body_m, trained)
+
+
+def test_with_measures_or_without_a_slope_the_touches_give_their_mean_correction(armvec: Checkpoint) -> None:
+    predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
+    touches = _touches("p3", 5)
+    measured = fit_profile(predictor, armvec, "p3", touches, 60.0, body_m=(1.58, 0.25, 0.247), gate_m=1.0)
+    assert measured.body_source == "measured" and measured.arm_scale == pytest.approx(0.497 / 0.575)
+    assert np.allclose(measured.value_m, np.mean([t.implied_m for t in measured.touches], axis=0))
+    del armvec.metrics["touch_slope"]  # a checkpoint made before the slope was recorded
+    older = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0)
+    assert older.body_source is None and older.arm_scale == 1.0
+    assert np.allclose(older.value_m, np.mean([t.implied_m for t in older.touches], axis=0))
+
+
+def test_a_profile_without_body_source_reads_as_none_and_a_bad_one_is_refused(tmp_path: Path) -> None:
+    import json
+
+    from imureach.calibration.profile import ProfileError
+
+    path = tmp_path / "old.json"
+    base = {"schema": "imureach.profile/1", "participant": "p2", "model_hash": "h", "wrist_kind": "armvec",
+            "space": "offset", "value_m": None}
+    path.write_text(json.dumps(base))
+    assert read_profile(path).body_source is None
+    path.write_text(json.dumps({**base, "body_source": "guessed"}))
+    with pytest.raises(ProfileError, match="body_source must be one of measured, touches or null, got 'guessed'"):
+        read_profile(path)
