@@ -47,6 +47,11 @@ class DemoContext:
     # the armvec model reads it, the simulated device sends it (framed protocol), the study wears it
     torso: bool = False
 
+    @property
+    def reaches(self) -> int:
+        """Reaches streamed, and per participant in the rendezvous: the tiny smoke run plays two (real time)."""
+        return 2 if self.profile == "tiny" else 4
+
 
 def demo_campaign(ctx: DemoContext) -> SimulatorConfig:
     """The paper's protocol; the tiny profile's smoke run draws the tiny campaign (84 / 42 reaches);
@@ -129,7 +134,7 @@ def _label(folder: str, checkpoint: Checkpoint) -> str:
     return f"{kind.label(checkpoint.model.config)} on {wrist}"
 
 
-def _stream(ctx: DemoContext, reaches: int = 4) -> None:
+def _stream(ctx: DemoContext) -> None:
     """Simulated reaches through the simulated serial device (legacy protocol, a real pty, 60 Hz)
     and the streaming predictor on ONNX Runtime; how the prediction converges, and the latency."""
     import threading
@@ -145,6 +150,7 @@ def _stream(ctx: DemoContext, reaches: int = 4) -> None:
     model = ctx.out / "models" / target_folder(ctx.chosen)
     export_onnx(load_checkpoint(model))
     truths: list[dict] = []
+    reaches = ctx.reaches
     protocol = "framed" if ctx.torso else "legacy"  # only the framed protocol carries a third band
     device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=0.5, seed=ctx.seed + 1000,
                                           device_seed=ctx.seed, torso=ctx.torso),
@@ -202,8 +208,9 @@ def reach_truth(truths: list[dict], seq: int) -> dict | None:
     return next((truth for truth in reversed(truths) if truth["first_seq"] <= seq), None)
 
 
-def _rendezvous(ctx: DemoContext, reaches: int = 4) -> None:
+def _rendezvous(ctx: DemoContext) -> None:
     """A short rendezvous study: each reach through the streaming predictor into the planner."""
+    reaches = ctx.reaches
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
 
