@@ -120,12 +120,15 @@ def test_touches_give_a_body_corrected_as_measures_would(armvec: Checkpoint, tmp
     assert one.arm_scale == 1.0 and one.value_m is None and np.allclose(one.body_m, trained)
 
 
-def test_with_measures_or_without_a_slope_the_touches_give_their_mean_correction(armvec: Checkpoint) -> None:
+def test_measures_beat_touches_and_without_a_slope_the_touches_give_their_mean(armvec: Checkpoint) -> None:
+    from imureach.calibration.apply import profile_from_body
+
     predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
     touches = _touches("p3", 5)
-    measured = fit_profile(predictor, armvec, "p3", touches, 60.0, body_m=(1.58, 0.25, 0.247), gate_m=1.0)
+    body = (1.58, 0.25, 0.247)
+    measured = fit_profile(predictor, armvec, "p3", touches, 60.0, body_m=body, gate_m=1.0)
     assert measured.body_source == "measured" and measured.arm_scale == pytest.approx(0.497 / 0.575)
-    assert np.allclose(measured.value_m, np.mean([t.implied_m for t in measured.touches], axis=0))
+    assert measured.value_m == profile_from_body(armvec, "p3", body).value_m and len(measured.touches) == 5
     del armvec.metrics["touch_slope"]  # a checkpoint made before the slope was recorded
     older = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0)
     assert older.body_source is None and older.arm_scale == 1.0

@@ -104,48 +104,49 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     third band was worn (a model that reads it estimates with it). ``predictor`` runs
     ``checkpoint``; it is left as it was.
 
-    An armvec model that records its training body and touch slope, with no measures given
-    (``body_m`` None), takes the person's body from the touches (body_from_touches): their arm's
-    length from the touches' differences, the rest in the training body's proportions, corrected
-    as measures would correct it. Touches all made in one stance cannot tell where that stance put
-    the shoulder from where the person's shoulder is in every stance, so the stance they measure is
-    not kept (hand-overs measure each stance, robot.handover). Any other model, or one given the
-    measures, gets the touches' robust mean correction."""
+    An armvec model that records its training body is corrected through the person's body: their
+    measures (``body_m``) where given, else the body the touches measure (body_from_touches: their
+    arm's length from the touches' differences, the rest in the training body's proportions), as
+    measures would correct it. Touches all made in one stance cannot tell where that stance put the
+    shoulder from where the person's shoulder is in every stance, so the stance they measure is not
+    kept (hand-overs measure each stance, robot.handover). Any other model, or an armvec checkpoint
+    made before the touch slope was recorded, gets the touches' robust mean correction."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
-    if body_m is None and _touch_slope(wrist) is not None:
+    if _training_body(wrist) is not None and (body_m is not None or _touch_slope(wrist) is not None):
         return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
-                                 gate_m, space)
-    scale = arm_scale_for(checkpoint, body_m)
-    implied = _implied(predictor, space, touches, labels, rate_hz, scale)
+                                 gate_m, space, body_m)
+    implied = _implied(predictor, space, touches, labels, rate_hz, 1.0)
     fit = robust_mean(implied, gate_m)
     return Profile(
         participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
-        value_m=_tuple(fit.value_m), body_m=None if body_m is None else _tuple(body_m),
-        touches=_touch_records(touches, labels, implied, fit.used), hand_depth_m=hand_depth_m, arm_scale=scale,
-        body_source=None if body_m is None else "measured", updated_unix_s=time.time())
+        value_m=_tuple(fit.value_m), touches=_touch_records(touches, labels, implied, fit.used),
+        body_m=None if body_m is None else _tuple(body_m), body_source=None if body_m is None else "measured",
+        hand_depth_m=hand_depth_m, updated_unix_s=time.time())
 
 
 def body_from_touches(predictor: StreamingPredictor, checkpoint: Checkpoint, participant: str, touches: list,
-                      labels: list[np.ndarray], rate_hz: float, hand_depth_m: float, gate_m: float, space: str
-                      ) -> Profile:
-    """The profile of a person's body as the touches measure it (fit_profile): a touch far from the
-    others' stance (a wrong cell) is left out first, at the training arm's scale; the arm scale is
-    fitted on the rest (calibration.fit.arm_scale_from_touches); height and segment lengths are
-    the training body's times that scale; the correction is the one those measures give
-    (profile_from_body). The touches record the correction each implies at the fitted scale."""
+                      labels: list[np.ndarray], rate_hz: float, hand_depth_m: float, gate_m: float, space: str,
+                      body_m=None) -> Profile:
+    """The profile of a person's body (fit_profile): ``body_m``, their measures, or the body the
+    touches measure: a touch far from the others' stance (a wrong cell) is left out first, at the
+    training arm's scale; the arm scale is fitted on the rest (calibration.fit.arm_scale_from_touches);
+    height and segment lengths are the training body's times that scale. The correction is the one
+    that body gives (profile_from_body); the touches record the correction each implies with it."""
     wrist = wrist_of(checkpoint)
     used = robust_mean(_implied(predictor, space, touches, labels, rate_hz, 1.0), gate_m).used
-    arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso) for _, imu, torso in touches))
-    arms, reached = np.array(arms), np.array(labels) - np.array(leans)
-    scale = arm_scale_from_touches(reached[used], arms[used], _touch_slope(wrist))
-    body = tuple(float(scale * length) for length in _training_body(wrist))
-    profile = profile_from_body(checkpoint, participant, body, space)
+    source = "measured"
+    if body_m is None:
+        arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso) for _, imu, torso in touches))
+        arms, reached = np.array(arms), np.array(labels) - np.array(leans)
+        scale = arm_scale_from_touches(reached[used], arms[used], _touch_slope(wrist))
+        body_m, source = tuple(float(scale * length) for length in _training_body(wrist)), "touches"
+    profile = profile_from_body(checkpoint, participant, body_m, space)
     implied = _implied(predictor, space, touches, labels, rate_hz, profile.arm_scale)
     return dataclasses.replace(profile, touches=_touch_records(touches, labels, implied, used),
-                               hand_depth_m=hand_depth_m, body_source="touches", updated_unix_s=time.time())
+                               hand_depth_m=hand_depth_m, body_source=source, updated_unix_s=time.time())
 
 
 def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: list[np.ndarray], rate_hz: float,
