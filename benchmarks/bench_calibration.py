@@ -125,6 +125,33 @@ def _arm_errors(model: str) -> dict[str, dict[str, float]]:
     return out
 
 
+def _touch_bodies(model: str, touches: int = 5) -> dict:
+    """Per participant: the arm scale and height their first ``touches`` study reaches measure
+    (imureach.robot.handover.calibrate), beside the truth; and the model's touch slope."""
+    import torch
+
+    from imureach.calibration.apply import arm_scale_for
+    from imureach.models.body import body_of
+    from imureach.models.checkpoint import load_checkpoint
+    from imureach.robot.handover import calibrate
+    from imureach.robot.study import StudyConfig
+    from imureach.sim.config import PAPER_PARTICIPANTS
+    from imureach.sim.reaches import study_reaches
+    from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+
+    torch.set_num_threads(1)
+    checkpoint = load_checkpoint(model)
+    out = {}
+    for person in PARTICIPANTS:
+        predictor = StreamingPredictor(checkpoint, PredictorConfig(onset="none"))
+        profile = calibrate(predictor, checkpoint, study_reaches(person, touches, StudyConfig().seed, "handover"),
+                            touches)
+        body = tuple(float(v) for v in body_of(PAPER_PARTICIPANTS[person]))
+        out[person] = {"scale": profile.arm_scale, "true_scale": arm_scale_for(checkpoint, body),
+                       "height_m": profile.body_m[0], "true_height_m": body[0], "source": profile.body_source}
+    return {"slope": checkpoint.wrist.metrics["touch_slope"]["slope"], "participants": out}
+
+
 PLOTTED = ("none", "K = 5", "self-calibration", "measured body + self-calibration")
 
 
@@ -164,6 +191,7 @@ def main() -> None:
         with ProcessPoolExecutor(max_workers=2) as pool:
             runs = list(pool.map(_run, [model] * len(CONDITIONS), list(CONDITIONS), [folder] * len(CONDITIONS)))
         arms = _arm_errors(model)
+        bodies = _touch_bodies(model)
     summaries = {name: summary for name, summary, _, _ in runs}
     by = {name: trials for name, _, trials, _ in runs}
     seconds = {name: s for name, _, _, s in runs}
@@ -176,7 +204,10 @@ def main() -> None:
         "*none* to *self-calibration*: one hand-over session per participant, in order, a stance kept for 4-12 "
         "reaches; *shuffled*: the study as it was before, reaches picked from three donnings with a new stance "
         "every reach. Touches: the participant's first K reaches, each labelled by its cell (not motion capture); "
-        "their person-wide offset. Self-calibration: a hand-over wherever the robot came within 150 mm, labelled "
+        "they measure the person's body (the arm's length from the touches' differences, divided by the model's "
+        "touch slope, with a population prior; height and segments in the training body's proportions), which "
+        "corrects the model as measures do; the stance they share is not kept. Self-calibration: a hand-over "
+        "wherever the robot came within 150 mm, labelled "
         "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance. "
         "Measured body: the participant's height and arm lengths correct the armvec model (the arm vector scaled "
         "to their arm, the shoulder moved by 0.818 x their height over the training body's). "
@@ -195,6 +226,11 @@ def main() -> None:
             _pct([t for t in mine[p] if t["in_stance"] >= 1]) for p in PARTICIPANTS)
         gap = ", ".join(f"{100 * (rates[p] - rates['p1']):+.1f}" for p in ("p2", "p3"))
         lines.append(f"| {name} | {' | '.join(_pct(mine[p]) for p in PARTICIPANTS)} | {gap} | {later} |")
+    lines += ["", "The body 5 touches measure (the participant's first 5 reaches of the session; the model's touch "
+                  f"slope {bodies['slope']:.3f}):", "",
+              "| participant | arm scale, fitted | true | height, fitted (m) | true |", "|---|---:|---:|---:|---:|",
+              *(f"| {p} | {b['scale']:.3f} | {b['true_scale']:.3f} | {b['height_m']:.3f} | {b['true_height_m']:.3f} |"
+                for p, b in bodies["participants"].items())]
     lines += ["", "At the end of the reach (10 samples after the motion ends, the study's reaches), without and with "
                   "each participant's measures: the arm vector's error (RMS, mm) and the wrist's mean vertical bias "
                   "(mm, with the model's own shoulder estimate):", "",
@@ -206,7 +242,7 @@ def main() -> None:
                   f"[docs/figures/{FIGURE.name}](figures/{FIGURE.name}).", "", "Goals:"]
     lines += _goals(by)
     figures = {"reaches": REACHES, "summaries": summaries, "seconds": seconds, "training_s": trained, "arms": arms,
-               "curves": curves}
+               "touch_bodies": bodies, "curves": curves}
     write_section("calibration", "python benchmarks/bench_calibration.py", "\n".join(lines), figures)
 
 
