@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from imureach.data.schema import MARKERS
+from imureach.errors import InputError
 from imureach.record.mocap import MarkerNames, MocapTake, generic_columns, read_mocap, write_generic, write_motive
 
 BOARD_POSE = np.array([0.9238795, 0.3826834, 0.0, 0.0, 0.4, 1.2, -1.5])  # 45 deg about x, then shifted
@@ -106,3 +108,47 @@ def test_a_partial_board_pose_is_refused(tmp_path: Path) -> None:
     (tmp_path / "take.csv").write_text(",".join(generic_columns()) + ",board_qw,board_x\n" + "0," * 11 + "0\n")
     with pytest.raises(ValueError, match=r"board pose columns board_qx, board_qy, board_qz, board_y, board_z missing"):
         read_mocap(tmp_path / "take.csv")
+
+
+def _take_with_torso() -> MocapTake:
+    rng = np.random.default_rng(4)
+    take = a_take()
+    quats = rng.normal(size=(len(take.time_s), 4))
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    quats[3] = np.nan  # unseen in one frame
+    return dataclasses.replace(take, torso_quat=quats)
+
+
+@pytest.mark.parametrize("layout", ["motive", "generic-lab", "generic-board"])
+def test_the_torso_rigid_body_round_trips_into_the_board_frame(tmp_path: Path, layout: str) -> None:
+    take, path = _take_with_torso(), tmp_path / "take.csv"
+    pose = poses(len(take.time_s))
+    if layout == "motive":
+        write_motive(take, path, pose)
+    else:
+        write_generic(take, path, pose if layout == "generic-lab" else None)
+    back = read_mocap(path)
+    assert np.isnan(back.torso_quat[3]).all()
+    seen = np.arange(len(take.time_s)) != 3
+    dot = np.abs(np.sum(back.torso_quat[seen] * take.torso_quat[seen], axis=1))
+    np.testing.assert_allclose(dot, 1.0, atol=1e-5)  # the same rotations (q or -q), written to 6 decimals
+    assert read_mocap(_written_without_torso(take, tmp_path, layout, pose)).torso_quat is None
+
+
+def _written_without_torso(take: MocapTake, tmp_path: Path, layout: str, pose: np.ndarray) -> Path:
+    path = tmp_path / "plain.csv"
+    plain = dataclasses.replace(take, torso_quat=None)
+    if layout == "motive":
+        write_motive(plain, path, pose)
+    else:
+        write_generic(plain, path, pose if layout == "generic-lab" else None)
+    return path
+
+
+def test_a_partial_torso_rotation_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "take.csv"
+    write_generic(_take_with_torso(), path)
+    text = path.read_text().replace("torso_qz", "torso_q_z")
+    path.write_text(text)
+    with pytest.raises(InputError, match="torso rotation columns torso_qz missing"):
+        read_mocap(path)

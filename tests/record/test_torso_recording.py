@@ -14,7 +14,7 @@ import pytest
 
 from imureach.cli import main
 from imureach.data.dataset import read_dataset
-from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS
+from imureach.data.schema import IMU_CHANNELS, TORSO_CHANNELS, TORSO_COLUMNS
 from imureach.record.build import BuildConfig, build_dataset
 from imureach.record.recording import read_recording
 from imureach.sim.band import DeviceConfig
@@ -60,15 +60,51 @@ def test_a_three_band_session_gives_a_torso_dataset(torso_session, recorded: Pat
     np.testing.assert_array_equal(dataset.torso(), window_torso(dataset, torso_session.samples))
     two_band, _ = build_dataset(read_recording(recorded), [session.take])
     # the arm's episodes, windows and labels are the two-band session's, value for value
-    assert dataset.table.drop_columns(list(TORSO_CHANNELS)).equals(two_band.table)
+    assert dataset.table.drop_columns(sorted(TORSO_COLUMNS)).equals(two_band.table)
     assert dataset.meta.source["torso"] == {"kept": True, "max_gap_filled_s": 0.1, "gaps": "drop-band",
-                                            "dropped": None}
+                                            "dropped": None, "rotation": "kept"}
+    # the take's torso rigid body, resampled at the samples' times: the band's true rotation within 0.5 deg
+    assert _largest_angle_deg(dataset.torso_quat(), window_rotation(dataset, torso_session.torso_quat)) < 0.5
 
     take, out = motive_file(torso_session.take, tmp_path / "take.csv"), tmp_path / "ds"
     assert main(["import", "mocap", str(folder), "--mocap", str(take), "--out", str(out)]) == 0
     written = read_dataset(out)
     assert written.has_torso and written.meta.schema_version == 2
     np.testing.assert_array_equal(written.torso(), window_torso(written, torso_session.samples))
+    # through Motive's export (the lab's frame, a rigid body named torso) the same rotations
+    assert _largest_angle_deg(written.torso_quat(), window_rotation(written, torso_session.torso_quat)) < 0.5
+
+
+def window_rotation(dataset, rotation: np.ndarray) -> np.ndarray:
+    """(E, T, 4) a per-sample (N, 4) rotation in each episode's window."""
+    length = dataset.meta.episode_length
+    return np.stack([rotation[w["start_counter"]:w["start_counter"] + length] for w in dataset.meta.source["windows"]])
+
+
+def _largest_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest angle between two arrays of unit quaternions (q and -q alike), degrees."""
+    dot = np.clip(np.abs(np.sum(a * b, axis=-1)), 0.0, 1.0)
+    return float(np.degrees(2 * np.arccos(dot)).max())
+
+
+def test_a_take_without_the_torso_or_hiding_it_leaves_its_rotation_out(torso_session, tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture) -> None:
+    folder = recorded_torso(tmp_path / "rec", torso_session.samples)
+    untracked = dataclasses.replace(torso_session.take, torso_quat=None)
+    dataset, report = build_dataset(read_recording(folder), [untracked])
+    assert dataset.has_torso and report.torso_rotation is None and "rotation" not in dataset.meta.source["torso"]
+    assert not set(TORSO_COLUMNS - set(TORSO_CHANNELS)) & set(dataset.table.column_names)
+    hidden = torso_session.take.torso_quat.copy()
+    start = np.searchsorted(torso_session.take.time_s, torso_session.take.time_s[0] + 4.0)
+    hidden[start:start + 240] = np.nan  # 2 s at 120 Hz: in an episode, far longer than a marker's gap
+    dataset, report = build_dataset(read_recording(folder), [dataclasses.replace(torso_session.take,
+                                                                                  torso_quat=hidden)])
+    assert dataset.has_torso and report.torso_rotation.startswith("the torso rigid body was hidden too long in 1 of 6")
+    take = tmp_path / "take.csv"
+    motive_file(dataclasses.replace(torso_session.take, torso_quat=None), take)
+    assert main(["import", "mocap", str(folder), "--mocap", str(take), "--out", str(tmp_path / "ds"),
+                 "--torso-body", "sternum"]) == 2
+    assert "no rigid body 'sternum' with Rotation W/X/Y/Z" in capsys.readouterr().err
 
 
 def test_a_two_band_recording_is_written_as_before(recorded: Path, session) -> None:

@@ -62,6 +62,9 @@ def _mocap_options(p, required: bool) -> None:
                                      "(default shoulder, elbow, wrist)")
     p.add_argument("--board-body", default="board",
                    help="Motive rigid body of the board (default board); 'none': markers already in the board frame")
+    p.add_argument("--torso-body",
+                   help="Motive rigid body on the sternum, the torso band's true rotation (default: torso, where the "
+                        "take has it; generic layout: torso_qw..torso_qz columns)")
     p.add_argument("--episodes", default="events", choices=("events", "onsets"),
                    help="the recorder's episodes (default), or every motion onset in the stream")
     p.add_argument("--anchor", default="mocap", choices=("mocap", "imu"),
@@ -233,7 +236,7 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     from imureach.record.recording import read_recording
 
     board_body = None if args.board_body == "none" else args.board_body
-    names = MarkerNames.parse(args.markers, board_body)
+    names = MarkerNames.parse(args.markers, board_body, args.torso_body)
     takes = [read_mocap(path, names) for path in args.mocap]
     config = BuildConfig(episodes=args.episodes, anchor=args.anchor, clock_offset_s=args.clock_offset, split=split,
                          torso_gaps=args.torso_gaps)
@@ -250,6 +253,8 @@ def _build(folder: Path, args: argparse.Namespace, out: Path, split: str | None,
     if report.torso_dropped:
         print(f"the dataset is built without the torso band: {report.torso_dropped}; --torso-gaps drop-episodes "
               "keeps it and leaves those episodes out", file=sys.stderr)
+    if report.torso_rotation not in (None, "kept"):
+        print(report.torso_rotation, file=sys.stderr)
     if report.prompted_elsewhere:
         print(f"{report.prompted_elsewhere} episodes ended in another cell than prompted (labelled where the hand was)",
               file=sys.stderr)

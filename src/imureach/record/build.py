@@ -25,10 +25,10 @@ import imureach
 from imureach.data.check import checked_dataset
 from imureach.data.dataset import Dataset
 from imureach.data.meta import DatasetMeta
-from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS, TORSO_CHANNELS
+from imureach.data.schema import AXES, IMU_CHANNELS, MARKERS, SPLITS, TORSO_CHANNELS, TORSO_QUAT_COLUMNS
 from imureach.errors import InputError
 from imureach.record.align import AlignConfig, ClockFit, StartTimeMismatch, bridge_gaps, fit_clock, wrist_gyro
-from imureach.record.mocap import MocapTake
+from imureach.record.mocap import MocapTake, continuous
 from imureach.record.recording import Recording, StreamPart
 from imureach.record.segment import detect_onsets
 
@@ -84,6 +84,8 @@ class BuildReport:
     # episodes whose window was moved to lie within the recorded samples: episode, samples (+ later, - earlier)
     moved: list[dict] = field(default_factory=list)
     torso_dropped: str | None = None  # why a recording with the torso band gave a dataset without it
+    # the torso rigid body's rotation (torso_quat_*): "kept", None (no take tracks it), or why it is left out
+    torso_rotation: str | None = None
 
 
 def sample_times(segment: StreamPart) -> np.ndarray:
@@ -127,7 +129,7 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
                          "every motion onset)")
     clocks = [_clock(segments, times, take, episodes, recording, config) for take in takes]
     report.clocks = [{"take": take.source, **clock.to_dict()} for take, clock in zip(takes, clocks)]
-    tracks = [{m: bridge_gaps(t.time_s, t.markers[m], config.align.max_marker_gap_s) for m in MARKERS} for t in takes]
+    tracks = [_tracks(t, config) for t in takes]
     built = []
     for episode in episodes:
         result = _label(episode, segments[episode.segment], times[episode.segment], takes, tracks, clocks,
@@ -144,6 +146,7 @@ def build_dataset(recording: Recording, takes: list[MocapTake], config: BuildCon
     report.built = len(built)
     report.moved = [{"episode": e.label, "samples": r["moved"]} for e, r in built if r["moved"]]
     report.torso_dropped = _torso_dropped(built, config)
+    report.torso_rotation = _torso_rotation(built, recording, report)
     dataset = _dataset(built, recording, config, takes, report)
     return checked_dataset(dataset, str(recording.folder)), report
 
@@ -157,6 +160,27 @@ def _bridged_torso(segment: StreamPart, rate_hz: float, config: BuildConfig) -> 
     between = config.max_torso_gap_s + 1.0 / rate_hz + 1e-9  # from the last sample before to the first after
     blocks = [bridge_gaps(time_s, segment.torso[:, i:i + 3], between) for i in (0, 3, 6)]
     return dataclasses.replace(segment, torso=np.concatenate(blocks, axis=1))
+
+
+def _torso_rotation(built: list[tuple[Episode, dict]], recording: Recording, report: BuildReport) -> str | None:
+    """Whether the dataset keeps the torso's true rotation from the takes' torso rigid body:
+    "kept" (every episode's take tracked it, never hidden longer than the markers may be), None
+    where no take tracked it, else why not."""
+    tracked = [r["torso_quat"] is not None for _, r in built]
+    if not any(tracked):
+        return None
+    if not recording.header.torso:
+        return "the take tracks the torso, but the recording has no torso band: its rotation is left out"
+    if report.torso_dropped is not None:
+        return "the torso band is left out, and its rotation with it"
+    if not all(tracked):
+        return (f"{tracked.count(False)} of {len(built)} episodes fall in takes without the torso rigid body: its "
+                "rotation is left out")
+    hidden = sum(bool(np.isnan(r["torso_quat"]).any()) for _, r in built)
+    if hidden:
+        return (f"the torso rigid body was hidden too long in {hidden} of {len(built)} episodes: its rotation is "
+                "left out")
+    return "kept"
 
 
 def _torso_dropped(built: list[tuple[Episode, dict]], config: BuildConfig) -> str | None:
@@ -201,6 +225,15 @@ def _clock_text(unix_s: float) -> str:
     """A wall-clock time in local time, to the millisecond, as the operator reads it."""
     moment = datetime.datetime.fromtimestamp(unix_s)
     return moment.strftime("%Y-%m-%d %H:%M:%S.") + f"{moment.microsecond // 1000:03d}"
+
+
+def _tracks(take: MocapTake, config: BuildConfig) -> dict[str, np.ndarray]:
+    """The take's markers with their short gaps filled, and its torso rotation where it has one
+    (one hemisphere frame to frame, so that its components interpolate; key ``torso_quat``)."""
+    tracks = {m: bridge_gaps(take.time_s, take.markers[m], config.align.max_marker_gap_s) for m in MARKERS}
+    if take.torso_quat is not None:
+        tracks["torso_quat"] = bridge_gaps(take.time_s, continuous(take.torso_quat), config.align.max_marker_gap_s)
+    return tracks
 
 
 def _start_time(episode: Episode, segments, times) -> float:
@@ -291,7 +324,12 @@ def _labelled(values: np.ndarray, mocap_s: np.ndarray, take_time_s: np.ndarray, 
     moving = np.flatnonzero(speed > config.moving_speed_m_s)
     onset = moving[0] / rate if len(moving) else np.nan
     end = (moving[-1] + 1) / rate if len(moving) else np.nan
-    return {"imu": values, "markers": markers, "target": target, "cell": cell, "onset_s": onset, "end_s": end}
+    torso_quat = None
+    if "torso_quat" in track:  # unit quaternions at the samples' times; NaN where hidden too long
+        torso_quat = np.stack([np.interp(mocap_s, take_time_s, track["torso_quat"][:, i]) for i in range(4)], axis=1)
+        torso_quat /= np.linalg.norm(torso_quat, axis=1, keepdims=True)
+    return {"imu": values, "markers": markers, "target": target, "cell": cell, "onset_s": onset, "end_s": end,
+            "torso_quat": torso_quat}
 
 
 def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: BuildConfig,
@@ -307,6 +345,9 @@ def _dataset(built: list[tuple[Episode, dict]], recording: Recording, config: Bu
     if recording.header.torso and report.torso_dropped is None:
         sternum = np.stack([r["torso"] for _, r in built])
         per_frame.update({name: sternum[..., i] for i, name in enumerate(TORSO_CHANNELS)})
+        if report.torso_rotation == "kept":
+            rotation = np.stack([r["torso_quat"] for _, r in built])
+            per_frame.update({name: rotation[..., i] for i, name in enumerate(TORSO_QUAT_COLUMNS)})
     for name in MARKERS:
         positions = np.stack([r["markers"][name] for _, r in built])
         per_frame.update({f"{name}_{axis}": positions[..., i] for i, axis in enumerate(AXES)})
@@ -341,5 +382,8 @@ def _torso_source(recording: Recording, config: BuildConfig, report: BuildReport
     dataset.json stays as it was), else whether it was kept, the gaps filled, and why it was dropped."""
     if not recording.header.torso:
         return {}
-    return {"torso": {"kept": report.torso_dropped is None, "max_gap_filled_s": config.max_torso_gap_s,
-                      "gaps": config.torso_gaps, "dropped": report.torso_dropped}}
+    torso = {"kept": report.torso_dropped is None, "max_gap_filled_s": config.max_torso_gap_s,
+             "gaps": config.torso_gaps, "dropped": report.torso_dropped}
+    if report.torso_rotation is not None:  # a take tracked the torso: whether its rotation was kept
+        torso["rotation"] = report.torso_rotation
+    return {"torso": torso}

@@ -3,6 +3,12 @@
 Both give the shoulder, elbow and wrist markers over time, in the board frame (m). A file in the
 lab's frame carries the board's pose: Motive as a rigid body (default name ``board``, pivot at the
 board centre, axes along the board frame's), the generic layout as ``board_*`` columns.
+
+Where the person wore the torso band, a take may also track the torso: a rigid body on the
+sternum (Motive, default name ``torso``), or ``torso_q*`` columns (generic), its rotation to the
+lab's frame (to the board's, without a board pose). Defined with its axes along the band's (as
+Motive's rigid body is defined from markers on the band's case), it is the band's true rotation,
+the dataset's ``torso_quat_*``.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from imureach.errors import InputError
 
 GENERIC_TIME = "time_s"
 BOARD_POSE_COLUMNS = ("board_qw", "board_qx", "board_qy", "board_qz", "board_x", "board_y", "board_z")
+TORSO_COLUMNS = ("torso_qw", "torso_qx", "torso_qy", "torso_qz")
 MOTIVE_UNITS = {"Meters": 1.0, "Centimeters": 0.01, "Millimeters": 0.001}
 
 
@@ -32,6 +39,8 @@ class MocapTake:
     markers: dict[str, np.ndarray]
     source: str
     start_unix_s: float | None = None  # the mocap computer's clock at the take's start, if the file says
+    # (N, 4) w, x, y, z: the torso rigid body's rotation to the board frame (NaN where unseen); None: untracked
+    torso_quat: np.ndarray | None = None
 
     @property
     def rate_hz(self) -> float:
@@ -46,10 +55,14 @@ class MarkerNames:
     elbow: str = "elbow"
     wrist: str = "wrist"
     board_body: str | None = "board"  # Motive rigid body giving the board's pose; None: already in the board frame
+    torso_body: str = "torso"  # Motive rigid body on the sternum, read where the take has it
+    torso_required: bool = False  # named by the user: a take without it is refused
 
     @classmethod
-    def parse(cls, text: str | None, board_body: str | None = "board") -> "MarkerNames":
-        """From ``shoulder=LSHO,elbow=LELB,wrist=LWRA`` (any subset)."""
+    def parse(cls, text: str | None, board_body: str | None = "board", torso_body: str | None = None
+              ) -> "MarkerNames":
+        """From ``shoulder=LSHO,elbow=LELB,wrist=LWRA`` (any subset); ``torso_body``: the torso's
+        rigid body, which the take must then have (None: ``torso`` where the take has one)."""
         names: dict[str, str] = {}
         for item in filter(None, (text or "").split(",")):
             key, _, value = item.partition("=")
@@ -57,7 +70,8 @@ class MarkerNames:
                 raise InputError(f"--markers: {item!r} is not MARKER=NAME with MARKER one of {', '.join(MARKERS)} "
                                  "(e.g. wrist=LWRA)")
             names[key] = value
-        return cls(**names, board_body=board_body)
+        torso = {} if torso_body is None else {"torso_body": torso_body, "torso_required": True}
+        return cls(**names, board_body=board_body, **torso)
 
 
 def read_mocap(path: str | Path, names: MarkerNames = MarkerNames()) -> MocapTake:
@@ -105,10 +119,24 @@ def _read_generic(rows: list[list[str]], path: Path) -> MocapTake:
     if 0 < len(partial) < len(BOARD_POSE_COLUMNS):
         raise InputError(f"{path}: board pose columns {', '.join(partial)} missing (give all of "
                          f"{','.join(BOARD_POSE_COLUMNS)} for markers in the lab's frame, or none)")
+    torso = _generic_torso(column, path)
     if not partial:
         rotation, translation = _board_pose(np.stack([column[c] for c in BOARD_POSE_COLUMNS], axis=1), path)
         markers = {m: (p - translation) @ rotation for m, p in markers.items()}
-    return _checked(MocapTake(column[GENERIC_TIME], markers, path.name), path)
+        torso = None if torso is None else to_board(torso, rotation)
+    return _checked(MocapTake(column[GENERIC_TIME], markers, path.name, torso_quat=torso), path)
+
+
+def _generic_torso(column: dict[str, np.ndarray], path: Path) -> np.ndarray | None:
+    """(N, 4) w, x, y, z of the ``torso_q*`` columns, or None where the file has none."""
+    present = [c for c in TORSO_COLUMNS if c in column]
+    if not present:
+        return None
+    if len(present) < len(TORSO_COLUMNS):
+        missing = [c for c in TORSO_COLUMNS if c not in column]
+        raise InputError(f"{path}: torso rotation columns {', '.join(missing)} missing (give all of "
+                         f"{','.join(TORSO_COLUMNS)} for a tracked torso, or none)")
+    return np.stack([column[c] for c in TORSO_COLUMNS], axis=1)
 
 
 def write_generic(take: MocapTake, path: Path, board_pose: np.ndarray | None = None) -> None:
@@ -121,9 +149,14 @@ def write_generic(take: MocapTake, path: Path, board_pose: np.ndarray | None = N
     columns = [take.time_s] + [markers[m][:, i] for m in MARKERS for i in range(3)]
     if board_pose is not None:
         columns += [board_pose[:, i] for i in range(7)]
+    header = generic_columns(board_pose is not None)
+    if take.torso_quat is not None:
+        torso = take.torso_quat if board_pose is None else to_lab(take.torso_quat, board_pose)
+        columns += [torso[:, i] for i in range(4)]
+        header += list(TORSO_COLUMNS)
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(generic_columns(board_pose is not None))
+        writer.writerow(header)
         for row in np.stack(columns, axis=1):
             writer.writerow(["" if math.isnan(v) else f"{v:.6f}" for v in row])
 
@@ -160,13 +193,17 @@ def _read_motive(rows: list[list[str]], path: Path, names: MarkerNames) -> Mocap
         return table[:, [found[a] for a in want]]
 
     markers = {m: columns(getattr(names, m), "Marker", "Position", "XYZ") * scale for m in MARKERS}
+    tracked = any(_same_name(label, names.torso_body) and kind.startswith("Rigid Body")
+                  for label, kind in zip(labels, kinds))
+    torso = columns(names.torso_body, "Rigid Body", "Rotation", "WXYZ") if tracked or names.torso_required else None
     if names.board_body is not None:
         pose = np.concatenate([columns(names.board_body, "Rigid Body", "Rotation", "WXYZ"),
                                columns(names.board_body, "Rigid Body", "Position", "XYZ") * scale], axis=1)
         rotation, translation = _board_pose(pose, path)
         markers = {m: (p - translation) @ rotation for m, p in markers.items()}
+        torso = None if torso is None else to_board(torso, rotation)
     start = _motive_start(settings.get("Capture Start Time"))
-    return _checked(MocapTake(table[:, 1], markers, path.name, start), path)
+    return _checked(MocapTake(table[:, 1], markers, path.name, start, torso), path)
 
 
 def _same_name(label: str, wanted: str) -> bool:
@@ -213,11 +250,16 @@ def write_motive(take: MocapTake, path: Path, board_pose: np.ndarray, names: Mar
     quantities = ["", ""] + ["Rotation"] * 4 + ["Position"] * 3 + ["Position"] * 9
     axes = ["Frame", "Time (Seconds)", "X", "Y", "Z", "W", "X", "Y", "Z"] + ["X", "Y", "Z"] * 3
     pose = np.concatenate([board_pose[:, [1, 2, 3, 0]], board_pose[:, 4:] * scale], axis=1)  # Motive: X Y Z W
+    blocks = [pose] + [lab[m] for m in MARKERS]
+    if take.torso_quat is not None:  # the torso's rigid body: its rotation in the lab frame, X Y Z W
+        kinds, labels, ids = kinds + ["Rigid Body"] * 4, labels + [names.torso_body] * 4, ids + ["2"] * 4
+        quantities, axes = quantities + ["Rotation"] * 4, axes + ["X", "Y", "Z", "W"]
+        blocks.append(to_lab(take.torso_quat, board_pose)[:, [1, 2, 3, 0]])
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         for row in (settings, [], kinds, labels, ids, quantities, axes):
             writer.writerow(row)
-        values = np.concatenate([pose] + [lab[m] for m in MARKERS], axis=1)
+        values = np.concatenate(blocks, axis=1)
         for frame, (t, row) in enumerate(zip(take.time_s, values)):
             writer.writerow([frame, f"{t:.6f}"] + ["" if math.isnan(v) else f"{v:.6f}" for v in row])
 
@@ -229,6 +271,40 @@ def quat_to_matrix(wxyz: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations of (..., 4) quaternions, scalar first."""
     wxyz = np.asarray(wxyz, dtype=float)
     return Rotation.from_quat(wxyz.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(wxyz.shape[:-1] + (3, 3))
+
+
+def continuous(wxyz: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions, each the sign of the one seen before it nearest to it (q and -q are one
+    rotation): linear interpolation between neighbours then stays on the short arc."""
+    out = np.array(wxyz, dtype=np.float64)
+    previous = None
+    for k in np.flatnonzero(~np.isnan(out).any(axis=1)):
+        if previous is not None and out[k] @ previous < 0:
+            out[k] = -out[k]
+        previous = out[k]
+    return out
+
+
+def to_board(lab_wxyz: np.ndarray, board_rotation: np.ndarray) -> np.ndarray:
+    """(N, 4) w, x, y, z: rotations to the lab frame as rotations to the board frame (``board_rotation``:
+    (3, 3), the board's axes in the lab frame); NaN rows stay NaN."""
+    out = np.full(np.shape(lab_wxyz), np.nan)
+    seen = ~np.isnan(lab_wxyz).any(axis=1)
+    if seen.any():
+        lab = Rotation.from_quat(lab_wxyz[seen][:, [1, 2, 3, 0]])
+        out[seen] = (Rotation.from_matrix(board_rotation).inv() * lab).as_quat()[:, [3, 0, 1, 2]]
+    return out
+
+
+def to_lab(board_wxyz: np.ndarray, board_pose: np.ndarray) -> np.ndarray:
+    """(N, 4) w, x, y, z: rotations to the board frame as rotations to the lab frame, the board's pose
+    per frame ((N, 7) qw qx qy qz x y z); NaN rows stay NaN."""
+    out = np.full(np.shape(board_wxyz), np.nan)
+    seen = ~np.isnan(board_wxyz).any(axis=1)
+    if seen.any():
+        board = Rotation.from_quat(board_pose[seen][:, [1, 2, 3, 0]])
+        out[seen] = (board * Rotation.from_quat(board_wxyz[seen][:, [1, 2, 3, 0]])).as_quat()[:, [3, 0, 1, 2]]
+    return out
 
 
 def _numbers(rows: list[list[str]], path: Path, first_line: int, width: int = 0) -> np.ndarray:

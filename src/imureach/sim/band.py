@@ -177,8 +177,9 @@ class SimulatedDevice:
                 last = number + 1 == self._reach_count()
                 frames = played_frames(reach.imu, rest, hold, last)
                 torso = played_frames(reach.torso, rest, hold, last) if self.config.torso else None
-                if mocap is not None:
-                    mocap.add(seq, played_frames(reach.markers_m, rest, hold, last))
+                if mocap is not None:  # the torso's rigid body too, where the person wears the torso band
+                    rotation = None if reach.torso_quat is None else played_frames(reach.torso_quat, rest, hold, last)
+                    mocap.add(seq, played_frames(reach.markers_m, rest, hold, last), rotation)
                 record = {"reach": number, "first_seq": seq + rest, "onset_seq": seq + rest + reach.onset_frame,
                           "target_cell": reach.target_cell, "target_m": [round(float(v), 6) for v in reach.target_m],
                           "final_wrist_m": [round(float(v), 6) for v in reach.final_wrist_m],

@@ -3,7 +3,8 @@
 The take runs on its own clock: it starts before the device, its clock runs slightly fast, the
 start time it writes comes from a computer whose wall clock is off, and markers are occluded now
 and then. Its frame is the lab's (Motive's Y-up), with the board a tracked rigid body, so every
-step of a real import (reading, board frame, alignment, resampling) is exercised.
+step of a real import (reading, board frame, alignment, resampling) is exercised. Where the
+person wears the torso band, the take tracks a rigid body defined on it (its true rotation).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from imureach.atomic import write_file
 from imureach.data.schema import MARKERS
 from imureach.errors import InputError
-from imureach.record.mocap import MocapTake, write_generic, write_motive
+from imureach.record.mocap import MocapTake, continuous, write_generic, write_motive
 
 # board axes in Motive's lab frame (Y up): board x -> X, board y (into the board) -> -Z, board z (up) -> Y
 BOARD_IN_LAB_WXYZ = np.array([np.sqrt(0.5), -np.sqrt(0.5), 0.0, 0.0])  # -90 deg about X
@@ -57,24 +58,29 @@ class MocapRecorder:
         self.config = config
         self.unix_start_s = unix_start_s  # the device's sample k is due at unix_start_s + k * period_s
         self.period_s = period_s
-        self._chunks: list[tuple[int, np.ndarray]] = []
+        self._chunks: list[tuple[int, np.ndarray, np.ndarray | None]] = []
 
-    def add(self, first_seq: int, markers_m: np.ndarray) -> None:
-        """(K, 9) markers (m, board frame) of samples first_seq, first_seq + 1, ..."""
-        self._chunks.append((first_seq, markers_m))
+    def add(self, first_seq: int, markers_m: np.ndarray, torso_quat: np.ndarray | None = None) -> None:
+        """(K, 9) markers (m, board frame) of samples first_seq, first_seq + 1, ...; with the torso
+        band, (K, 4) w, x, y, z its true rotation to the board frame."""
+        self._chunks.append((first_seq, markers_m, torso_quat))
 
     def write(self, samples_sent: int) -> Path | None:
         if not self._chunks or samples_sent < 2:
             return None
-        markers = np.concatenate([m for _, m in self._chunks])[:samples_sent]
-        take = self.take(markers)
+        markers = np.concatenate([m for _, m, _ in self._chunks])[:samples_sent]
+        torso = None
+        if all(t is not None for _, _, t in self._chunks):
+            torso = np.concatenate([t for _, _, t in self._chunks])[:samples_sent]
+        take = self.take(markers, torso)
         board_pose = np.tile(np.concatenate([BOARD_IN_LAB_WXYZ, BOARD_ORIGIN_IN_LAB_M]), (len(take.time_s), 1))
         write = write_motive if self.config.format == "motive" else write_generic
         write_file(self.config.path, lambda staging: write(take, staging, board_pose))
         return self.config.path
 
-    def take(self, markers_m: np.ndarray) -> MocapTake:
-        """The take of (K, 9) per-sample markers: resampled at the mocap rate on its own clock."""
+    def take(self, markers_m: np.ndarray, torso_quat: np.ndarray | None = None) -> MocapTake:
+        """The take of (K, 9) per-sample markers (and (K, 4) torso rotations): resampled at the mocap
+        rate on its own clock (rotations interpolated along the short arc)."""
         config = self.config
         rng = np.random.default_rng(config.seed)
         sample_unix = self.unix_start_s + np.arange(len(markers_m)) * self.period_s
@@ -86,7 +92,13 @@ class MocapRecorder:
         for i, name in enumerate(MARKERS):
             columns = [np.interp(true_unix, sample_unix, markers_m[:, 3 * i + a], left=np.nan) for a in range(3)]
             positions[name] = self._occlude(time_s, np.stack(columns, axis=1), rng)
-        return MocapTake(time_s, positions, config.path.name, take_start + config.start_clock_error_s)
+        rotation = None
+        if torso_quat is not None:
+            steady = continuous(torso_quat)
+            rotation = np.stack([np.interp(true_unix, sample_unix, steady[:, a], left=np.nan) for a in range(4)],
+                                axis=1)
+            rotation = self._occlude(time_s, rotation / np.linalg.norm(rotation, axis=1, keepdims=True), rng)
+        return MocapTake(time_s, positions, config.path.name, take_start + config.start_clock_error_s, rotation)
 
     def _occlude(self, time_s: np.ndarray, positions: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         duration = time_s[-1] - time_s[0]

@@ -30,6 +30,8 @@ class SimulatedSession:
     take: MocapTake  # what motion capture exported, on its own clock
     truth: list[dict]  # per reach: cell, final wrist (m), index of the reach's first sample
     mocap: MocapExportConfig
+    # (N, 4) w, x, y, z per sample: the sternum sensor's true rotation to the board (with the torso band)
+    torso_quat: np.ndarray | None = None
 
     def true_unix(self, mocap_s: np.ndarray) -> np.ndarray:
         """(..) s: the Unix time at which the take's clock read ``mocap_s``."""
@@ -43,17 +45,20 @@ def simulate_session(cells: list[str], mocap: MocapExportConfig, device: DeviceC
     the sternum band's readings in each sample's ``torso``)."""
     rate = device.sample_rate_hz
     rest, hold = round(device.rest_s * rate), round(device.hold_s * rate)
-    samples, markers, truth = [], [], []
+    samples, markers, truth, rotations = [], [], [], []
     for n, reach in enumerate(band_reaches(device.seed, device.device_seed, tuple(cells), device.torso)):
         last = n + 1 == len(cells)
         truth.append({"cell": reach.target_cell, "final_wrist_m": reach.final_wrist_m, "first": len(samples) + rest})
         markers.append(played_frames(reach.markers_m, rest, hold, last))
         imu = played_frames(reach.imu, rest, hold, last)
         torso = played_frames(reach.torso, rest, hold, last) if device.torso else [None] * len(imu)
+        if device.torso:
+            rotations.append(played_frames(reach.torso_quat, rest, hold, last))
         for values, sternum in zip(imu, torso):
             k = len(samples)
             samples.append(ImuSample(values=values, received_s=PERF_START_S + k / rate, seq=k % 65536,
                                      device_time_s=k / rate, torso=sternum))
     markers = np.concatenate(markers)
-    take = MocapRecorder(mocap, PERF_START_S + UNIX_MINUS_PERF_S, 1.0 / rate).take(markers)
-    return SimulatedSession(samples, markers, take, truth, mocap)
+    rotation = np.concatenate(rotations) if rotations else None  # the take tracks the band's rigid body
+    take = MocapRecorder(mocap, PERF_START_S + UNIX_MINUS_PERF_S, 1.0 / rate).take(markers, rotation)
+    return SimulatedSession(samples, markers, take, truth, mocap, rotation)
