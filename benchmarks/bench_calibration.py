@@ -37,6 +37,7 @@ CONDITIONS = {
     "K = 3": {"touches": 3},
     "K = 5": {"touches": 5},
     "self-calibration": {"self_calibrate": True},
+    "self-calibration, no touch slope": {"self_calibrate": True, "online": "no slope"},
     "K = 5 + self-calibration": {"touches": 5, "self_calibrate": True},
     "measured body": {"measured_body": True},
     "measured body, K = 5": {"measured_body": True, "touches": 5},
@@ -56,7 +57,12 @@ def _run(model: str, name: str, folder: str) -> tuple[str, dict, list[dict], flo
 
     torch.set_num_threads(1)
     started = time.perf_counter()
-    config = StudyConfig(reaches=REACHES, **CONDITIONS[name])
+    changes = dict(CONDITIONS[name])
+    if changes.get("online") == "no slope":  # hand-overs that keep the arm vector at the profile's scale
+        from imureach.calibration.online import OnlineConfig
+
+        changes["online"] = OnlineConfig(slope_after_contact=False)
+    config = StudyConfig(reaches=REACHES, **changes)
     result = run_study(load_checkpoint(model), config, Path(folder) / f"study-{list(CONDITIONS).index(name)}", name,
                        show_trials=1, progress=False)
     trials = [t.to_dict() for t in result.trials if t.robot == "predictive"]
@@ -208,7 +214,10 @@ def main() -> None:
         "touch slope, with a population prior; height and segments in the training body's proportions), which "
         "corrects the model as measures do; the stance they share is not kept. Self-calibration: a hand-over "
         "wherever the robot came within 150 mm, labelled "
-        "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance. "
+        "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance, "
+        "and from the first hand-over on scales the arm vector by the model's touch slope too (the next reach's "
+        "wrist is the hand-over's plus the arm vector's change, which the model understates; *no touch slope*: "
+        "without). "
         "Measured body: the participant's height and arm lengths correct the armvec model (the arm vector scaled "
         "to their arm, the shoulder moved by 0.818 x their height over the training body's). "
         "Study time per condition: " + ", ".join(f"{n} {s:.0f} s" for n, s in seconds.items()) + " (2 shared cores, "

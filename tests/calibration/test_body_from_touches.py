@@ -148,3 +148,29 @@ def test_a_profile_without_body_source_reads_as_none_and_a_bad_one_is_refused(tm
     path.write_text(json.dumps({**base, "body_source": "guessed"}))
     with pytest.raises(ProfileError, match="body_source must be one of measured, touches or null, got 'guessed'"):
         read_profile(path)
+
+
+@pytest.mark.parametrize("slope_after_contact", [True, False])
+def test_from_the_first_hand_over_the_arm_vector_takes_the_slope_too(armvec: Checkpoint,
+                                                                    slope_after_contact: bool) -> None:
+    from imureach.calibration.apply import OnlineCorrection, profile_from_body
+    from imureach.calibration.fit import held_estimate
+    from imureach.calibration.online import OnlineConfig
+
+    predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
+    profile = profile_from_body(armvec, "p2", (1.88, 0.335, 0.303), space="shoulder")
+    # (a wide gate: the tiny model's shoulder is far from anyone's)
+    config = OnlineConfig(gate_m=1.0, slope_after_contact=slope_after_contact)
+    correction = OnlineCorrection(predictor, armvec, profile, config)
+    assert predictor.arm_scale == pytest.approx(profile.arm_scale)  # the measures' scale until a hand-over
+    reaches = study_reaches("p2", 2, 2000, "handover")
+    hold = reaches.imu[0][-9:]
+    wrist = reaches.wrist[0][-1]
+    far = correction.learn(wrist + [0.0, 0.0, 2.0], hold)  # not the person: nothing changes
+    assert not far.accepted and predictor.arm_scale == pytest.approx(profile.arm_scale)
+    update = correction.learn(wrist, hold)
+    scale = profile.arm_scale * (1.1 if slope_after_contact else 1.0)
+    assert update.accepted and predictor.arm_scale == pytest.approx(scale)
+    # the shoulder it sets is where the hand-over puts it with the arm vector at that scale
+    arm = held_estimate(predictor, "shoulder", hold, 60.0)
+    assert np.allclose(predictor.shoulder_m, wrist - arm, atol=1e-5)

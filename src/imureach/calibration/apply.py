@@ -223,6 +223,9 @@ class OnlineCorrection:
             # a profile in another space than the hand-overs' is an offset (a shoulder needs an armvec model)
             prior = np.asarray(value) if same else prior + np.asarray(value)
         self.tracker = StanceTracker(prior, config, value_m=value if same else None)
+        self.scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
+        slope = _touch_slope(wrist_of(checkpoint)) if config.slope_after_contact else None
+        self.contact_scale = float(np.clip(self.scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
         if profile is not None:
             predictor.set_arm_scale(profile.arm_scale)
             apply_correction(predictor, profile.space, value)
@@ -233,12 +236,17 @@ class OnlineCorrection:
         over its last calibration.fit.HOLD_S), and, with the third band, ``torso`` ((9,) or (K, 9),
         None: none)."""
         sternum = None if torso is None else np.atleast_2d(np.asarray(torso))
+        saved = self.predictor.arm_scale
+        if self.space == "shoulder":  # the implied shoulder at the scale the hand-overs' correction uses
+            self.predictor.set_arm_scale(self.contact_scale)
         held = held_estimate(self.predictor, self.space, np.atleast_2d(np.asarray(values)),
                              self.predictor.sample_rate_hz, torso=sternum)
         update = self.tracker.add(np.asarray(wrist_m, dtype=np.float64) - held)
         if update.accepted:
             self.predictor.set_offset(None)  # the stance's correction holds all the person's
             apply_correction(self.predictor, self.space, self.tracker.value_m)
+        else:
+            self.predictor.set_arm_scale(saved)
         return update
 
 

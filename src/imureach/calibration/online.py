@@ -31,6 +31,11 @@ class OnlineConfig:
     # one contact's implied correction scatters by the arm-vector estimate's error (about 40 mm)
     # and the trunk's lean at the hand-over: more than twice that is a move
     new_stance_m: float = 0.09
+    # from the first hand-over on, the arm vector scaled by the model's touch slope too (an armvec
+    # model that records it; imureach.calibration.apply.OnlineCorrection): a hand-over fixes the
+    # shoulder where the hand was, and the next reach's wrist is that hand-over's plus the change
+    # of the arm vector, which the model's estimates understate by that slope
+    slope_after_contact: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.new_stance_m < self.gate_m:

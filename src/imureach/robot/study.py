@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imureach.calibration.online import OnlineConfig
 from imureach.errors import InputError
 from imureach.robot.commit import CommitConfig, CommitPolicy, from_prediction
 from imureach.robot.panda import Panda
@@ -61,6 +62,7 @@ class StudyConfig:
     # height (imureach.calibration.apply.profile_from_body)
     measured_body: bool = False
     commit: CommitConfig = field(default_factory=CommitConfig)  # acting on a distribution (robot.commit)
+    online: OnlineConfig = field(default_factory=OnlineConfig)  # how hand-overs correct (self_calibrate)
     # the participants wear the third band, on the sternum: its readings travel with every sample
     # (the arm's are those of the same reaches without it), for a wrist model that reads it
     torso: bool = False
@@ -265,7 +267,7 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     elif profile is None and body is not None:
         profile = profile_from_body(checkpoint, reaches.participant, body, space)
     calibrating = profile is not None or config.self_calibrate
-    learner = OnlineCorrection(predictor, checkpoint, profile) if calibrating else None
+    learner = OnlineCorrection(predictor, checkpoint, profile, config.online) if calibrating else None
     reaches = reaches.drop_first(config.touches)
     rng = np.random.default_rng(config.seed)
     blocks = reaches.stance_block()
