@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 
 from imureach.cli import calibrate, data, models, realtime, record, robot, study, tune, view
@@ -27,6 +28,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("imureach: interrupted", file=sys.stderr)
         return 130
+
+
+def run() -> None:
+    """The console script: ``main``, then exit. Freezing the heap first spares the interpreter's
+    last garbage collection the ~300,000 objects torch loads (1-2 s at every exit); files and
+    streams are closed by then, and exit handlers still run."""
+    code = main()
+    gc.freeze()
+    sys.exit(code)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,5 +1,3 @@
-import sys
+from imureach.cli import run
 
-from imureach.cli import main
-
-sys.exit(main())
+run()
