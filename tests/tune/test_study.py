@@ -16,6 +16,7 @@ import numpy as np
 import optuna
 import pytest
 import torch
+from optuna.storages.journal import JournalFileSymlinkLock
 from optuna.trial import TrialState
 
 from imureach.cli import main
@@ -131,16 +132,33 @@ def _study_with_a_worker(spec, tmp_path):
     return storage, worker
 
 
+def _a_worker_process(url, out):
+    """A worker process alone, in its own process group: the entry point `imureach tune` spawns, without the
+    command in front (one process start-up, not two; the command's own deaths are in test_processes.py)."""
+    run = ("import sys; from imureach.tune.processes import worker_process; "
+           "worker_process(sys.argv[1], 'w', sys.argv[2], None, None, int(sys.argv[3]), sys.argv[4])")
+    return subprocess.Popen([sys.executable, "-c", run, url, str(out), str(os.getpid()), str(out / "worker.log")],
+                            start_new_session=True)
+
+
 def test_a_killed_worker_loses_only_its_trial_and_a_restart_finishes_the_study(small_dataset_dir, written_dataset,
                                                                               tmp_path):
     spec = tiny_spec(small_dataset_dir, written_dataset, trials=3, epochs=6, heartbeat_s=0.5, grace_s=3.0)
-    storage, worker = _study_with_a_worker(spec, tmp_path)
+    url = str(tmp_path / "study.journal")
+    storage = open_storage(url)
+    create_or_resume(storage, "w", spec)
+    worker = _a_worker_process(url, tmp_path)
     try:
         victim = _wait_for_a_training_trial(storage, "w", worker)
+        lock = JournalFileSymlinkLock(url)  # the journal's write lock, as every process writing it takes it
+        lock.acquire()  # killed mid-trial but not mid-write: a killed writer's lock stalls the next for 30 s
     finally:
-        os.killpg(worker.pid, signal.SIGKILL)  # the worker and its process, mid-trial
+        os.killpg(worker.pid, signal.SIGKILL)  # the worker and its process group, mid-trial
         worker.wait()
-    assert run_worker(storage, "w", load_setup(spec, tmp_path), poll_s=0.2) >= 1  # the restart
+    lock.release()
+    assert worker.returncode == -signal.SIGKILL
+    setup = load_setup(spec, tmp_path)
+    assert run_worker(storage, "w", setup, poll_s=0.2) >= 1  # the restart
     trials = optuna.load_study(study_name="w", storage=storage).get_trials()
     failed = [t for t in trials if t.state is TrialState.FAIL]
     finished = [t for t in trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
@@ -152,7 +170,7 @@ def test_a_killed_worker_loses_only_its_trial_and_a_restart_finishes_the_study(s
     # rerunning with a larger --trials resumes the same study and tops its queue up
     study, created = create_or_resume(storage, "w", dataclasses.replace(spec, trials=4))
     assert not created and spec_of(study).trials == 4
-    assert run_worker(storage, "w", load_setup(spec, tmp_path)) == 1
+    assert run_worker(storage, "w", setup) == 1
     assert sum(count(storage, "w", FINISHED).values()) == 4
 
 

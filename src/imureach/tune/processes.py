@@ -9,6 +9,7 @@ of its error output, which stays in ``OUT/workers/``.
 from __future__ import annotations
 
 import faulthandler
+import gc
 import logging
 import multiprocessing
 import os
@@ -54,6 +55,10 @@ def worker_process(url: str, name: str, out: str, data: str | None, wrist: str |
         message = os_error_message(error) if isinstance(error, OSError) else str(error)
         print(f"imureach: error: {message}", file=sys.stderr)
         raise SystemExit(2) from None
+    finally:
+        # The process ends here: without this, the interpreter's shutdown collections walk torch's
+        # ~300,000 objects for 1-2 s before the worker exits (and its command can go on)
+        gc.freeze()
 
 
 def _stderr_to(log: Path) -> None:

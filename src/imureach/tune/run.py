@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
-import time
+from multiprocessing.connection import wait
 from pathlib import Path
 
 from optuna.trial import TrialState
@@ -42,10 +42,10 @@ def run_local_workers(url: str, name: str, out: Path, workers: int, trials: int,
     bar = tqdm(total=trials, desc=f"tune {name}", unit="trial", disable=not progress)
     previous = signal.signal(signal.SIGTERM, interrupt)  # SIGTERM stops the workers as Ctrl-C does
     try:
-        while any(p.is_alive() for p in processes):
+        while alive := [p.sentinel for p in processes if p.is_alive()]:
             _update(bar, count(storage, name))
             _forward(started)
-            time.sleep(1.0)
+            wait(alive, timeout=1.0)  # a second, or until a worker exits
     except KeyboardInterrupt:
         _stop(processes)
         raise
