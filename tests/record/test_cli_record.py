@@ -43,15 +43,18 @@ def test_record_import_and_train_end_to_end(tmp_path: Path, capsys: pytest.Captu
     assert main(["record", "--out", str(tmp_path / "plan"), "--write-plan", "--cells", CELLS, "--repeats", "1",
                  "--blocks", "2", "--seed", "3"]) == 0
     plan = tmp_path / "plan" / "plan.json"
+    # 0.8 s rests: each prompt (an episode's end, 1.7 s after its onset) still comes some 1.5 s before
+    # the next reach starts, the first one over 1 s before: several times the 0.3 s countdown
     device = imureach("device", "simulate", "--protocol", "framed", "--link", str(link), "--plan", str(plan),
-                      "--rest", "1.5", "--mocap", str(take), "--truth", str(truth))
+                      "--rest", "0.8", "--mocap", str(take), "--truth", str(truth))
     assert "simulated device on" in device.stdout.readline()
     recorder = imureach("record", "--source", f"serial:{link}", "--out", str(rec), "--plan", str(plan), "--yes",
                         "--countdown", "0.3", "--participant", "p1", "--upper-arm", "0.29", "--forearm", "0.285")
     finished(device, 60.0)
     log = finished(recorder, 20.0)
     assert recorder.returncode == 0, log
-    assert "4 episodes recorded this run, 0 to go; 0 samples lost" in log
+    assert "4 episodes recorded this run, 0 to go; 0 samples lost, 0 reconnects, 0 early starts, 0 prompts repeated" \
+        in log
 
     assert main(["record", "--out", str(rec), "--resume", "--source", f"serial:{link}"]) == 2
     assert "nothing left to record: all 4 prompts" in capsys.readouterr().err

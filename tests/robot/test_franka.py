@@ -351,7 +351,7 @@ needs_franky_sim = pytest.mark.skipif(not SIMULATED, reason="franky-sim / franky
 def test_reaches_streamed_into_the_simulated_arm_meet_the_hand(franky_sim: str, panda: Panda, tmp_path: Path) -> None:
     import zmq
 
-    reaches = study_reaches("p1", 3, seed=2000)
+    reaches = study_reaches("p1", 2, seed=2000)  # two: the arm goes home and out again between them
     frames = prediction_stream(reaches, np.random.default_rng(0))
     address, log = f"tcp://127.0.0.1:{_free_port()}", tmp_path / "robot.jsonl"
     publisher = zmq.Context.instance().socket(zmq.PUB)
@@ -409,25 +409,45 @@ def _states(log: Path) -> list[dict]:
     return [json.loads(line) for line in log.read_text().splitlines()]
 
 
-def _wait_until_home(robot: subprocess.Popen, log: Path, panda: Panda, timeout_s: float = 30.0) -> None:
-    """Until the arm's robot logs its hand, reported and from its joints, within 5 mm of home."""
-    home = np.asarray(panda.mount.home_tcp_m)
+def _last_state(log: Path) -> dict | None:
+    """The newest whole line of a robot's log (it may be writing the next one), or None."""
+    text = log.read_text() if log.exists() else ""
+    lines = text[:text.rfind("\n") + 1].splitlines()
+    return json.loads(lines[-1]) if lines else None
+
+
+def _wait_until_near(robot: subprocess.Popen, log: Path, panda: Panda, goal_m, what: str, tolerance_m: float,
+                     timeout_s: float = 30.0) -> None:
+    """Until the arm's robot logs its hand, reported and from its joints, within ``tolerance_m`` of
+    ``goal_m`` (3,) m (None: the goal in that same line)."""
     deadline = time.monotonic() + timeout_s
     while True:
-        lines = log.read_text().splitlines() if log.exists() else []
-        state = json.loads(lines[-1]) if lines else None
-        if state is not None and max(np.linalg.norm(np.array(state["tcp_m"]) - home),
-                                     np.linalg.norm(panda.tcp(np.array(state["q"])) - home)) < 0.005:
-            return
+        state = _last_state(log)
+        if state is not None and (goal_m is not None or state["goal_m"] is not None):
+            goal = np.asarray(state["goal_m"] if goal_m is None else goal_m)
+            if max(np.linalg.norm(np.array(state["tcp_m"]) - goal),
+                   np.linalg.norm(panda.tcp(np.array(state["q"])) - goal)) < tolerance_m:
+                return
         assert robot.poll() is None, robot.stderr.read()
-        assert time.monotonic() < deadline, f"the arm never reached home: {state}"
-        time.sleep(0.1)
+        assert time.monotonic() < deadline, f"the arm never reached {what}: {state}"
+        time.sleep(0.05)
+
+
+def _wait_until_home(robot: subprocess.Popen, log: Path, panda: Panda) -> None:
+    """Until the arm's robot logs its hand, reported and from its joints, within 5 mm of home."""
+    _wait_until_near(robot, log, panda, panda.mount.home_tcp_m, "home", 0.005)
+
+
+def _wait_until_held(robot: subprocess.Popen, log: Path, panda: Panda) -> None:
+    """Until the arm's robot logs its hand, reported and from its joints, well within 5 mm of its
+    goal: the hold the test checks once the robots have stopped."""
+    _wait_until_near(robot, log, panda, None, "its last goal", 0.0025)
 
 
 def run_band_to_arm(host: str, model: Path, panda: Panda, folder: Path) -> tuple[list[dict], dict[str, list[dict]]]:
     """The band, the stream and two robots on it, the kinematic planner and the arm at ``host``, as
     processes on loopback; the band's truth and each robot's log."""
-    from tests.robot.test_live import _imureach, _stop, _wait_for, _wait_for_line
+    from tests.robot.test_live import _imureach, _stop, _wait_for_line
 
     address, link, truth = f"tcp://127.0.0.1:{_free_port()}", folder / "device", folder / "truth.jsonl"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -442,18 +462,21 @@ def run_band_to_arm(host: str, model: Path, panda: Panda, folder: Path) -> tuple
         robots = [start("robot", "--sub", address, "--log", str(logs["kinematic planner"])),
                   start("robot", "--sub", address, "--franka", host, "--no-realtime", "--log",
                         str(logs["simulated arm"]))]
-        # the band plays from when a reader opens its port: the stream, once both robots are ready
-        device = start("device", "simulate", "--link", str(link), "--reaches", str(BAND_REACHES), "--rest",
-                       str(BAND_REST_S), "--truth", str(truth))
         for robot in robots:
             _wait_for_line(robot, "robot planner on")  # subscribed before anything is published
-        _wait_until_home(robots[1], logs["simulated arm"], panda)  # from franky-sim's start pose
-        _wait_for(link)
+        # the stream loads its model while the arm drives home, and waits for the band's port
         stream = start("stream", "--source", f"serial:{link}", "--model", str(model), "--sink", f"zmq:{address}")
+        _wait_until_home(robots[1], logs["simulated arm"], panda)  # from franky-sim's start pose
+        # the band, plugged in once the arm is home, plays from when the stream opens its port
+        device = start("device", "simulate", "--link", str(link), "--reaches", str(BAND_REACHES), "--rest",
+                       str(BAND_REST_S), "--truth", str(truth))
         device.wait(timeout=60)
-        time.sleep(1.5)  # both robots hold the last goal
+        _wait_until_held(robots[1], logs["simulated arm"], panda)  # both robots hold the last goal
         stream.send_signal(signal.SIGINT)
-        stream.wait(timeout=30)
+        for robot in robots:  # at once: the band has ended, nothing more comes
+            robot.send_signal(signal.SIGTERM)
+        for process in (stream, *robots):
+            process.wait(timeout=30)
     finally:  # whatever timed out, no process is left running
         for process in reversed(running):
             _stop(process)

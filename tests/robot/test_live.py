@@ -59,30 +59,30 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
     link, truth, log = tmp_path / "device", tmp_path / "truth.jsonl", tmp_path / "robot.jsonl"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     robot = _imureach("robot", "--sub", address, "--log", str(log), env=env)
-    _wait_for_line(robot, "robot planner on")  # subscribed before anything is published
-    device = _imureach("device", "simulate", "--link", str(link), "--reaches", "3", "--rest", "0.6",
-                       "--truth", str(truth), env=env)
-    stream = None
+    # the stream loads its model meanwhile and waits for the band's port, which only appears once
+    # the robot is subscribed: nothing is published before
+    stream = _imureach("stream", "--source", f"serial:{link}", "--model", str(saved_target_dir),
+                       "--sink", f"zmq:{address}", env=env)
+    device = None
     try:
-        _wait_for(link)
-        stream = _imureach("stream", "--source", f"serial:{link}", "--model", str(saved_target_dir),
-                           "--sink", f"zmq:{address}", env=env)
+        _wait_for_line(robot, "robot planner on")
+        device = _imureach("device", "simulate", "--link", str(link), "--reaches", "2", "--rest", "0.6",
+                           "--truth", str(truth), env=env)
         device.wait(timeout=120)
-        time.sleep(1.5)  # the robot keeps moving towards the last goal
+        _wait_until_closer(robot, log)  # the robot keeps moving towards the last goal
         stream.send_signal(signal.SIGINT)
+        robot.send_signal(signal.SIGTERM)  # both end at once: the band has ended, nothing more comes
         stream.wait(timeout=30)
+        robot.wait(timeout=30)
     finally:  # whatever timed out, no process is left running
-        for process in (stream, device):
+        for process in (stream, device, robot):
             if process is not None:
                 _stop(process)
-        if robot.poll() is None:
-            robot.send_signal(signal.SIGTERM)
-        robot.wait(timeout=30)
     assert robot.returncode == 0, robot.stderr.read()
     assert "robot stopped:" in robot.stderr.read()
     assert len(log.read_text().splitlines()) > 0, "the robot logged nothing"
     states = [json.loads(line) for line in log.read_text().splitlines()]
-    assert states[-1]["predictions"] > 200  # the predictions of three reaches arrived
+    assert states[-1]["predictions"] > 200  # the predictions of two reaches arrived
     q = np.array([s["q"] for s in states])
     dq = np.array([s["dq"] for s in states])
     tcp = np.array([s["tcp_m"] for s in states])
@@ -100,6 +100,29 @@ def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Pat
     start = np.array(states[0]["tcp_m"])
     last_goal, _, last_tcp = goals[-1]
     assert np.linalg.norm(last_tcp - last_goal) < 0.5 * np.linalg.norm(start - last_goal)
+
+
+def _closer(states: list[dict]) -> bool:
+    """The robot's hand, where it last had a goal, is less than half as far from it as it started
+    (the three-process test's last check)."""
+    goals = [(np.array(s["goal_m"]), np.array(s["tcp_m"])) for s in states
+             if s["goal_m"] is not None and s["target_m"] is not None]
+    if not goals:
+        return False
+    (last_goal, last_tcp), start = goals[-1], np.array(states[0]["tcp_m"])
+    return bool(np.linalg.norm(last_tcp - last_goal) < 0.5 * np.linalg.norm(start - last_goal))
+
+
+def _wait_until_closer(robot: subprocess.Popen, log: Path, timeout_s: float = 30.0) -> None:
+    """Until the robot's log says ``_closer`` (its whole lines: the robot may be writing one)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        text = log.read_text() if log.exists() else ""
+        if _closer([json.loads(line) for line in text[:text.rfind("\n") + 1].splitlines()]):
+            return
+        assert robot.poll() is None, robot.stderr.read()
+        assert time.monotonic() < deadline, "the robot never came closer to its last goal"
+        time.sleep(0.05)
 
 
 def test_ctrl_c_stops_the_robot_after_a_whole_cycle_and_prints_its_counters(tmp_path: Path) -> None:
