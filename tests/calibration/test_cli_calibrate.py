@@ -152,3 +152,30 @@ def test_a_known_shoulder_takes_the_place_of_the_measures_shoulder_shift_and_kee
     assert predictor.offset_m is None  # the measures' shoulder height is not added on top of the true shoulder
     np.testing.assert_allclose(predictor.shoulder_m, session.shoulder[0, 0], atol=1e-6)
     assert predictor.arm_scale == pytest.approx(0.638 / 0.575)  # p2's arm over the training bodies' mean
+
+
+def test_calibrate_an_armvec_model_prints_the_body_the_touches_measure(tiny_armvec, small_dataset_dir: Path,
+                                                                      tmp_path: Path, capsys) -> None:
+    from imureach.models.checkpoint import load_checkpoint, save_checkpoint
+
+    brief = save_checkpoint(tiny_armvec, tmp_path / "brief")  # its touch slope (3.1) is no model's: refused
+    assert main(["calibrate", "--model", str(brief), "--participant", "p1", "--out", str(tmp_path / "b.json"),
+                 "--touches", "3", "--source", f"replay:{small_dataset_dir}"]) == 0
+    assert "note: this model records no usable touch slope" in capsys.readouterr().out
+    assert read_profile(tmp_path / "b.json").body_source is None
+    copy = load_checkpoint(brief)
+    copy.metrics["touch_slope"]["slope"] = 1.1  # a trained model's
+    model = save_checkpoint(copy, tmp_path / "armvec")
+    for touches in ("1", "5"):
+        out = tmp_path / f"p1-{touches}.json"
+        assert main(["calibrate", "--model", str(model), "--participant", "p1", "--out", str(out), "--touches",
+                     touches, "--source", f"replay:{small_dataset_dir}"]) == 0
+        printed, profile = capsys.readouterr().out, read_profile(out)
+        assert profile.body_source == "touches" and len(profile.touches) == int(touches)
+        value = "none" if profile.value_m is None else "(" + ", ".join(f"{1000 * v:+.0f}" for v in profile.value_m)
+        assert f"p1's offset correction {value}" in printed
+        assert (f"their body from the touches: arm scale {profile.arm_scale:.3f} (their arm over the model's "
+                f"training arm), so about {profile.body_m[0]:.2f} m tall") in printed
+    # one touch says nothing of the arm: the training body, and no correction
+    one = read_profile(tmp_path / "p1-1.json")
+    assert one.arm_scale == 1.0 and one.value_m is None

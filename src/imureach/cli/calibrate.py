@@ -72,10 +72,19 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     profile = fit_profile(predictor, checkpoint, args.participant, [(t.cell, t.imu, t.torso) for t in touches],
                           predictor.sample_rate_hz, predictor.board, args.hand_depth, body, space=args.correction)
     write_profile(profile, args.out)
+    if body is None and profile.body_source is None and profile.space == "offset" and not reads_body \
+            and arm_scale_for(checkpoint, (1.0, 1.0, 1.0)) != 1.0:
+        print("note: this model records no usable touch slope (metrics.touch_slope missing, from before imureach "
+              "recorded it, or outside 0.5-2, a model trained too briefly): the touches give their mean offset, not "
+              "the person's body")
     for touch in profile.touches:
         print(f"  {touch.cell}: implies {_mm(touch.implied_m)}{'' if touch.used else '  (left out: an outlier)'}")
     used = sum(t.used for t in profile.touches)
-    print(f"{args.participant}'s {profile.space} correction {_mm(profile.value_m)} from {used} of "
+    if profile.body_source == "touches":
+        print(f"  their body from the touches: arm scale {profile.arm_scale:.3f} (their arm over the model's training "
+              f"arm), so about {profile.body_m[0]:.2f} m tall in the training body's proportions")
+    value = "none" if profile.value_m is None else _mm(profile.value_m)
+    print(f"{args.participant}'s {profile.space} correction {value} from {used} of "
           f"{len(profile.touches)} touches -> {args.out} (use it with --profile {args.out})")
     return 0
 
