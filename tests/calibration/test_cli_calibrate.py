@@ -105,16 +105,21 @@ def test_calibrate_with_the_simulated_band_on_a_pseudo_terminal(saved_target_dir
     assert main(plan) == 0
     cells = ",".join(p.cell for p in read_plan(tmp_path / "plan" / "plan.json"))  # the band reaches them in this order
     link, truth, out = tmp_path / "band", tmp_path / "truth.jsonl", tmp_path / "p1.json"
+    # 0.8 s rests: the first reach's onset comes over 1.1 s after the first sample (the reach starts still too),
+    # so the burst of samples the band sends once it has simulated its reaches (it falls about 0.3 s behind
+    # meanwhile) cannot bring it before the 0.3 s countdown's 'go'
     device = imureach("device", "simulate", "--protocol", "framed", "--link", str(link), "--plan",
-                      str(tmp_path / "plan" / "plan.json"), "--rest", "1.5", "--truth", str(truth))
-    assert "simulated device on" in device.stdout.readline()
+                      str(tmp_path / "plan" / "plan.json"), "--rest", "0.8", "--truth", str(truth))
+    # both start at once: the band waits for its reader, and calibrate, should it look first, for the band
     calibrate = subprocess.Popen([sys.executable, "-m", "imureach.cli", "calibrate", "--model", str(saved_target_dir),
                                   "--participant", "p1", "--out", str(out), "--source", f"serial:{link}",
                                   "--protocol", "framed", "--cells", cells, "--countdown", "0.3"],
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert "simulated device on" in device.stdout.readline()
     finished(device, 60.0)
     log = finished(calibrate, 20.0)
     assert calibrate.returncode == 0, log
+    assert "too early" not in log and "again:" not in log, log  # each reach came after its prompt's 'go'
     profile = read_profile(out)
     assert [t.cell for t in profile.touches] == cells.split(",")
     # the touches were recorded beside the profile, and fitting them again gives the profile

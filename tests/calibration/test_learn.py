@@ -133,7 +133,7 @@ def test_band_stream_and_robot_learn_the_profile_from_hand_overs_as_processes(sa
     import signal
 
     from imureach.cli import main
-    from tests.robot.test_live import _imureach, _stop, _wait_for, _wait_for_line
+    from tests.robot.test_live import _imureach, _stop, _wait_for_line
 
     profile, link = tmp_path / "p1.json", tmp_path / "band"
     assert main(["calibrate", "--model", str(saved_target_dir), "--participant", "p1", "--out", str(profile),
@@ -142,13 +142,17 @@ def test_band_stream_and_robot_learn_the_profile_from_hand_overs_as_processes(sa
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     robot = _imureach("robot", "--sub", stream_at, "--pub", robot_at, "--contact-after", "0.1", env=env)
     _wait_for_line(robot, "robot planner on")
-    device = _imureach("device", "simulate", "--link", str(link), "--reaches", "2", "--rest", "1.0", env=env)
+    # 0.5 s rests: the robot meets the hand about 0.9 s after a reach's onset, over 2 s before the reach's last sample
+    device = _imureach("device", "simulate", "--link", str(link), "--reaches", "2", "--rest", "0.5", env=env)
     stream = None
     try:
-        _wait_for(link)
+        # the stream loads its model while the band starts (it plays once the stream opens its port)
         stream = _imureach("stream", "--source", f"serial:{link}", "--model", str(saved_target_dir),
                            "--sink", f"zmq:{stream_at}", "--profile", str(profile), "--learn-from", robot_at, env=env)
         device.wait(timeout=120)
+        # the band has ended: no sample comes to learn from, and the stream takes contacts as samples come, so the
+        # robot may stop now (its exit takes longest) while the stream finishes what it has read
+        robot.send_signal(signal.SIGTERM)
         time.sleep(1.0)
         stream.send_signal(signal.SIGINT)
         _, stream_err = stream.communicate(timeout=30)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import pickle
 import shutil
@@ -27,14 +29,16 @@ def to_mocap(points_board: np.ndarray) -> np.ndarray:
     return MOCAP_ROTATION.apply(points_board.reshape(-1, 3)).reshape(points_board.shape) + BOARD_IN_MOCAP
 
 
-def write_legacy_folder(dataset: Dataset, folder: Path, rotate: bool = True, protocol: int = 4) -> None:
-    """The original layout, from a dataset: raw units deg/s, g, mG; positions in a mocap frame."""
+def write_legacy_folder(dataset: Dataset, folder: Path, rotate: bool = True, protocol: int = 4,
+                        every: int = 1) -> None:
+    """The original layout, from a dataset: raw units deg/s, g, mG; positions in a mocap frame.
+    ``every``: only every so many episodes of each split (the first, then each ``every``-th)."""
     raw = 1.0 / LegacyUnits().to_si()
     for split, name in (("train", "TRAIN"), ("test", "TEST")):
         (folder / name).mkdir(parents=True)
         imu = dataset.frames(IMU_CHANNELS, split).astype(np.float64) * raw
         index = dataset.episodes(split)
-        for e in range(len(imu)):
+        for e in range(0, len(imu), every):
             markers = {}
             for body in ("shoulder", "elbow", "wrist"):
                 board = dataset.frames(tuple(f"{body}_{a}" for a in "xyz"), split)[e].astype(np.float64)
@@ -55,8 +59,25 @@ def legacy_folder(written_dataset: Dataset, tmp_path_factory: pytest.TempPathFac
     return folder
 
 
-def test_round_trip_of_signals_and_labels(written_dataset: Dataset, legacy_folder: Path) -> None:
-    imported = import_legacy(legacy_folder)
+@pytest.fixture(scope="module")
+def imported(legacy_folder: Path) -> Dataset:
+    """``legacy_folder`` imported with the defaults (the board fitted from the cells), once: the
+    tests that use it only read it."""
+    return import_legacy(legacy_folder)
+
+
+@pytest.fixture(scope="module")
+def cli_import(legacy_folder: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, Path]:
+    """``imureach import legacy`` of ``legacy_folder``, once: its exit code, its stdout and the
+    dataset it wrote (tests that change a dataset work on a copy)."""
+    out = tmp_path_factory.mktemp("cli-import") / "ds"
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        code = main(["import", "legacy", str(legacy_folder), "--out", str(out)])
+    return code, stdout.getvalue(), out
+
+
+def test_round_trip_of_signals_and_labels(written_dataset: Dataset, imported: Dataset) -> None:
     for split in ("train", "test"):
         np.testing.assert_allclose(imported.frames(IMU_CHANNELS, split), written_dataset.frames(IMU_CHANNELS, split),
                                    rtol=1e-5, atol=1e-4)
@@ -66,8 +87,7 @@ def test_round_trip_of_signals_and_labels(written_dataset: Dataset, legacy_folde
     np.testing.assert_allclose(imported.frames(("target_x", "target_y", "target_z"))[:, 0], final, atol=1e-6)
 
 
-def test_the_board_frame_is_recovered_from_the_cells(written_dataset: Dataset, legacy_folder: Path) -> None:
-    imported = import_legacy(legacy_folder)
+def test_the_board_frame_is_recovered_from_the_cells(written_dataset: Dataset, imported: Dataset) -> None:
     fit = np.array(imported.meta.source["board_fit"]["rotation"])
     angle_deg = np.degrees((Rotation.from_matrix(fit) * MOCAP_ROTATION).magnitude())
     assert angle_deg < 2.0  # the fitted rotation undoes the motion-capture system's
@@ -77,17 +97,24 @@ def test_the_board_frame_is_recovered_from_the_cells(written_dataset: Dataset, l
 
 
 def test_without_the_fit_markers_are_relative_to_the_board(written_dataset: Dataset, tmp_path: Path) -> None:
-    write_legacy_folder(written_dataset, tmp_path / "plain", rotate=False, protocol=2)
+    # every 6th episode of each split (14 train, 7 test): protocol 2 spells each of the markers' numpy
+    # scalars out in two calls, which the data-only unpickler reads slowly, and each episode is one more
+    # instance of the same subtraction
+    every = 6
+    write_legacy_folder(written_dataset, tmp_path / "plain", rotate=False, protocol=2, every=every)
     imported = import_legacy(tmp_path / "plain", LegacyImportConfig(board_fit="none"))
+    assert imported.meta.splits == {"train": 14, "test": 7}
     for body in ("shoulder", "elbow", "wrist"):
         names = tuple(f"{body}_{a}" for a in "xyz")
-        np.testing.assert_allclose(imported.frames(names), written_dataset.frames(names), atol=1e-6)
+        expected = np.concatenate([written_dataset.frames(names, split)[::every] for split in ("train", "test")])
+        np.testing.assert_allclose(imported.frames(names), expected, atol=1e-6)
 
 
-def test_cli_import_writes_a_dataset(legacy_folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert main(["import", "legacy", str(legacy_folder), "--out", str(tmp_path / "ds")]) == 0
-    assert "RMS residual" in capsys.readouterr().out
-    dataset = read_dataset(tmp_path / "ds")
+def test_cli_import_writes_a_dataset(cli_import: tuple[int, str, Path]) -> None:
+    code, out, folder = cli_import
+    assert code == 0
+    assert "RMS residual" in out
+    dataset = read_dataset(folder)
     assert dataset.meta.source["kind"] == "legacy-import" and len(set(dataset.episodes("train").session)) == 2
 
 
@@ -147,10 +174,12 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 
 
 @pytest.mark.hostile("legacy folder", data=True)
-def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path, tmp_path: Path,
-                                                            capsys: pytest.CaptureFixture) -> None:
+def test_an_invalid_folder_leaves_the_old_dataset_as_it_was(legacy_folder: Path, cli_import: tuple[int, str, Path],
+                                                            tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    code, _, imported_by_cli = cli_import
+    assert code == 0
     out = tmp_path / "ds"
-    assert main(["import", "legacy", str(legacy_folder), "--out", str(out)]) == 0
+    shutil.copytree(imported_by_cli, out)  # the dataset `imureach import legacy` wrote, to be kept as it is
     before = _snapshot(out)
     capsys.readouterr()
     # the folder was recorded in g: declaring m/s^2 gives accelerations a tenth of gravity's

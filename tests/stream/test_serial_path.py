@@ -23,17 +23,18 @@ from imureach.stream.sources import Boundary, Idle, SerialConfig, SerialSource
 FAST = 600.0  # Hz: the pty does not care, and the tests finish ten times sooner
 
 
-def start_device(tmp_path: Path, protocol: str, reaches: int, rest_s: float = 0.2, rate: float = FAST):
+def start_device(tmp_path: Path, protocol: str, reaches: int | None, rest_s: float = 0.2, rate: float = FAST,
+                 hold_s: float = DeviceConfig().hold_s):
     # a reader starved by a loaded machine must not lose bytes: these tests compare every sample
-    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=rest_s, sample_rate_hz=rate,
-                                          max_backlog_bytes=1 << 24),
+    device = SimulatedDevice(DeviceConfig(protocol=protocol, reaches=reaches, rest_s=rest_s, hold_s=hold_s,
+                                          sample_rate_hz=rate, max_backlog_bytes=1 << 24),
                              link=tmp_path / "device", truth=tmp_path / "truth.jsonl")
     device.plug()
     return device
 
 
-def sent_values(reaches: int, rest_s: float, rate: float = FAST) -> np.ndarray:
-    rest, hold = round(rest_s * rate), round(DeviceConfig().hold_s * rate)
+def sent_values(reaches: int, rest_s: float, rate: float = FAST, hold_s: float = DeviceConfig().hold_s) -> np.ndarray:
+    rest, hold = round(rest_s * rate), round(hold_s * rate)
     frames = [played_frames(r.imu, rest, hold, last=n + 1 == reaches)
               for n, r in zip(range(reaches), band_reaches(1000))]
     return np.concatenate(frames)
@@ -53,11 +54,23 @@ def collect(source: SerialSource, count: int, timeout_s: float = 30.0, after_bou
     return items
 
 
+def wait_until(condition, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "the condition never came true"
+        time.sleep(0.005)
+
+
 @pytest.mark.parametrize("protocol, poll", [("legacy", "block"), ("framed", "block"), ("legacy", "spin")])
 def test_every_sample_arrives_intact(tmp_path: Path, protocol: str, poll: str) -> None:
-    device = start_device(tmp_path, protocol, reaches=2)
+    # the first 1200 samples (two reaches and the next one's rest) of a 600 Hz device with 0.2 s rests (per reach
+    # 120 rest, 120 reach and 300 hold frames), sent four times as fast. The device plays on past them: what a
+    # starved reader left in its backlog goes out with its next sample (after its last one, nothing would)
+    speedup = 4
+    device = start_device(tmp_path, protocol, reaches=None, rest_s=0.2 / speedup, rate=speedup * FAST,
+                          hold_s=DeviceConfig().hold_s / speedup)
     source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol=protocol, poll=poll))
-    expected = sent_values(2, 0.2)
+    expected = sent_values(3, 0.2)[:1200]
     runner = threading.Thread(target=device.run)
     items = []
     try:
@@ -91,7 +104,9 @@ def test_unplugged_device_is_found_again(tmp_path: Path, poll: str) -> None:
         stream = iter(source)
         items += collect(stream, 50)
         device.unplug()
-        time.sleep(0.3)
+        sent = device.counters["samples_sent"]
+        wait_until(lambda: device.counters["samples_sent"] >= sent + 10)  # samples go nowhere meanwhile
+        assert device.counters["bytes_unplugged"] > 0
         device.plug()  # a new pty behind the same link, as a replugged USB device gets a new node
         items += collect(stream, 50, after_boundary=True)
     finally:
@@ -108,14 +123,19 @@ def test_unplugged_device_is_found_again(tmp_path: Path, poll: str) -> None:
 def test_serial_path_predicts_what_direct_stepping_predicts(tmp_path: Path, tiny_target: Checkpoint) -> None:
     """Device -> pty -> decoder -> pipeline -> ZeroMQ -> listener equals the predictor on the raw values."""
     reaches, rest_s = 3, 0.5
-    device = start_device(tmp_path, "framed", reaches=reaches, rest_s=rest_s, rate=240.0)
+    # the first 1200 samples (three reaches and the next one's rest) of a 240 Hz device with 0.5 s rests and holds
+    # (120 frames each), sent four times as fast: a sample the loop takes late is only flagged stale. The device
+    # plays on past them, so what a lagging loop left in its backlog still goes out
+    speedup = 4
+    device = start_device(tmp_path, "framed", reaches=None, rest_s=rest_s / speedup, rate=speedup * 240.0,
+                          hold_s=DeviceConfig().hold_s / speedup)
     address = "tcp://127.0.0.1:56791"
     sink = ZmqSink(address)
     listener = Listener(address)
     time.sleep(0.2)  # let the subscription reach the publisher
     source = SerialSource(SerialConfig(port=str(tmp_path / "device"), protocol="framed"))
     predictor = StreamingPredictor(tiny_target, PredictorConfig())
-    expected_values = sent_values(reaches, rest_s, 240.0)
+    expected_values = sent_values(reaches + 1, rest_s, 240.0)[:1200]
     pipeline = Pipeline(source, predictor, [sink], PipelineConfig(max_samples=len(expected_values)))
     runner = threading.Thread(target=device.run)
     streamer = threading.Thread(target=pipeline.run)

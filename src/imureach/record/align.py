@@ -20,7 +20,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from imureach.errors import InputError
 from imureach.stream.onset import WRIST_GYRO
@@ -107,6 +106,14 @@ class StartTimeMismatch(InputError):
             f"{config.overwhelming_correlation}; within {config.max_offset_s:g} s of its start time: {near})")
 
 
+def _signal():
+    """scipy.signal, imported on first use: it takes over half a second, and `imureach calibrate`
+    loads this module (through imureach.record.build) without aligning any clock."""
+    from scipy import signal
+
+    return signal
+
+
 def wrist_gyro(values: np.ndarray) -> np.ndarray:
     """(N, 3) rad/s, sensor frame: the wrist gyroscope about its resting offset (the median: the
     arm rests most of a session), of (N, 18) samples."""
@@ -118,7 +125,7 @@ def gyro_activity(gyro: np.ndarray, forearm_axis: np.ndarray | None = None) -> n
     """(N,) rad/s: |w|, or |w x u| (the rate the forearm's direction turns) given its axis u."""
     if forearm_axis is not None:
         gyro = np.cross(gyro, forearm_axis)
-    return np.minimum(signal.medfilt(np.linalg.norm(gyro, axis=1), 5), MAX_RATE_RAD_S)
+    return np.minimum(_signal().medfilt(np.linalg.norm(gyro, axis=1), 5), MAX_RATE_RAD_S)
 
 
 def forearm_axis(gyro: np.ndarray, swing_rad_s: np.ndarray) -> np.ndarray | None:
@@ -166,7 +173,7 @@ def mocap_activity(time_s: np.ndarray, elbow_m: np.ndarray, wrist_m: np.ndarray,
     # a glitching or swapped marker jumps for a frame or two: a median over 60 ms removes it, and
     # no forearm turns faster than the gyroscope's range
     kernel = 2 * max(2, round(0.03 / np.median(np.diff(time_s)))) + 1
-    return np.minimum(signal.medfilt(np.nan_to_num(rate), kernel), MAX_RATE_RAD_S)
+    return np.minimum(_signal().medfilt(np.nan_to_num(rate), kernel), MAX_RATE_RAD_S)
 
 
 def _on_grid(time_s: np.ndarray, values: np.ndarray, start_s: float, count: int, grid_hz: float
@@ -208,7 +215,7 @@ def coarse_scores(imu_unix_s: np.ndarray, imu_act: np.ndarray, mocap_s: np.ndarr
     a, seen_a = _on_grid(imu_unix_s, imu_act, imu_unix_s[0], int((imu_unix_s[-1] - imu_unix_s[0]) * f) + 1, f)
     b, seen_b = _on_grid(mocap_s, mocap_act, mocap_s[0], int((mocap_s[-1] - mocap_s[0]) * f) + 1, f)
     correlation = _lagged_pearson(a, seen_a, b, seen_b)
-    lags = signal.correlation_lags(len(a), len(b), mode="full")
+    lags = _signal().correlation_lags(len(a), len(b), mode="full")
     return imu_unix_s[0] - mocap_s[0] + lags / f, correlation  # a[n] ~ b[n - lag]
 
 
@@ -237,8 +244,10 @@ def _lagged_pearson(a: np.ndarray, seen_a: np.ndarray, b: np.ndarray, seen_b: np
     ma, mb = seen_a.astype(np.float64), seen_b.astype(np.float64)
     a, b = a * ma, b * mb
 
+    correlate = _signal().correlate
+
     def xcorr(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return signal.correlate(x, y, mode="full", method="fft")
+        return correlate(x, y, mode="full", method="fft")
 
     count = np.round(xcorr(ma, mb))
     sum_a, sum_b = xcorr(a, mb), xcorr(ma, b)
