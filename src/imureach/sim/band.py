@@ -199,11 +199,23 @@ class SimulatedDevice:
                     self.write(corrupt(data) if corrupt else data)
                     self.counters["samples_sent"] += 1
                     seq += 1
+            self._drain()
         finally:
             if truth is not None:
                 truth.close()
             if mocap is not None:
                 mocap.write(seq)
+
+    def _drain(self, timeout_s: float = 2.0) -> None:
+        """After the last sample, what a slow reader left in the backlog still goes out (over USB
+        it would wait in the host's buffer), for up to ``timeout_s`` or until stopped."""
+        deadline = time.perf_counter() + timeout_s
+        while not self.stop.is_set() and time.perf_counter() < deadline:
+            with self._lock:
+                if not self._backlog or self._master is None:
+                    return
+                self._write(b"")
+            self.stop.wait(0.01)
 
     def _encode(self, values: np.ndarray, torso: np.ndarray | None, seq: int, device_time_s: float) -> bytes:
         if torso is None:  # a two-band device: the encoder's two-band call, byte for byte
