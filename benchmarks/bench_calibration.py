@@ -36,9 +36,11 @@ CONDITIONS = {
     "K = 1": {"touches": 1},
     "K = 3": {"touches": 3},
     "K = 5": {"touches": 5},
+    "K = 5, body from touches": {"touches": 5, "fit_body": True},
     "self-calibration": {"self_calibrate": True},
     "self-calibration, no touch slope": {"self_calibrate": True, "online": "no slope"},
     "K = 5 + self-calibration": {"touches": 5, "self_calibrate": True},
+    "K = 5, body from touches + self-calibration": {"touches": 5, "fit_body": True, "self_calibrate": True},
     "measured body": {"measured_body": True},
     "measured body, K = 5": {"measured_body": True, "touches": 5},
     "measured body + self-calibration": {"measured_body": True, "self_calibrate": True},
@@ -151,7 +153,7 @@ def _touch_bodies(model: str, touches: int = 5) -> dict:
     for person in PARTICIPANTS:
         predictor = StreamingPredictor(checkpoint, PredictorConfig(onset="none"))
         profile = calibrate(predictor, checkpoint, study_reaches(person, touches, StudyConfig().seed, "handover"),
-                            touches)
+                            touches, fit_body=True)
         body = tuple(float(v) for v in body_of(PAPER_PARTICIPANTS[person]))
         out[person] = {"scale": profile.arm_scale, "true_scale": arm_scale_for(checkpoint, body),
                        "height_m": profile.body_m[0], "true_height_m": body[0], "source": profile.body_source}
@@ -210,9 +212,10 @@ def main() -> None:
         "*none* to *self-calibration*: one hand-over session per participant, in order, a stance kept for 4-12 "
         "reaches; *shuffled*: the study as it was before, reaches picked from three donnings with a new stance "
         "every reach. Touches: the participant's first K reaches, each labelled by its cell (not motion capture); "
-        "they measure the person's body (the arm's length from the touches' differences, divided by the model's "
-        "touch slope, with a population prior; height and segments in the training body's proportions), which "
-        "corrects the model as measures do; the stance they share is not kept. Self-calibration: a hand-over "
+        "their person-wide offset (the robust mean), or with measures the measures' correction; *body from "
+        "touches*: they measure the person's body instead (the arm's length from the touches' differences, divided "
+        "by the model's touch slope, with a population prior; height and segments in the training body's "
+        "proportions), which corrects the model as measures do. Self-calibration: a hand-over "
         "wherever the robot came within 150 mm, labelled "
         "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance, "
         "and from the first hand-over on scales the arm vector by the model's touch slope too (the next reach's "
@@ -258,7 +261,8 @@ def main() -> None:
 def _goals(by: dict[str, list[dict]]) -> list[str]:
     uncalibrated = _rate([t for t in by["none"] if t["participant"] == "p1"])[0]
     lines = []
-    for name in ("K = 5", "self-calibration", "K = 5 + self-calibration", "measured body, K = 5",
+    for name in ("K = 5", "K = 5, body from touches", "self-calibration", "K = 5 + self-calibration",
+                 "K = 5, body from touches + self-calibration", "measured body, K = 5",
                  "measured body + self-calibration", "measured body, K = 5 + self-calibration"):
         rates = {p: _rate([t for t in by[name] if t["participant"] == p])[0] for p in PARTICIPANTS}
         within = all(rates[p] >= rates["p1"] - 0.05 for p in ("p2", "p3"))

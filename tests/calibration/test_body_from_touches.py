@@ -107,7 +107,10 @@ def _touches(name: str, count: int) -> list[tuple[str, np.ndarray]]:
 
 def test_touches_give_a_body_corrected_as_measures_would(armvec: Checkpoint, tmp_path: Path) -> None:
     predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
-    profile = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0)
+    plain = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0)  # by default their mean
+    assert plain.body_source is None and plain.arm_scale == 1.0
+    assert np.allclose(plain.value_m, np.mean([t.implied_m for t in plain.touches], axis=0))
+    profile = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0, fit_body=True)
     trained = np.array(armvec.metrics["training_body_m"])
     assert profile.body_source == "touches" and predictor.arm_scale == 1.0  # the predictor left as it was
     assert np.allclose(profile.body_m, profile.arm_scale * trained, atol=1e-6)  # the training body's proportions
@@ -116,7 +119,7 @@ def test_touches_give_a_body_corrected_as_measures_would(armvec: Checkpoint, tmp
     assert len(profile.touches) == 5 and all(t.used for t in profile.touches)
     assert to_json(read_profile(write_profile(profile, tmp_path / "p2.json"))) == to_json(profile)
     # one touch says nothing of the arm: the training body, no correction
-    one = fit_profile(predictor, armvec, "p2", _touches("p2", 1), 60.0)
+    one = fit_profile(predictor, armvec, "p2", _touches("p2", 1), 60.0, fit_body=True)
     assert one.arm_scale == 1.0 and one.value_m is None and np.allclose(one.body_m, trained)
 
 
@@ -130,7 +133,7 @@ def test_measures_beat_touches_and_without_a_slope_the_touches_give_their_mean(a
     assert measured.body_source == "measured" and measured.arm_scale == pytest.approx(0.497 / 0.575)
     assert measured.value_m == profile_from_body(armvec, "p3", body).value_m and len(measured.touches) == 5
     del armvec.metrics["touch_slope"]  # a checkpoint made before the slope was recorded
-    older = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0)
+    older = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0, fit_body=True)
     assert older.body_source is None and older.arm_scale == 1.0
     assert np.allclose(older.value_m, np.mean([t.implied_m for t in older.touches], axis=0))
 

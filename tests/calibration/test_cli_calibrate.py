@@ -165,7 +165,7 @@ def test_calibrate_an_armvec_model_prints_the_body_the_touches_measure(tiny_armv
 
     brief = save_checkpoint(tiny_armvec, tmp_path / "brief")  # its touch slope (3.1) is no model's: refused
     assert main(["calibrate", "--model", str(brief), "--participant", "p1", "--out", str(tmp_path / "b.json"),
-                 "--touches", "3", "--source", f"replay:{small_dataset_dir}"]) == 0
+                 "--touches", "3", "--source", f"replay:{small_dataset_dir}", "--fit-body"]) == 0
     assert "note: this model records no usable touch slope" in capsys.readouterr().out
     assert read_profile(tmp_path / "b.json").body_source is None
     copy = load_checkpoint(brief)
@@ -174,7 +174,7 @@ def test_calibrate_an_armvec_model_prints_the_body_the_touches_measure(tiny_armv
     for touches in ("1", "5"):
         out = tmp_path / f"p1-{touches}.json"
         assert main(["calibrate", "--model", str(model), "--participant", "p1", "--out", str(out), "--touches",
-                     touches, "--source", f"replay:{small_dataset_dir}"]) == 0
+                     touches, "--source", f"replay:{small_dataset_dir}", "--fit-body"]) == 0
         printed, profile = capsys.readouterr().out, read_profile(out)
         assert profile.body_source == "touches" and len(profile.touches) == int(touches)
         value = "none" if profile.value_m is None else "(" + ", ".join(f"{1000 * v:+.0f}" for v in profile.value_m)

@@ -97,25 +97,26 @@ def prior_of(checkpoint: Checkpoint, space: str) -> np.ndarray:
 
 def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participant: str,
                 touches: Sequence[tuple[str, np.ndarray]], rate_hz: float, board: Board = Board(),
-                hand_depth_m: float = 0.045, body_m=None, gate_m: float = GATE_M, space: str | None = None
-                ) -> Profile:
+                hand_depth_m: float = 0.045, body_m=None, gate_m: float = GATE_M, space: str | None = None,
+                fit_body: bool = False) -> Profile:
     """The profile of ``participant`` from touches: (cell, (T, 18) IMU values of the reach to it and
     the hold there) each, or (cell, IMU values, (T, 9) sternum band readings or None) where the
     third band was worn (a model that reads it estimates with it). ``predictor`` runs
     ``checkpoint``; it is left as it was.
 
     An armvec model that records its training body is corrected through the person's body: their
-    measures (``body_m``) where given, else the body the touches measure (body_from_touches: their
-    arm's length from the touches' differences, the rest in the training body's proportions), as
-    measures would correct it. Touches all made in one stance cannot tell where that stance put the
-    shoulder from where the person's shoulder is in every stance, so the stance they measure is not
-    kept (hand-overs measure each stance, robot.handover). Any other model, or an armvec checkpoint
-    made before the touch slope was recorded, gets the touches' robust mean correction."""
+    measures (``body_m``) where given, or, with ``fit_body``, the body the touches measure
+    (body_from_touches: their arm's length from the touches' differences, the rest in the training
+    body's proportions), as measures would correct it. Touches all made in one stance cannot tell
+    where that stance put the shoulder from where the person's shoulder is in every stance, so then
+    the stance they measure is not kept (hand-overs measure each stance, robot.handover). Otherwise
+    (any other model, no measures and no ``fit_body``, or an armvec checkpoint made before the touch
+    slope was recorded) the touches' robust mean correction."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
-    if _training_body(wrist) is not None and (body_m is not None or _touch_slope(wrist) is not None):
+    if _training_body(wrist) is not None and (body_m is not None or (fit_body and _touch_slope(wrist) is not None)):
         return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
                                  gate_m, space, body_m)
     implied = _implied(predictor, space, touches, labels, rate_hz, 1.0)

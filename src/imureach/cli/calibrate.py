@@ -26,6 +26,9 @@ def add_commands(commands) -> None:
                    help="an offset on the model's estimates (default), or the shoulder's place (armvec models)")
     p.add_argument("--body", help="HEIGHT,UPPER_ARM,FOREARM in m: an armvec model's arm vector is scaled to this "
                                   "arm and its shoulder moved to this height; a body-input model reads it")
+    p.add_argument("--fit-body", action="store_true",
+                   help="without --body, an armvec model's touches measure the person's body (their arm's length; "
+                        "height in the training body's proportions) instead of giving their mean offset")
     p.add_argument("--hand-depth", type=float, default=0.045,
                    help="the wrist in front of the touched board point, m (default 0.045)")
     p.add_argument("--recording", type=Path,
@@ -70,9 +73,10 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     cells = _cells(args, predictor.board)
     touches = _touches(args, cells, predictor.board, body)
     profile = fit_profile(predictor, checkpoint, args.participant, [(t.cell, t.imu, t.torso) for t in touches],
-                          predictor.sample_rate_hz, predictor.board, args.hand_depth, body, space=args.correction)
+                          predictor.sample_rate_hz, predictor.board, args.hand_depth, body, space=args.correction,
+                          fit_body=args.fit_body)
     write_profile(profile, args.out)
-    if body is None and profile.body_source is None and profile.space == "offset" and not reads_body \
+    if args.fit_body and body is None and profile.body_source is None and profile.space == "offset" and not reads_body \
             and arm_scale_for(checkpoint, (1.0, 1.0, 1.0)) != 1.0:
         print("note: this model records no usable touch slope (metrics.touch_slope missing, from before imureach "
               "recorded it, or outside 0.5-2, a model trained too briefly): the touches give their mean offset, not "

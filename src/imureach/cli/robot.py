@@ -75,6 +75,9 @@ def _add_rendezvous(commands) -> None:
                    help="where the touches' correction lives (default offset; shoulder: armvec models)")
     p.add_argument("--self-calibrate", action="store_true",
                    help="learn each participant's correction from every hand-over during their session")
+    p.add_argument("--fit-body", action="store_true",
+                   help="without --measured-body, the touches measure each participant's body (arm scale, height in "
+                        "the training body's proportions) instead of giving their mean offset")
     p.add_argument("--measured-body", action="store_true",
                    help="each participant's measures correct an armvec model: the arm vector scaled to their arm, "
                         "the shoulder moved to their height")
@@ -108,7 +111,8 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
                          window_s=args.window, runtime=args.runtime, planner=_planner_config(args),
                          shoulder=_shoulder(args), session=args.session,
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
-                         measured_body=args.measured_body, commit=_commit_config(args), torso=args.torso,
+                         measured_body=args.measured_body, fit_body=args.fit_body, commit=_commit_config(args),
+                         torso=args.torso,
                          trunk_lean=not args.no_trunk_lean)
     profiles = _profiles(args.profile or [])
     view = rerun_study_view(args.rerun)  # None without --rerun; a bad path is refused before any model is trained

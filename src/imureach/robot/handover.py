@@ -30,13 +30,14 @@ class Contact:
 
 
 def calibrate(predictor: StreamingPredictor, checkpoint, reaches: Reaches, touches: int, space: str | None = None,
-              body_m=None) -> Profile:
+              body_m=None, fit_body: bool = False) -> Profile:
     """The participant's profile from their first ``touches`` reaches, labelled by their cells;
-    ``body_m``: their measures, for the arm scale."""
+    ``body_m``: their measures, for the arm scale; ``fit_body``: without measures, the body the
+    touches measure (imureach.calibration.apply.fit_profile)."""
     torso = [None] * touches if reaches.torso is None else list(reaches.torso[:touches])
     return fit_profile(predictor, checkpoint, reaches.participant,
                        [(str(reaches.cells[e]), reaches.imu[e], torso[e]) for e in range(touches)],
-                       reaches.sample_rate_hz, predictor.board, body_m=body_m, space=space)
+                       reaches.sample_rate_hz, predictor.board, body_m=body_m, space=space, fit_body=fit_body)
 
 
 def contact_of(reaches: Reaches, e: int, tcp_m: np.ndarray, contact_mm: float, grasp_noise_mm: float,

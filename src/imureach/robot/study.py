@@ -61,6 +61,9 @@ class StudyConfig:
     # correct an armvec model: its arm vector scaled to their arm, its shoulder moved to their
     # height (imureach.calibration.apply.profile_from_body)
     measured_body: bool = False
+    # without measures, the touches measure the person's body (arm scale, height in the training
+    # body's proportions) instead of giving their mean offset (imureach.calibration.apply.fit_profile)
+    fit_body: bool = False
     commit: CommitConfig = field(default_factory=CommitConfig)  # acting on a distribution (robot.commit)
     online: OnlineConfig = field(default_factory=OnlineConfig)  # how hand-overs correct (self_calibrate)
     # the participants wear the third band, on the sternum: its readings travel with every sample
@@ -263,7 +266,7 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     space = config.correction
     body = participant_measures(reaches.participant) if config.measured_body else None
     if config.touches:
-        profile = calibrate(predictor, checkpoint, reaches, config.touches, space, body)
+        profile = calibrate(predictor, checkpoint, reaches, config.touches, space, body, config.fit_body)
     elif profile is None and body is not None:
         profile = profile_from_body(checkpoint, reaches.participant, body, space)
     calibrating = profile is not None or config.self_calibrate
