@@ -165,3 +165,26 @@ def test_an_interrupted_run_is_not_overwritten_without_resume(tiny_dir: Path, tm
     assert main(["train", "wrist", "--data", str(tiny_dir), "--out", str(tmp_path / "w"), "--quiet"]) == 2
     assert (f"{tmp_path / '.w.training'} holds an interrupted run; pass --resume to continue it or delete it"
             in capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("loaded, frozen", [(False, True), (True, False)])
+def test_the_console_script_freezes_the_heap_unless_an_extension_counts_leaks(monkeypatch, loaded: bool,
+                                                                              frozen: bool) -> None:
+    # freezing spares the exit's collection over torch's objects; nanobind (roboticstoolbox) would then
+    # report every object it left as a leak, so a command that loaded it exits as before
+    import gc
+    import sys
+    import types
+
+    import imureach.cli as cli
+
+    calls = []
+    monkeypatch.setattr(cli, "main", lambda: 0)
+    monkeypatch.setattr(gc, "freeze", lambda: calls.append("freeze"))
+    if loaded:
+        monkeypatch.setitem(sys.modules, "roboticstoolbox", types.ModuleType("roboticstoolbox"))
+    else:
+        monkeypatch.delitem(sys.modules, "roboticstoolbox", raising=False)
+    with pytest.raises(SystemExit) as exited:
+        cli.run()
+    assert exited.value.code == 0 and calls == (["freeze"] if frozen else [])

@@ -30,12 +30,18 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+# extensions that count their objects at exit and warn of any the last collection left (nanobind)
+LEAK_COUNTING = ("roboticstoolbox",)
+
+
 def run() -> None:
     """The console script: ``main``, then exit. Freezing the heap first spares the interpreter's
     last garbage collection the ~300,000 objects torch loads (1-2 s at every exit); files and
-    streams are closed by then, and exit handlers still run."""
+    streams are closed by then, and exit handlers still run. Not where a LEAK_COUNTING extension
+    was loaded: the objects left uncollected would be reported as leaks at exit."""
     code = main()
-    gc.freeze()
+    if not any(name in sys.modules for name in LEAK_COUNTING):
+        gc.freeze()
     sys.exit(code)
 
 
