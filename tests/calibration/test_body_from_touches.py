@@ -81,13 +81,14 @@ def test_the_touch_slope_is_the_fit_of_true_changes_on_the_models(tiny_armvec: C
     shoulder = written_dataset.frames(("shoulder_x", "shoulder_y", "shoulder_z"), "train").astype(np.float32)
     _, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder), 1)
     _, val_shoulder = split_by_session(dataclasses.replace(arrays, wrist=shoulder), 1)
-    model = tiny_armvec.model
-    assert touch_slope(model, val, val_shoulder.wrist)["slope"] == pytest.approx(metric["slope"], rel=1e-6)
+    model, hold = tiny_armvec.model, metric["hold_frames"]
+    assert touch_slope(model, val, val_shoulder.wrist, hold)["slope"] == pytest.approx(metric["slope"], rel=1e-6)
     # a model whose arm vectors are half as far apart has twice the slope
     original = model.arm_vector
     try:
         model.arm_vector = lambda samples: 0.5 * original(samples)
-        assert touch_slope(model, val, val_shoulder.wrist)["slope"] == pytest.approx(2 * metric["slope"], rel=1e-5)
+        halved = touch_slope(model, val, val_shoulder.wrist, hold)["slope"]
+        assert halved == pytest.approx(2 * metric["slope"], rel=1e-5)
     finally:
         del model.arm_vector
 

@@ -45,7 +45,7 @@ def apply_profile(predictor: StreamingPredictor, profile: Profile, checkpoint: C
 SHOULDER_HEIGHT_FRACTION = 0.818
 
 
-def _training_body(wrist: Checkpoint) -> list[float] | None:
+def training_body_of(wrist: Checkpoint) -> list[float] | None:
     """The training episodes' mean body of an armvec model without body inputs (None otherwise:
     a body-input model reads the person's own, and checkpoints made before do not record it)."""
     trained = wrist.metrics.get("training_body_m") if isinstance(wrist.metrics, dict) else None
@@ -57,8 +57,8 @@ def _training_body(wrist: Checkpoint) -> list[float] | None:
 def arm_scale_for(checkpoint: Checkpoint, body_m) -> float:
     """A person's arm (upper arm + forearm) over the training episodes' mean arm: the arm vector's
     scale for them, from ``body_m`` (height, upper arm, forearm, m); 1 where the model cannot use it
-    (_training_body)."""
-    trained = _training_body(wrist_of(checkpoint))
+    (training_body_of)."""
+    trained = training_body_of(wrist_of(checkpoint))
     if body_m is None or trained is None:
         return 1.0
     return float((body_m[1] + body_m[2]) / (trained[1] + trained[2]))
@@ -67,7 +67,7 @@ def arm_scale_for(checkpoint: Checkpoint, body_m) -> float:
 def height_shift_for(checkpoint: Checkpoint, body_m) -> np.ndarray:
     """(3,) m: how much higher the person's shoulder stands than the training body's, standing
     (SHOULDER_HEIGHT_FRACTION of the heights' difference); zero where the model cannot use it."""
-    trained = _training_body(wrist_of(checkpoint))
+    trained = training_body_of(wrist_of(checkpoint))
     if body_m is None or trained is None:
         return np.zeros(3)
     return np.array([0.0, 0.0, SHOULDER_HEIGHT_FRACTION * (body_m[0] - trained[0])])
@@ -116,7 +116,7 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     space = space_for(wrist, space)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
-    if _training_body(wrist) is not None and (body_m is not None or (fit_body and _touch_slope(wrist) is not None)):
+    if training_body_of(wrist) is not None and (body_m is not None or (fit_body and touch_slope_of(wrist) is not None)):
         return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
                                  gate_m, space, body_m)
     implied = _implied(predictor, space, touches, labels, rate_hz, 1.0)
@@ -142,8 +142,8 @@ def body_from_touches(predictor: StreamingPredictor, checkpoint: Checkpoint, par
     if body_m is None:
         arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso) for _, imu, torso in touches))
         arms, reached = np.array(arms), np.array(labels) - np.array(leans)
-        scale = arm_scale_from_touches(reached[used], arms[used], _touch_slope(wrist))
-        body_m, source = tuple(float(scale * length) for length in _training_body(wrist)), "touches"
+        scale = arm_scale_from_touches(reached[used], arms[used], touch_slope_of(wrist))
+        body_m, source = tuple(float(scale * length) for length in training_body_of(wrist)), "touches"
     profile = profile_from_body(checkpoint, participant, body_m, space)
     implied = _implied(predictor, space, touches, labels, rate_hz, profile.arm_scale)
     return dataclasses.replace(profile, touches=_touch_records(touches, labels, implied, used),
@@ -179,10 +179,10 @@ def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float
     return two - one, 2.0 * one - two
 
 
-def _touch_slope(wrist: Checkpoint) -> float | None:
+def touch_slope_of(wrist: Checkpoint) -> float | None:
     """The model's touch slope (imureach.train.armvec.touch_slope), where it can fit a body from
     touches: an armvec model without body inputs that records its training body; None otherwise."""
-    if _training_body(wrist) is None or not isinstance(wrist.metrics, dict):
+    if training_body_of(wrist) is None or not isinstance(wrist.metrics, dict):
         return None
     slope = (wrist.metrics.get("touch_slope") or {}).get("slope")
     return float(slope) if isinstance(slope, (int, float)) and 0.5 <= slope <= 2.0 else None
@@ -224,9 +224,9 @@ class OnlineCorrection:
             # a profile in another space than the hand-overs' is an offset (a shoulder needs an armvec model)
             prior = np.asarray(value) if same else prior + np.asarray(value)
         self.tracker = StanceTracker(prior, config, value_m=value if same else None)
-        self.scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
-        slope = _touch_slope(wrist_of(checkpoint)) if config.slope_after_contact else None
-        self.contact_scale = float(np.clip(self.scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
+        scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
+        slope = touch_slope_of(wrist_of(checkpoint)) if config.slope_after_contact else None
+        self.contact_scale = float(np.clip(scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
         if profile is not None:
             predictor.set_arm_scale(profile.arm_scale)
             apply_correction(predictor, profile.space, value)

@@ -45,7 +45,7 @@ def add_commands(commands) -> None:
 def _run_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from imureach.calibration.apply import arm_scale_for, fit_profile, height_shift_for
+    from imureach.calibration.apply import arm_scale_for, fit_profile, height_shift_for, training_body_of
     from imureach.calibration.profile import wrist_of, write_profile
     from imureach.models.body import parse_body, reference_body
     from imureach.models.checkpoint import load_checkpoint
@@ -76,8 +76,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
                           predictor.sample_rate_hz, predictor.board, args.hand_depth, body, space=args.correction,
                           fit_body=args.fit_body)
     write_profile(profile, args.out)
-    if args.fit_body and body is None and profile.body_source is None and profile.space == "offset" and not reads_body \
-            and arm_scale_for(checkpoint, (1.0, 1.0, 1.0)) != 1.0:
+    if args.fit_body and body is None and profile.body_source is None and training_body_of(wrist_of(checkpoint)):
         print("note: this model records no usable touch slope (metrics.touch_slope missing, from before imureach "
               "recorded it, or outside 0.5-2, a model trained too briefly): the touches give their mean offset, not "
               "the person's body")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from imureach.calibration.fit import HOLD_S
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
 from imureach.errors import InputError
@@ -84,10 +85,6 @@ class ArmVecTask(WristTask):
         return float(1000.0 * torch.linalg.vector_norm(predicted - self.val_wrist, dim=-1).mean())
 
 
-# frames the hand rests at the touched cell that calibration averages over (calibration.fit.HOLD_S at 60 Hz)
-TOUCH_HOLD_FRAMES = 9
-
-
 def train_armvec(
     dataset: Dataset,
     model_config: ArmVecModelConfig = ArmVecModelConfig(),
@@ -122,8 +119,9 @@ def train_armvec(
         head = fit_shoulder_head(model, *split_by_session(labels, train_config.val_sessions), train_config,
                                  None if state_dir is None else state_dir / "shoulder", progress)
     lean = fit_trunk_lean(model, arrays, shoulder, train_config.val_sessions) if model_config.trunk_lean else None
-    slope = touch_slope(model, val, split_by_session(dataclasses.replace(arrays, wrist=shoulder),
-                                                     train_config.val_sessions)[1].wrist)
+    val_shoulder = split_by_session(dataclasses.replace(arrays, wrist=shoulder), train_config.val_sessions)[1].wrist
+    # over the frames a calibration touch's hold averages (calibration.fit.held_estimate)
+    slope = touch_slope(model, val, val_shoulder, max(1, round(HOLD_S * dataset.meta.sample_rate_hz)))
     return Checkpoint(
         model=model, kind="armvec", channels=feature_channels(model_config.feature_set),
         sample_rate_hz=dataset.meta.sample_rate_hz, data_hash=dataset.meta.content_hash,
@@ -153,7 +151,7 @@ def fit_trunk_lean(model: ArmVecMLP, arrays: EpisodeArrays, shoulder: np.ndarray
     return report
 
 
-def touch_slope(model: ArmVecMLP, val: EpisodeArrays, shoulder: np.ndarray, hold: int = TOUCH_HOLD_FRAMES) -> dict:
+def touch_slope(model: ArmVecMLP, val: EpisodeArrays, shoulder: np.ndarray, hold: int) -> dict:
     """How much farther apart the wrists of two reaches end than the model's arm vectors there say,
     on the held-out sessions (``val.wrist``: the arm vector, ``shoulder``: the (E, T, 3) m shoulder
     marker): the least-squares slope of the true wrist's change over the last ``hold`` frames,
