@@ -39,11 +39,14 @@ CONDITIONS = {
     "K = 5, body from touches": {"touches": 5, "fit_body": True},
     "self-calibration": {"self_calibrate": True},
     "self-calibration, no touch slope": {"self_calibrate": True, "online": "no slope"},
+    "self-calibration, arm scale from hand-overs": {"self_calibrate": True, "online": "learn scale"},
     "K = 5 + self-calibration": {"touches": 5, "self_calibrate": True},
     "K = 5, body from touches + self-calibration": {"touches": 5, "fit_body": True, "self_calibrate": True},
     "measured body": {"measured_body": True},
     "measured body, K = 5": {"measured_body": True, "touches": 5},
     "measured body + self-calibration": {"measured_body": True, "self_calibrate": True},
+    "measured body + self-calibration, arm scale from hand-overs": {"measured_body": True, "self_calibrate": True,
+                                                                     "online": "learn scale"},
     "measured body, K = 5 + self-calibration": {"measured_body": True, "touches": 5, "self_calibrate": True},
     "shoulder known": {"shoulder": "known"},
 }
@@ -60,10 +63,12 @@ def _run(model: str, name: str, folder: str) -> tuple[str, dict, list[dict], flo
     torch.set_num_threads(1)
     started = time.perf_counter()
     changes = dict(CONDITIONS[name])
-    if changes.get("online") == "no slope":  # hand-overs that keep the arm vector at the profile's scale
+    if changes.get("online") in ("no slope", "learn scale"):
         from imureach.calibration.online import OnlineConfig
 
-        changes["online"] = OnlineConfig(slope_after_contact=False)
+        # hand-overs that keep the arm vector at the profile's scale; or that fit it (OnlineConfig.learn_scale)
+        changes["online"] = (OnlineConfig(slope_after_contact=False) if changes["online"] == "no slope"
+                             else OnlineConfig(learn_scale=True))
     config = StudyConfig(reaches=REACHES, **changes)
     result = run_study(load_checkpoint(model), config, Path(folder) / f"study-{list(CONDITIONS).index(name)}", name,
                        show_trials=1, progress=False)
@@ -220,7 +225,8 @@ def main() -> None:
         "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance, "
         "and from the first hand-over on scales the arm vector by the model's touch slope too (the next reach's "
         "wrist is the hand-over's plus the arm vector's change, which the model understates; *no touch slope*: "
-        "without). "
+        "without; *arm scale from hand-overs*: the hand-overs' differences within each stance fit that scale, "
+        "with a prior about it, `OnlineConfig.learn_scale`). "
         "Measured body: the participant's height and arm lengths correct the armvec model (the arm vector scaled "
         "to their arm, the shoulder moved by 0.818 x their height over the training body's). "
         "Study time per condition: " + ", ".join(f"{n} {s:.0f} s" for n, s in seconds.items()) + " (2 shared cores, "
@@ -272,6 +278,13 @@ def _goals(by: dict[str, list[dict]]) -> list[str]:
         lines.append(f"- {name}: p2 and p3 within 5 points of p1, p1 not hurt (within 5 points of its "
                      f"{100 * uncalibrated:.1f} % uncalibrated): {verdict} "
                      f"({', '.join(f'{p} {100 * r:.1f} %' for p, r in rates.items())}).")
+    for fitted, fixed in (("self-calibration, arm scale from hand-overs", "self-calibration"),
+                          ("measured body + self-calibration, arm scale from hand-overs",
+                           "measured body + self-calibration")):
+        rates = {name: {p: _rate([t for t in by[name] if t["participant"] == p])[0] for p in PARTICIPANTS}
+                 for name in (fitted, fixed)}
+        gains = ", ".join(f"{p} {100 * (rates[fitted][p] - rates[fixed][p]):+.1f}" for p in PARTICIPANTS)
+        lines.append(f"- The arm scale fitted to the hand-overs, {fixed} (points): {gains}.")
     for name in ("self-calibration", "K = 5 + self-calibration", "measured body + self-calibration",
                  "measured body, K = 5 + self-calibration"):
         later = {p: _rate([t for t in by[name] if t["participant"] == p and t["in_stance"] >= 1])[0]

@@ -13,9 +13,11 @@ campaign, which p2 and p3 are not in), 200 reaches per participant in one hand-o
 
 With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
 it) runs the own, measured, calibrated and known conditions too (the participants wear the band),
-the last two with and without the lean added to the given shoulder. Success within 60 mm, % [Wilson 95 % CI]; the
-share from the second reach of a stance on (a hand-over in that stance seen before); the target
-error at the reach's end (median). What each shoulder costs is the difference to the next row.
+the last two with and without the lean added to the given shoulder, and calibrated without leaving
+a stance where the band sees the trunk turned at a reach's start (hand-overs alone tell moves).
+Success within 60 mm, % [Wilson 95 % CI]; the share from the second reach of a stance on (a
+hand-over in that stance seen before); the target error at the reach's end (median). What each
+shoulder costs is the difference to the next row.
 
     python benchmarks/bench_rendezvous_budget.py [--reaches 200] [--torso]
 """
@@ -44,9 +46,12 @@ CONDITIONS = {
     "tracked": {"measured_body": True, "shoulder": "tracked"},
 }
 # with the sternum band: a given shoulder moves with the trunk's lean the model estimates from it;
-# "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`)
+# "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`); "no turns":
+# self-calibration follows stances by hand-overs alone, not by the trunk's turn at a reach's start
+# too (OnlineConfig.new_stance_turn_deg None)
 TORSO_CONDITIONS = {"own": {}, "measured": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False},
-                    "known": {}, "known, no lean": {"trunk_lean": False}}
+                    "calibrated, no turns": {"online": "no turns"}, "known": {},
+                    "known, no lean": {"trunk_lean": False}}
 # the goals, p1 / p2 / p3, %: with the shoulder prior (measures or not), and with the shoulder known
 # or calibrated
 GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "calibrated": (90, 85, 85), "known": (90, 85, 85)}
@@ -85,8 +90,12 @@ def _study(model: str, condition: str, torso: bool, reaches: int, folder: str) -
     torch.set_num_threads(1)
     started = time.perf_counter()
     base = condition.split(",")[0]
-    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[base], **(TORSO_CONDITIONS[condition] if torso
-                                                                             else {}))
+    changes = dict(TORSO_CONDITIONS[condition]) if torso else {}
+    if changes.get("online") == "no turns":
+        from imureach.calibration.online import OnlineConfig
+
+        changes["online"] = OnlineConfig(new_stance_turn_deg=None)
+    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[base], **changes)
     out = Path(folder) / f"{condition.replace(', ', '_').replace(' ', '_')}{'_torso' if torso else ''}"
     result = run_study(load_checkpoint(model), config, out, condition, show_trials=0, progress=False)
     later = {}
@@ -119,7 +128,9 @@ def report(runs: list[dict], reaches: int) -> str:
              "at the reach's end, median, mm. Conditions: own = the model's shoulder estimate; measured = the "
              "person's measures; calibrated = measures + self-calibration from the hand-overs; known = measures' "
              "arm scale + each reach's true shoulder at its start; tracked = the same + the true shoulder at every "
-             "sample (the trunk's lean too). Studies: "
+             "sample (the trunk's lean too); *no lean*: the torso band's lean not added to a given shoulder; *no "
+             "turns*: self-calibration leaves a stance only where a hand-over disagrees, not where the torso band "
+             "sees the trunk turned at a reach's start. Studies: "
              + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
              + " (2 shared cores).", "",
              "| wrist model | condition | participant | predictive | reactive | from 2nd | end error |",
@@ -158,6 +169,11 @@ def findings(runs: list[dict]) -> list[str]:
         gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(plain, p)):+.1f}"
                           for p in PARTICIPANTS)
         lines.append(f"- The trunk's lean added to the given shoulder, {condition} (torso band; points): {gains}.")
+    if "calibrated" in torso and "calibrated, no turns" in torso:
+        plain = torso["calibrated, no turns"]
+        gains = ", ".join(f"{p} {100 * (_success(torso['calibrated'], p) - _success(plain, p)):+.1f}"
+                          for p in PARTICIPANTS)
+        lines.append(f"- Stances left as the torso band saw the trunk turn, calibrated (points): {gains}.")
     for band, by_condition in (("", two_band), (", with the torso band", torso)):
         for condition in (c for c in GOALS if c in by_condition):
             lines.append(_goal_line(by_condition[condition], f"{condition}{band}", GOALS[condition]))

@@ -124,6 +124,27 @@ def test_a_contact_is_estimated_over_the_hold_before_it(wrist_model: Checkpoint,
         publisher.close()
 
 
+def test_the_learner_asks_at_each_new_reach_whether_the_torso_band_saw_a_move(
+        wrist_model: Checkpoint, written_dataset: Dataset, tmp_path: Path) -> None:
+    predictor = StreamingPredictor(wrist_model, PredictorConfig(onset="detect"))
+    path = write_profile(Profile("p1", wrist_model.model_hash, "wrist", "offset", None), tmp_path / "p1.json")
+    address = f"tcp://127.0.0.1:{free_port()}"
+    learner = ContactLearner(address, predictor, wrist_model, read_profile(path), path)
+    asked = []
+    learner.correction.reach_started = lambda rest: asked.append((predictor.reach, rest)) or True
+    try:
+        for episode in range(2):  # each recorded episode: rest, then a reach the onset detector finds
+            for k, values in enumerate(written_dataset.frames(IMU_CHANNELS)[episode].astype(np.float32)):
+                predictor.step(ImuSample(values=values, received_s=k / 60.0))
+                learner.poll(predictor.last_values)
+                learner.poll(predictor.last_values)  # polling again before the next sample asks nothing more
+        assert [reach for reach, _ in asked] == list(range(predictor.reach + 1)) and predictor.reach >= 1
+        assert all(rest is None for _, rest in asked)  # a two-band model: no torso reading to compare
+        assert learner.counters["stance_moves"] == len(asked)
+    finally:
+        learner.close()
+
+
 @pytest.mark.slow
 def test_band_stream_and_robot_learn_the_profile_from_hand_overs_as_processes(saved_target_dir: Path,
                                                                              tmp_path: Path) -> None:

@@ -61,3 +61,39 @@ def test_a_profile_seeds_the_tracker_and_bad_settings_are_refused() -> None:
         OnlineConfig(gate_m=0.05, new_stance_m=0.09)
     with pytest.raises(InputError, match=r"implied_m must be three finite numbers"):
         tracker.add([0.0, float("inf"), 0.0])
+
+
+def _stance_contacts(rng: np.random.Generator, shoulder: np.ndarray, scale: float, n: int
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(wrist, the model's arm vector at scale 1) of ``n`` hand-overs in one stance."""
+    arms = rng.normal([0.0, 0.45, -0.05], 0.12, (n, 3))  # m, reaches across the board
+    return [(shoulder + scale * arm + rng.normal(0.0, 0.01, 3), arm) for arm in arms]
+
+
+def test_the_hand_overs_within_each_stance_fit_the_arm_scale() -> None:
+    rng = np.random.default_rng(7)
+    config = OnlineConfig(learn_scale=True)
+    tracker = StanceTracker(PRIOR, config, scale=1.0)
+    for offset in ([0.0, 0.0, 0.0], [0.15, -0.05, 0.02], [-0.12, 0.04, -0.10], [0.05, 0.10, 0.0]):
+        shoulder = PRIOR + offset
+        for wrist, arm in _stance_contacts(rng, shoulder, 1.15, 8):
+            tracker.add(wrist, arm)
+    # the last stance's shoulder, at the scale the four stances fitted (the first is off by the
+    # scale's error times the arm's mean, 0.45 m, which no stance can tell from the shoulder)
+    assert np.linalg.norm(tracker.value_m - shoulder) < 0.02
+    assert abs(tracker.scale - 1.15) < 0.02 and tracker.accepted == 32
+
+
+def test_the_arm_scale_stays_at_its_prior_until_a_stance_has_two_hand_overs_and_without_learn_scale() -> None:
+    rng = np.random.default_rng(8)
+    first = _stance_contacts(rng, PRIOR, 1.3, 1)[0]
+    learning = StanceTracker(PRIOR, OnlineConfig(learn_scale=True), scale=1.1)
+    learning.add(*first)
+    assert learning.scale == 1.1  # one hand-over: no difference to fit
+    assert np.allclose(learning.value_m, first[0] - 1.1 * first[1])
+    fixed = StanceTracker(PRIOR, OnlineConfig(learn_scale=False), scale=1.1)
+    for wrist, arm in [first] + _stance_contacts(rng, PRIOR, 1.3, 6):
+        fixed.add(wrist, arm)
+    assert fixed.scale == 1.1
+    with pytest.raises(InputError, match="need scale_prior_sd > 0 and contact_sd_m > 0"):
+        OnlineConfig(scale_prior_sd=0.0)

@@ -339,15 +339,20 @@ def test_a_given_shoulder_moves_with_the_lean_since_the_reach_began(lean_model: 
     np.testing.assert_allclose(single, lean[-1] + arm[0][-1], atol=2e-5)
 
 
+@pytest.mark.parametrize("model", ["lean_model", "torso_model"])  # with a lean estimator, and without one
 def test_under_onset_detection_the_lean_is_measured_from_the_rest_and_held_while_moving(
-        lean_model: Checkpoint, torso_dataset: Dataset) -> None:
+        model: str, torso_dataset: Dataset, request: pytest.FixtureRequest) -> None:
     test = episode_arrays(torso_dataset, "test")
-    predictor = StreamingPredictor(lean_model, PredictorConfig(onset="detect", shoulder_m=(0.0, -0.45, 0.3)))
+    checkpoint = request.getfixturevalue(model)
+    predictor = StreamingPredictor(checkpoint, PredictorConfig(onset="detect", shoulder_m=(0.0, -0.45, 0.3)))
+    assert predictor.rest_torso is None and predictor.reach == -1
     starts, moving = [], []
     for k, (values, torso) in enumerate(zip(test.imu[0], test.torso[0])):
         predictor.step(ImuSample(values=values, received_s=k / 60.0, seq=k, torso=torso))
-        starts.append(predictor._lean_start.copy())
+        starts.append(predictor.rest_torso)  # the reading self-calibration compares stances by
         moving.append(predictor._detector.moving)
+    np.testing.assert_array_equal(starts[0], test.torso[0, 0])
+    assert predictor.reach == 0
     starts, moving = np.array(starts), np.array(moving)
     assert moving.any() and not moving[0]
     held = np.flatnonzero(moving[:-1]) + 1  # each sample after one where the arm moved

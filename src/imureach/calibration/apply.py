@@ -16,7 +16,7 @@ from imureach.calibration.fit import (
     robust_mean,
     touch_label,
 )
-from imureach.calibration.online import OnlineConfig, StanceTracker, Update
+from imureach.calibration.online import OnlineConfig, StanceTracker, Update, heading_change_deg
 from imureach.calibration.profile import Profile, Touch, check_profile, space_for, wrist_of
 from imureach.data.board import Board
 from imureach.models.checkpoint import Checkpoint
@@ -162,12 +162,17 @@ def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: l
         predictor.set_arm_scale(saved)
 
 
-def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """(3,) m each: a touch's arm vector (at scale 1) and the trunk's lean since its first sample,
-    over the hold. The estimate with the shoulder at the origin is lean + scale * arm vector: its
-    values at scales 1 and 2 give both."""
-    start = None if torso is None else torso[0]
+_FIRST = object()
+
+
+def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None,
+                  start=_FIRST) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) m each: a touch's arm vector (at scale 1) and the trunk's lean since ``start`` (the (9,)
+    torso reading the lean is measured from; default ``torso``'s first, None: the predictor's
+    current reach's start), over the hold. The estimate with the shoulder at the origin is lean +
+    scale * arm vector: its values at scales 1 and 2 give both."""
+    if start is _FIRST:
+        start = None if torso is None else torso[0]
     saved = predictor.arm_scale
     try:
         predictor.set_arm_scale(1.0)
@@ -215,7 +220,10 @@ class OnlineCorrection:
 
     def __init__(self, predictor: StreamingPredictor, checkpoint: Checkpoint, profile: Profile | None,
                  config: OnlineConfig = OnlineConfig()) -> None:
-        self.predictor = predictor
+        self.predictor, self.profile, self.config = predictor, profile, config
+        self.moves = 0  # stances left as the torso band saw (reach_started)
+        self._reach_rest: np.ndarray | None = None  # (9,) the torso at the current reach's start
+        self._stance_rest: np.ndarray | None = None  # (9,) and at the current stance's last hand-over's
         self.space = online_space(wrist_of(checkpoint))
         value = None if profile is None else profile.value_m
         same = profile is not None and profile.space == self.space
@@ -223,13 +231,45 @@ class OnlineCorrection:
         if value is not None:
             # a profile in another space than the hand-overs' is an offset (a shoulder needs an armvec model)
             prior = np.asarray(value) if same else prior + np.asarray(value)
-        self.tracker = StanceTracker(prior, config, value_m=value if same else None)
         scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
         slope = touch_slope_of(wrist_of(checkpoint)) if config.slope_after_contact else None
-        self.contact_scale = float(np.clip(scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
-        if profile is not None:
-            predictor.set_arm_scale(profile.arm_scale)
-            apply_correction(predictor, profile.space, value)
+        contact_scale = float(np.clip(scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
+        self.tracker = StanceTracker(prior, config, value_m=value if same else None, scale=contact_scale)
+        self._apply_profile()
+
+    def _apply_profile(self) -> None:
+        """The correction before any hand-over of a stance: the profile's, else the model's own."""
+        if self.profile is not None:
+            self.predictor.set_arm_scale(self.profile.arm_scale)
+            apply_correction(self.predictor, self.profile.space, self.profile.value_m)
+        elif self.space == "shoulder":
+            self.predictor.set_arm_scale(1.0)
+
+    def reach_started(self, rest_torso) -> bool:
+        """A reach begins, the torso band reading ``rest_torso`` at rest before it ((9,), or (K, 9)
+        readings averaged; None or absent: no band): turned farther than the config's
+        ``new_stance_turn_deg`` from the current stance's hand-overs, the person has moved, and the
+        correction goes back to the profile's (or the model's own) until the next hand-over.
+        Returns whether it did."""
+        self._reach_rest = _rest_reading(rest_torso)
+        limit = self.config.new_stance_turn_deg
+        if (limit is None or self._reach_rest is None or self._stance_rest is None
+                or self.tracker.value_m is None
+                or abs(heading_change_deg(self._stance_rest, self._reach_rest)) <= limit):
+            return False
+        self.tracker.forget()
+        self._stance_rest = None
+        self.moves += 1
+        self.predictor.set_offset(None)
+        if self.space == "shoulder":
+            self.predictor.set_shoulder(None)
+        self._apply_profile()
+        return True
+
+    @property
+    def contact_scale(self) -> float:
+        """The arm vector's scale from the first hand-over on (the hand-overs fit it, config.learn_scale)."""
+        return self.tracker.scale
 
     def learn(self, wrist_m, values: np.ndarray, torso: np.ndarray | None = None) -> Update:
         """A hand-over: the wrist was at ``wrist_m`` ((3,) m, board frame) when the band sent
@@ -237,18 +277,31 @@ class OnlineCorrection:
         over its last calibration.fit.HOLD_S), and, with the third band, ``torso`` ((9,) or (K, 9),
         None: none)."""
         sternum = None if torso is None else np.atleast_2d(np.asarray(torso))
-        saved = self.predictor.arm_scale
-        if self.space == "shoulder":  # the implied shoulder at the scale the hand-overs' correction uses
-            self.predictor.set_arm_scale(self.contact_scale)
-        held = held_estimate(self.predictor, self.space, np.atleast_2d(np.asarray(values)),
-                             self.predictor.sample_rate_hz, torso=sternum)
-        update = self.tracker.add(np.asarray(wrist_m, dtype=np.float64) - held)
-        if update.accepted:
-            self.predictor.set_offset(None)  # the stance's correction holds all the person's
-            apply_correction(self.predictor, self.space, self.tracker.value_m)
+        values = np.atleast_2d(np.asarray(values))
+        wrist = np.asarray(wrist_m, dtype=np.float64)
+        if self.space == "shoulder":  # the wrist less the trunk's lean, and the arm vector at scale 1
+            arm, lean = _arm_and_lean(self.predictor, values, self.predictor.sample_rate_hz, sternum, None)
+            update = self.tracker.add(wrist - lean, arm)
         else:
-            self.predictor.set_arm_scale(saved)
+            update = self.tracker.add(wrist - held_estimate(self.predictor, self.space, values,
+                                                            self.predictor.sample_rate_hz, torso=sternum))
+        if update.accepted:
+            self._stance_rest = self._reach_rest if self._reach_rest is not None else self._stance_rest
+            self.predictor.set_offset(None)  # the stance's correction holds all the person's
+            if self.space == "shoulder":
+                self.predictor.set_arm_scale(self.tracker.scale)
+            apply_correction(self.predictor, self.space, self.tracker.value_m)
         return update
+
+
+def _rest_reading(torso) -> np.ndarray | None:
+    """(9,) the mean of a reach's rest readings ((9,) or (K, 9); rows with a gap left out), None
+    where there are none."""
+    if torso is None:
+        return None
+    readings = np.atleast_2d(np.asarray(torso, dtype=np.float64))
+    whole = readings[np.isfinite(readings).all(axis=1)]
+    return whole.mean(axis=0) if len(whole) else None
 
 
 def _tuple(values) -> tuple[float, float, float]:

@@ -58,9 +58,18 @@ def arm_scale_from_touches(labels_m: np.ndarray, arms_m: np.ndarray, slope: floa
     leave it there; kept within 0.5 to 2."""
     labels_m, arms_m = np.asarray(labels_m, np.float64).reshape(-1, 3), np.asarray(arms_m, np.float64).reshape(-1, 3)
     d_label, d_arm = labels_m - labels_m.mean(axis=0), slope * (arms_m - arms_m.mean(axis=0))
+    return float(np.clip(scale_posterior(float((d_arm * d_label).sum()), float((d_arm**2).sum()), prior_sd,
+                                         touch_sd_m), 0.5, 2.0))
+
+
+def scale_posterior(arm_label_m2: float, arm_arm_m2: float, prior_sd: float = ARM_SCALE_PRIOR_SD,
+                    touch_sd_m: float = TOUCH_SD_M) -> float:
+    """The posterior mean of a scale r with a normal prior about 1 (``prior_sd``) where labels
+    scatter about r times the arms by ``touch_sd_m`` per axis, from the sums over (stance-centred)
+    contacts of the arm's dot products with the label (``arm_label_m2``) and with itself
+    (``arm_arm_m2``), m^2."""
     precision = 1.0 / prior_sd**2
-    scale = ((d_arm * d_label).sum() / touch_sd_m**2 + precision) / ((d_arm**2).sum() / touch_sd_m**2 + precision)
-    return float(np.clip(scale, 0.5, 2.0))
+    return (arm_label_m2 / touch_sd_m**2 + precision) / (arm_arm_m2 / touch_sd_m**2 + precision)
 
 
 def touch_label(board: Board, cell: str, hand_depth_m: float) -> np.ndarray:

@@ -28,10 +28,12 @@ class ContactLearner:
         self.predictor = predictor
         self.correction = OnlineCorrection(predictor, checkpoint, profile)
         self.profile, self.path = profile, Path(path)
-        self.counters: Counter[str] = Counter()  # contacts_accepted, contacts_rejected, contacts_malformed
+        # contacts_accepted, contacts_rejected, contacts_malformed; stance_moves (the torso band saw the person move)
+        self.counters: Counter[str] = Counter()
         # the newest samples' (values, torso): the hold before a contact, as a touch's is averaged over
         self._hold: deque = deque(maxlen=max(1, round(HOLD_S * predictor.sample_rate_hz)))
         self._newest: np.ndarray | None = None
+        self._reach = predictor.reach  # a new reach: the torso band at rest tells whether the person moved
 
     def poll(self, values: np.ndarray | None) -> None:
         """Take every contact that arrived; ``values``: the newest sample's (18,) IMU values, the
@@ -42,6 +44,10 @@ class ContactLearner:
         if values is not self._newest:  # a new sample (polling again before the next one keeps the hold)
             self._newest = values
             self._hold.append((np.asarray(values, np.float32), self.predictor.last_torso))
+            if self.predictor.reach != self._reach:
+                self._reach = self.predictor.reach
+                if self.correction.reach_started(self.predictor.rest_torso):
+                    self.counters["stance_moves"] += 1
         while True:
             try:
                 parts = self.socket.recv_multipart(flags=self._zmq.NOBLOCK)

@@ -28,6 +28,9 @@ from imureach.stream.predictor import PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 
 ROBOTS = ("predictive", "reactive")
+# a study episode's first samples, before the motion's onset (0.1-0.5 s in): the torso band at rest,
+# which self-calibration compares with the stance's (calibration.apply.OnlineCorrection.reach_started)
+REST_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -280,6 +283,8 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
             predictor.set_offset(None)
             predictor.set_shoulder(reaches.shoulder[e, 0])
         torso = None if reaches.torso is None else reaches.torso[e]
+        if learner is not None and torso is not None:  # the episode begins at rest
+            learner.reach_started(torso[:max(1, round(REST_S * reaches.sample_rate_hz))])
         tracked = reaches.shoulder[e] if config.shoulder == "tracked" else None
         streamed = stream_predictions(predictor, reaches.imu[e], reaches.sample_rate_hz, config.commit, torso, tracked)
         place = {"stance": int(blocks[e]), "in_stance": int(e - np.argmax(blocks == blocks[e]))}

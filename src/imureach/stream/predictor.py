@@ -203,6 +203,18 @@ class StreamingPredictor:
         or a model that does not)."""
         return self._torso
 
+    @property
+    def reach(self) -> int:
+        """The current reach's number since the last reset (-1 before the first, onset "detect")."""
+        return self._reach
+
+    @property
+    def rest_torso(self) -> np.ndarray | None:
+        """(9,) the torso band at the current reach's start, which its trunk lean is measured from:
+        the reach's first reading (onset "none"), or the readings' running mean while the arm was
+        still before it (onset "detect"); None: no reading yet, or a model that does not read the band."""
+        return None if self._lean_start is None else self._lean_start.copy()
+
     def wrist_estimate(self, values, shoulder_m=None, torso=None, start=None) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample's (18,) IMU values, with ``shoulder_m``
         given (an armvec model; the origin gives the arm vector itself; None: the model's own), the
@@ -249,7 +261,7 @@ class StreamingPredictor:
             flags.add("gap")
             if self._bridge(sample.values, sample.lost_before):
                 flags.add("filled")
-        if self._lean is not None:
+        if self._reads_torso:  # the trunk's lean is measured from it, and self-calibration compares stances by it
             self._follow_lean_start()
         wrist, onset = self._take(sample.values)
         if onset:
