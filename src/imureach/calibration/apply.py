@@ -234,6 +234,7 @@ class OnlineCorrection:
         scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
         slope = touch_slope_of(wrist_of(checkpoint)) if config.slope_after_contact else None
         contact_scale = float(np.clip(scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
+        # the tracker's scale: the arm vector's from the first hand-over on (fitted with config.learn_scale)
         self.tracker = StanceTracker(prior, config, value_m=value if same else None, scale=contact_scale)
         self._apply_profile()
 
@@ -265,11 +266,6 @@ class OnlineCorrection:
             self.predictor.set_shoulder(None)
         self._apply_profile()
         return True
-
-    @property
-    def contact_scale(self) -> float:
-        """The arm vector's scale from the first hand-over on (the hand-overs fit it, config.learn_scale)."""
-        return self.tracker.scale
 
     def learn(self, wrist_m, values: np.ndarray, torso: np.ndarray | None = None) -> Update:
         """A hand-over: the wrist was at ``wrist_m`` ((3,) m, board frame) when the band sent
