@@ -3,7 +3,8 @@ from the model's own estimate to the true one at every sample.
 
 LSTM-Pos on the quick armvec wrist model (as `imureach demo` trains them, seed 0; the default
 campaign, which p2 and p3 are not in), 200 reaches per participant in one hand-over session each
-(seed 2000), predictive and reactive robots. Conditions, each a run of `imureach rendezvous`:
+per study seed (``--seeds``, default 2000; pooled over the seeds), predictive and reactive robots.
+Conditions, each a run of `imureach rendezvous`:
 
 - own: the model's own shoulder estimate (the shoulder prior);
 - measured: the person's measures (arm scale, shoulder height; `--measured-body`);
@@ -19,7 +20,7 @@ Success within 60 mm, % [Wilson 95 % CI]; the share from the second reach of a s
 hand-over in that stance seen before); the target error at the reach's end (median). What each
 shoulder costs is the difference to the next row.
 
-    python benchmarks/bench_rendezvous_budget.py [--reaches 200] [--torso]
+    python benchmarks/bench_rendezvous_budget.py [--reaches 200] [--torso] [--seeds 2000,3000,4000]
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -80,7 +83,7 @@ def _train(folder: str, torso: bool) -> str:
     return str(save_checkpoint(target, Path(folder) / ("lstm_pos_torso" if torso else "lstm_pos")))
 
 
-def _study(model: str, condition: str, torso: bool, reaches: int, folder: str) -> dict:
+def _study(model: str, condition: str, torso: bool, reaches: int, folder: str, seed: int) -> dict:
     import torch
 
     from imureach.models.checkpoint import load_checkpoint
@@ -95,15 +98,41 @@ def _study(model: str, condition: str, torso: bool, reaches: int, folder: str) -
         from imureach.calibration.online import OnlineConfig
 
         changes["online"] = OnlineConfig(new_stance_turn_deg=None)
-    config = StudyConfig(reaches=reaches, torso=torso, **CONDITIONS[base], **changes)
-    out = Path(folder) / f"{condition.replace(', ', '_').replace(' ', '_')}{'_torso' if torso else ''}"
+    config = StudyConfig(reaches=reaches, torso=torso, seed=seed, **CONDITIONS[base], **changes)
+    out = Path(folder) / f"{condition.replace(', ', '_').replace(' ', '_')}{'_torso' if torso else ''}_{seed}"
     result = run_study(load_checkpoint(model), config, out, condition, show_trials=0, progress=False)
     later = {}
     for person in PARTICIPANTS:
         mine = [t for t in result.trials if t.robot == "predictive" and t.participant == person and t.in_stance >= 1]
         later[person] = {"successes": sum(t.success for t in mine), "n": len(mine)}
-    return {"condition": condition, "torso": torso, "summary": result.summary, "later": later,
+    return {"condition": condition, "torso": torso, "seed": seed, "summary": result.summary, "later": later,
             "seconds": time.perf_counter() - started}
+
+
+def pooled(runs: list[dict]) -> list[dict]:
+    """One run per (condition, band) from its runs over the study seeds: successes and reaches summed
+    (Wilson intervals on the sums), the target error the seeds' medians' median, each seed's
+    predictive success kept (``per_seed``)."""
+    groups: dict[tuple, list[dict]] = {}
+    for run in runs:
+        groups.setdefault((run["condition"], run["torso"]), []).append(run)
+    out = []
+    for (condition, torso), group in groups.items():
+        summary = {}
+        for person in PARTICIPANTS:
+            summary[person] = {}
+            for robot in ("predictive", "reactive"):
+                entries = [r["summary"][person][robot] for r in group]
+                n, wins = sum(e["n"] for e in entries), sum(e["successes"] for e in entries)
+                errors = [e["target_error_mm_median"] for e in entries if e["target_error_mm_median"] is not None]
+                summary[person][robot] = {"n": n, "successes": wins, "success": wins / n if n else 0.0,
+                                          "ci95": list(_wilson(wins, n)),
+                                          "target_error_mm_median": float(np.median(errors)) if errors else None}
+        later = {p: {k: sum(r["later"][p][k] for r in group) for k in ("successes", "n")} for p in PARTICIPANTS}
+        per_seed = {r["seed"]: {p: r["summary"][p]["predictive"]["success"] for p in PARTICIPANTS} for r in group}
+        out.append({"condition": condition, "torso": torso, "summary": summary, "later": later, "per_seed": per_seed,
+                    "seconds": sum(r["seconds"] for r in group)})
+    return out
 
 
 def _wilson(successes: int, n: int) -> tuple[float, float]:
@@ -120,21 +149,24 @@ def _success(run: dict, person: str, robot: str = "predictive") -> float:
     return run["summary"][person][robot]["success"]
 
 
-def report(runs: list[dict], reaches: int) -> str:
+def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
     lines = ["LSTM-Pos on the quick armvec wrist model (seed 0, trained on p1's default campaign), "
-             f"{reaches} reaches per participant in one hand-over session each (seed 2000), the same reaches "
-             "in every condition. Success within 60 mm, % [Wilson 95 % CI]; *from 2nd*: the predictive robot's "
+             f"{reaches} reaches per participant and study seed in one hand-over session each (study seeds "
+             f"{', '.join(map(str, seeds))}: {len(seeds) * reaches} reaches per participant), the same reaches "
+             "in every condition. Success within 60 mm, % [Wilson 95 % CI] over the seeds' reaches together; "
+             "*per seed*: the predictive robot's success in each seed's session; *from 2nd*: the predictive robot's "
              "success from the second reach of each stance on; *end error*: the predictive robot's target error "
-             "at the reach's end, median, mm. Conditions: own = the model's shoulder estimate; measured = the "
-             "person's measures; calibrated = measures + self-calibration from the hand-overs; known = measures' "
+             "at the reach's end, median (the seeds' medians' median), mm. Conditions: own = the model's shoulder "
+             "estimate; measured = the person's measures; calibrated = measures + self-calibration from the "
+             "hand-overs; known = measures' "
              "arm scale + each reach's true shoulder at its start; tracked = the same + the true shoulder at every "
              "sample (the trunk's lean too); *no lean*: the torso band's lean not added to a given shoulder; *no "
              "turns*: self-calibration leaves a stance only where a hand-over disagrees, not where the torso band "
              "sees the trunk turned at a reach's start. Studies: "
              + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
-             + " (2 shared cores).", "",
-             "| wrist model | condition | participant | predictive | reactive | from 2nd | end error |",
-             "|---|---|---|---:|---:|---:|---:|"]
+             + " (all seeds; 2 shared cores).", "",
+             "| wrist model | condition | participant | predictive | per seed | reactive | from 2nd | end error |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]
     for run in runs:
         for person in PARTICIPANTS:
             entry = run["summary"][person]
@@ -143,8 +175,9 @@ def report(runs: list[dict], reaches: int) -> str:
             rate = later["successes"] / later["n"] if later["n"] else math.nan
             error = entry["predictive"]["target_error_mm_median"]
             cells = [_cell(entry[r]["success"], *entry[r]["ci95"]) for r in ("predictive", "reactive")]
+            per_seed = " / ".join(f"{100 * by_person[person]:.1f}" for by_person in run["per_seed"].values())
             lines.append(f"| armvec{' + torso' if run['torso'] else ''} | {run['condition']} | {person} | "
-                         f"{cells[0]} | {cells[1]} | {_cell(rate, low, high)} | "
+                         f"{cells[0]} | {per_seed} | {cells[1]} | {_cell(rate, low, high)} | "
                          f"{'-' if error is None else f'{error:.0f}'} |")
     lines += ["", *findings(runs)]
     return "\n".join(lines) + "\n"
@@ -198,18 +231,23 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reaches", type=int, default=200)
     parser.add_argument("--torso", action="store_true", help="also the armvec model reading the sternum band")
+    parser.add_argument("--seeds", default="2000", help="study seeds, comma-separated (each a session per participant)")
     args = parser.parse_args()
+    seeds = [int(seed) for seed in args.seeds.split(",")]
     with tempfile.TemporaryDirectory() as folder:
         with ProcessPoolExecutor(max_workers=2) as pool:
             bands = [False, True] if args.torso else [False]
             models = dict(zip(bands, pool.map(_train, [folder] * len(bands), bands)))
-            plan = [(c, False) for c in CONDITIONS] + ([(c, True) for c in TORSO_CONDITIONS] if args.torso else [])
-            runs = list(pool.map(_study, [models[t] for _, t in plan], [c for c, _ in plan], [t for _, t in plan],
-                                 [args.reaches] * len(plan), [folder] * len(plan)))
-    body = report(runs, args.reaches)
+            plan = [(c, False, seed) for c in CONDITIONS for seed in seeds] + (
+                [(c, True, seed) for c in TORSO_CONDITIONS for seed in seeds] if args.torso else [])
+            runs = list(pool.map(_study, [models[t] for _, t, _ in plan], [c for c, _, _ in plan],
+                                 [t for _, t, _ in plan], [args.reaches] * len(plan), [folder] * len(plan),
+                                 [seed for _, _, seed in plan]))
+    body = report(pooled(runs), args.reaches, seeds)
     print(body)
-    command = f"python benchmarks/bench_rendezvous_budget.py --reaches {args.reaches}" + (" --torso" * args.torso)
-    write_section(NAME, command, body, {"runs": runs})
+    command = (f"python benchmarks/bench_rendezvous_budget.py --reaches {args.reaches}" + (" --torso" * args.torso)
+               + (f" --seeds {args.seeds}" if seeds != [2000] else ""))
+    write_section(NAME, command, body, {"runs": runs, "seeds": seeds})
 
 
 if __name__ == "__main__":
