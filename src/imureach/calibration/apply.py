@@ -140,7 +140,8 @@ def body_from_touches(predictor: StreamingPredictor, checkpoint: Checkpoint, par
     used = robust_mean(_implied(predictor, space, touches, labels, rate_hz, 1.0), gate_m).used
     source = "measured"
     if body_m is None:
-        arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso) for _, imu, torso in touches))
+        arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso, None if torso is None else torso[0])
+                            for _, imu, torso in touches))  # a touch's lean: since its reach's first sample
         arms, reached = np.array(arms), np.array(labels) - np.array(leans)
         scale = arm_scale_from_touches(reached[used], arms[used], touch_slope_of(wrist))
         body_m, source = tuple(float(scale * length) for length in training_body_of(wrist)), "touches"
@@ -162,17 +163,12 @@ def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: l
         predictor.set_arm_scale(saved)
 
 
-_FIRST = object()
-
-
 def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None,
-                  start=_FIRST) -> tuple[np.ndarray, np.ndarray]:
-    """(3,) m each: a touch's arm vector (at scale 1) and the trunk's lean since ``start`` (the (9,)
-    torso reading the lean is measured from; default ``torso``'s first, None: the predictor's
-    current reach's start), over the hold. The estimate with the shoulder at the origin is lean +
-    scale * arm vector: its values at scales 1 and 2 give both."""
-    if start is _FIRST:
-        start = None if torso is None else torso[0]
+                  start: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) m each: an arm vector (at scale 1) and the trunk's lean since ``start`` (the (9,) torso
+    reading the lean is measured from; None: the predictor's current reach's start), over the hold.
+    The estimate with the shoulder at the origin is lean + scale * arm vector: its values at scales
+    1 and 2 give both."""
     saved = predictor.arm_scale
     try:
         predictor.set_arm_scale(1.0)

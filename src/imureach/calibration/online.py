@@ -161,17 +161,17 @@ def heading_change_deg(before, after) -> float:
 
 
 def _attitude(reading) -> np.ndarray:
-    """(3, 3): the world's east, north and up axes in the band's frame (rows), from a reading at rest."""
+    """(3, 3): the band's attitude from a reading at rest (rows: the world's east, north and up axes
+    in the band's frame), by the ahrs package's e-compass."""
+    from ahrs.common.orientation import ecompass  # on first use: a tenth of a second to import
+
     reading = np.asarray(reading, dtype=np.float64).reshape(-1)
     if reading.shape != (9,) or not np.isfinite(reading).all():
         raise InputError(f"a torso reading must be 9 finite values (gyroscope, accelerometer, magnetometer), "
                          f"got {reading.shape} values")
-    east = np.cross(reading[6:9], reading[3:6])  # at rest the accelerometer reads the reaction to gravity: up
-    if not np.linalg.norm(east) > 0:
+    if not np.linalg.norm(np.cross(reading[6:9], reading[3:6])) > 0:  # no east: no heading
         raise InputError("a torso reading with no gravity, no field, or the field along gravity has no heading")
-    up = reading[3:6] / np.linalg.norm(reading[3:6])
-    east /= np.linalg.norm(east)
-    return np.stack([east, np.cross(up, east), up])
+    return ecompass(reading[3:6], reading[6:9], frame="ENU", representation="rotmat")
 
 
 def _xyz(values, where: str) -> np.ndarray:
