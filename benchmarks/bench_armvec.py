@@ -1,7 +1,9 @@
 """The armvec wrist model beside the paper's wrist MLP on the default campaign.
 
-The armvec model is trained twice, with and without mounting augmentation (imureach.train.augment,
-the donning model's rotations); otherwise all are trained the same way (default model sizes,
+The armvec model is trained three times: reading the bands in the nominal mount's frames (the best
+model, imureach.features.mount: the device's errors fitted on the training split, each donning's
+mount from its poses at rest), and reading them as they come, with and without mounting
+augmentation (imureach.train.augment, the donning model's rotations); otherwise all are trained the same way (default model sizes,
 WristTrainConfig with the reverse curriculum, the same validation session; each selects its epoch
 on its own label's validation error over every epoch, the fair rule) from the same training seeds
 on one simulated campaign (SimulatorConfig(), 840 / 336 reaches). Reports, on the test split: the
@@ -42,6 +44,31 @@ SELECTION = "every_epoch"  # the fair rule: both models keep their best held-out
 GOAL_ARM_MM, GOAL_TRUE_SHOULDER_MM = 30.0, 35.0  # the goals for a model that keeps the shoulder apart
 
 
+def mount_fit_deg(simulation, dataset) -> dict:
+    """Mean angle (deg) between each test donning's fitted axes (the elbow's hinge in the upper-arm
+    band's frame, the forearm in the wrist band's) and the simulator's true ones, and the nominal
+    mount's, over the test donnings."""
+    import numpy as np
+
+    from imureach.features.device import fit_device
+    from imureach.features.mount import NOMINAL_FOREARM, NOMINAL_HINGE, session_frames
+
+    train, test = episode_arrays(dataset, "train"), episode_arrays(dataset, "test")
+    _, mounts = session_frames(test.imu, test.session, fit_device(train.imu))
+    rows = np.flatnonzero(dataset.episodes(None).split == "test")
+    fitted, nominal = [], []
+    for session, mount in mounts.items():
+        first = rows[np.flatnonzero(test.session == session)[0]]
+        hinge = simulation.mounts["upper_arm"].rotation[first].T @ [0.0, 0.0, 1.0]
+        forearm = simulation.mounts["wrist"].rotation[first].T @ [1.0, 0.0, 0.0]
+        angle = lambda a, b: float(np.degrees(np.arccos(np.clip(abs(a @ b), -1.0, 1.0))))  # noqa: E731
+        fitted.append((angle(mount.hinge, hinge), angle(mount.forearm, forearm)))
+        nominal.append((angle(NOMINAL_HINGE, hinge), angle(NOMINAL_FOREARM, forearm)))
+    mean = lambda pairs, k: float(np.mean([p[k] for p in pairs]))  # noqa: E731
+    return {"donnings": len(mounts), "hinge_deg": mean(fitted, 0), "forearm_deg": mean(fitted, 1),
+            "nominal_hinge_deg": mean(nominal, 0), "nominal_forearm_deg": mean(nominal, 1)}
+
+
 def _fit(train, config, dataset, seed: int, epochs: int, augment: bool = False) -> dict:
     started = time.perf_counter()
     train_config = WristTrainConfig(seed=seed, epochs=epochs, selection=SELECTION,
@@ -76,14 +103,17 @@ def _fit(train, config, dataset, seed: int, epochs: int, augment: bool = False) 
 def measure(seeds: list[int], epochs: int, threads: int) -> dict:
     started = time.perf_counter()
     config = SimulatorConfig()
-    dataset = to_dataset(run_simulation(config))
-    mlp, plain, armvec = [], [], []
+    simulation = run_simulation(config)
+    dataset = to_dataset(simulation)
+    mlp, plain, raw, armvec = [], [], [], []
     for seed in seeds:
         mlp.append(_fit(train_wrist, WristModelConfig(), dataset, seed, epochs))
         plain.append(_fit(train_armvec, ArmVecModelConfig(), dataset, seed, epochs))
-        armvec.append(_fit(train_armvec, ArmVecModelConfig(), dataset, seed, epochs, augment=True))
-        print(f"seed {seed}: armvec without mounting augmentation: own shoulder {plain[-1]['test_mm']:.1f}, arm "
-              f"{plain[-1]['arm_vector_mm']:.1f} mm", flush=True)
+        raw.append(_fit(train_armvec, ArmVecModelConfig(), dataset, seed, epochs, augment=True))
+        armvec.append(_fit(train_armvec, ArmVecModelConfig(mount_frame=True), dataset, seed, epochs))
+        for name, runs in (("without mounting augmentation", plain), ("with it", raw)):
+            print(f"seed {seed}: armvec on the bands as they come, {name}: own shoulder {runs[-1]['test_mm']:.1f}, "
+                  f"arm {runs[-1]['arm_vector_mm']:.1f} mm", flush=True)
         print(
             f"seed {seed}: MLP {mlp[-1]['test_mm']:.1f} mm; armvec: own shoulder {armvec[-1]['test_mm']:.1f}, "
             f"mean shoulder {armvec[-1]['wrist_mean_shoulder_mm']:.1f}, shoulder {armvec[-1]['shoulder_mm']:.1f}, arm "
@@ -108,17 +138,22 @@ def measure(seeds: list[int], epochs: int, threads: int) -> dict:
             "wrist_true_shoulder_mm": column(armvec, "wrist_true_shoulder_mm"),
             "train_mm_at_best": column(armvec, "train_mm_at_best"),
         },
-        "armvec_plain": {
-            "runs": plain,
-            "wrist_own_shoulder_mm": column(plain, "test_mm"),
-            "arm_vector_mm": column(plain, "arm_vector_mm"),
-            "train_mm_at_best": column(plain, "train_mm_at_best"),
-        },
+        "armvec_plain": _as_they_come(plain),
+        "armvec_raw": _as_they_come(raw),
         "own_minus_mlp_mm": interval([a["test_mm"] - m["test_mm"] for a, m in zip(armvec, mlp)]),
-        "augment_arm_gain_mm": interval([p["arm_vector_mm"] - a["arm_vector_mm"] for a, p in zip(armvec, plain)]),
+        "augment_arm_gain_mm": interval([p["arm_vector_mm"] - a["arm_vector_mm"] for a, p in zip(raw, plain)]),
+        "mount_arm_gain_mm": interval([r["arm_vector_mm"] - a["arm_vector_mm"] for a, r in zip(armvec, raw)]),
+        "mount_own_gain_mm": interval([r["test_mm"] - a["test_mm"] for a, r in zip(armvec, raw)]),
+        "mount_fit": mount_fit_deg(simulation, dataset),
         "oracles_mm": oracles(dataset),
         "total_seconds": time.perf_counter() - started,
     }
+
+
+def _as_they_come(runs: list[dict]) -> dict:
+    column = lambda key: interval([r[key] for r in runs])  # noqa: E731
+    return {"runs": runs, "wrist_own_shoulder_mm": column("test_mm"), "arm_vector_mm": column("arm_vector_mm"),
+            "train_mm_at_best": column("train_mm_at_best")}
 
 
 # --- the report ---------------------------------------------------------------------------------
@@ -185,7 +220,20 @@ def _augment_sentence(results: dict) -> str:
     return (f"Mounting augmentation {verdict} the arm-vector error: by {fmt(gain)} mm (paired by seed) from "
             f"{plain['arm_vector_mm']['mean']:.1f} mm; without it the model errs by "
             f"{plain['train_mm_at_best']['mean']:.1f} mm on its training sessions at its selected epoch, with it by "
-            f"{results['armvec']['train_mm_at_best']['mean']:.1f} mm.")
+            f"{results['armvec_raw']['train_mm_at_best']['mean']:.1f} mm.")
+
+
+def _mount_sentence(results: dict) -> str:
+    gain, own, fit = results["mount_arm_gain_mm"], results["mount_own_gain_mm"], results["mount_fit"]
+    excludes = gain["low"] is not None and (gain["low"] > 0 or gain["high"] < 0)
+    verdict = ("lowers" if gain["mean"] > 0 else "raises") if excludes else "does not distinguishably change"
+    return (f"Reading the bands in the mount's frames {verdict} the arm-vector error against the bands as they come "
+            f"(with mounting augmentation): by {fmt(gain)} mm (paired by seed) from "
+            f"{results['armvec_raw']['arm_vector_mm']['mean']:.1f} mm, and the wrist error with its own shoulder by "
+            f"{fmt(own)} mm. The fitted mounts of the {fit['donnings']} test donnings are off the simulator's true "
+            f"ones by {fit['hinge_deg']:.2f} deg (the hinge in the upper-arm band's frame) and {fit['forearm_deg']:.2f} "
+            f"deg (the forearm in the wrist band's) on average, the nominal mount by {fit['nominal_hinge_deg']:.1f} and "
+            f"{fit['nominal_forearm_deg']:.1f} deg.")
 
 
 def _relation(difference: float) -> str:
@@ -196,9 +244,12 @@ def report(results: dict) -> str:
     mlp, arm = results["mlp"], results["armvec"]
     rows = [
         ("paper's wrist MLP: wrist", mlp["wrist_mm"]),
-        ("armvec, no mounting augmentation: wrist, its own shoulder estimate",
+        ("armvec, bands as they come, no mounting augmentation: wrist, its own shoulder estimate",
          results["armvec_plain"]["wrist_own_shoulder_mm"]),
-        ("armvec, no mounting augmentation: arm vector", results["armvec_plain"]["arm_vector_mm"]),
+        ("armvec, bands as they come, no mounting augmentation: arm vector", results["armvec_plain"]["arm_vector_mm"]),
+        ("armvec, bands as they come, mounting augmentation: wrist, its own shoulder estimate",
+         results["armvec_raw"]["wrist_own_shoulder_mm"]),
+        ("armvec, bands as they come, mounting augmentation: arm vector", results["armvec_raw"]["arm_vector_mm"]),
         ("armvec: wrist, its own shoulder estimate", arm["wrist_own_shoulder_mm"]),
         ("armvec: wrist, the training split's mean shoulder", arm["wrist_mean_shoulder_mm"]),
         ("armvec: shoulder estimate", arm["shoulder_mm"]),
@@ -209,7 +260,8 @@ def report(results: dict) -> str:
     runs = len(mlp["runs"]) + len(arm["runs"])
     return "\n".join(
         [
-            "Every model (the paper's MLP; armvec, with and without mounting augmentation): all 18 channels, "
+            "Every model (the paper's MLP; armvec in the mount's frames, the best model, written `armvec` below; "
+            "armvec on the bands as they come, with and without mounting augmentation): all 18 channels, "
             "3 x 512, WristTrainConfig with the reverse curriculum, "
             f"{results['epochs']} epochs, {len(results['seeds'])} training seeds "
             f"({', '.join(map(str, results['seeds']))}), one campaign (SimulatorConfig(), simulator seed "
@@ -235,6 +287,8 @@ def report(results: dict) -> str:
             _goal(arm["arm_vector_mm"], GOAL_ARM_MM, "Arm-vector error"),
             _goal(arm["wrist_true_shoulder_mm"], GOAL_TRUE_SHOULDER_MM, "Wrist error with the true shoulder"),
             _prior_sentence(results["own_minus_mlp_mm"], mlp["wrist_mm"]["mean"]),
+            "",
+            _mount_sentence(results),
             "",
             _augment_sentence(results),
             "",

@@ -103,7 +103,7 @@ def held_out_wrist_mm(wrist: Checkpoint, dataset: Dataset) -> float:
     wrist models are compared without the test split."""
     train = episode_arrays(dataset, "train")
     held_out = np.isin(train.session, wrist.metrics["validation_sessions"])
-    estimates = predict(wrist, train.imu[held_out], train.body_m[held_out])
+    estimates = predict(wrist, train.imu[held_out], train.body_m[held_out], session=train.donnings[held_out])
     return float(errors_mm(estimates, train.wrist[held_out]).mean())
 
 

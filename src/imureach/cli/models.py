@@ -25,6 +25,9 @@ def _add_train(commands) -> None:
                        help="armvec: the torso band's tilt and heading as inputs, with a two-band path where it is "
                             "absent, and the trunk's lean from it (a dataset simulated or recorded with the torso "
                             "band)")
+    wrist.add_argument("--mount-frame", action="store_true",
+                       help="armvec: read the bands in the nominal mount's frames, the device's errors fitted on "
+                            "the training data and each donning's mount from its poses at rest (all channels)")
     wrist.add_argument("--mount-augment", action="store_true",
                        help="train on samples turned as if the bands had been put on otherwise (12 deg about the "
                             "segment, 3 deg about each cross axis)")
@@ -118,11 +121,13 @@ def _run_train_wrist(args: argparse.Namespace) -> int:
     hidden = tuple(int(h) for h in args.hidden.split(","))
     config_type, train = (ArmVecModelConfig, train_armvec) if args.kind == "armvec" else (WristModelConfig,
                                                                                           train_wrist)
-    for flag, given in (("--body-inputs", args.body_inputs), ("--torso-inputs", args.torso_inputs)):
+    for flag, given in (("--body-inputs", args.body_inputs), ("--torso-inputs", args.torso_inputs),
+                        ("--mount-frame", args.mount_frame)):
         if given and args.kind != "armvec":
             raise InputError(f"{flag} is for an armvec model: add --kind armvec")
     extra = {name: True for name, given in (("body_inputs", args.body_inputs), ("torso_inputs", args.torso_inputs),
-                                            ("trunk_lean", args.torso_inputs)) if given}
+                                            ("trunk_lean", args.torso_inputs),
+                                            ("mount_frame", args.mount_frame)) if given}
     model_config = config_type(feature_set=args.feature_set, hidden_sizes=hidden, **extra)
     train_config = _train_config(args, WristTrainConfig())
     if args.mount_augment:

@@ -61,7 +61,7 @@ def evaluate_checkpoint(checkpoint: Checkpoint, dataset: Dataset, split: str = "
     start = time.perf_counter()
     truth = arrays.wrist if kind.family == WRIST else arrays.final_wrist
     # each episode's body, and its torso band for a wrist model that reads it (None in a two-band dataset)
-    errors = errors_mm(predict(checkpoint, arrays.imu, arrays.body_m, arrays.torso), truth)
+    errors = errors_mm(predict(checkpoint, arrays.imu, arrays.body_m, arrays.torso, arrays.donnings), truth)
     info = {"parameter_count": checkpoint.parameter_count, "seconds": time.perf_counter() - start,
             "status": checkpoint.metrics.get("status"),
             "window": kind.history(config) if kind.family == TARGET else None}
@@ -79,7 +79,8 @@ def shoulder_errors(checkpoint: Checkpoint, dataset: Dataset, split: str, arrays
     true shoulder given (standing in for calibration) and its own shoulder estimate's error, mean
     mm over all frames; the summary's wrist error is the one with the model's own estimate."""
     shoulder = dataset.frames(("shoulder_x", "shoulder_y", "shoulder_z"), split)
-    own, arm = predict_separated(checkpoint, arrays.imu, body=arrays.body_m, torso=arrays.torso)  # one pass
+    own, arm = predict_separated(checkpoint, arrays.imu, body=arrays.body_m, torso=arrays.torso,
+                                 session=arrays.donnings)  # one pass
     return {"arm_vector_mm": float(errors_mm(arm, arrays.wrist - shoulder).mean()),
             "wrist_true_shoulder_mm": float(errors_mm(shoulder + arm, arrays.wrist).mean()),
             "shoulder_mm": float(errors_mm(own - arm, shoulder).mean())}
@@ -89,7 +90,8 @@ def evaluate_baselines(dataset: Dataset, wrist: Checkpoint, split: str = "test",
                        include_filter_fk: bool = True) -> list[Evaluation]:
     """Every target baseline on the wrist model's estimates, and the filter_fk wrist baseline."""
     train, test = episode_arrays(dataset, "train"), episode_arrays(dataset, split)
-    train_estimates, test_estimates = predict(wrist, train.imu, train.body_m), predict(wrist, test.imu, test.body_m)
+    train_estimates = predict(wrist, train.imu, train.body_m, session=train.donnings)
+    test_estimates = predict(wrist, test.imu, test.body_m, session=test.donnings)
     results = []
     for name, baseline_type in TARGET_BASELINES.items():
         start = time.perf_counter()

@@ -10,12 +10,14 @@ import numpy as np
 import torch
 
 from imureach.data.schema import IMU_CHANNELS
+from imureach.features.mount import session_frames
 from imureach.features.sets import select_channels
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import reference_body, with_body
 from imureach.models.target import TargetModelConfig, assemble_inputs
 
 if TYPE_CHECKING:
+    from imureach.features.device import DeviceCalibration
     from imureach.models.checkpoint import Checkpoint
 
 
@@ -30,13 +32,30 @@ def windows_of(inputs: torch.Tensor, window: int) -> torch.Tensor:
     return inputs.unfold(1, window, 1).permute(0, 1, 3, 2)
 
 
+def mount_device(model) -> "DeviceCalibration | None":
+    """The device calibration of a wrist module that reads the bands in the nominal mount's frames
+    (``ArmVecModelConfig.mount_frame``); None for one that reads them as they come."""
+    method = getattr(model, "device", None)
+    return None if method is None else method()
+
+
+def model_frames(checkpoint: "Checkpoint", imu: np.ndarray, session: np.ndarray | None = None) -> np.ndarray:
+    """(E, T, 18) the IMU values as the wrist model reads them: as they come, or, for a mount-frame
+    model, in the nominal mount's frames with each session's mount fitted from its own poses at rest
+    (``session``: (E,) donning-session labels; None: the episodes are one session)."""
+    device = mount_device(checkpoint.model)
+    return imu if device is None else session_frames(imu, session, device)[0]
+
+
 def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-                 torso: np.ndarray | None = None) -> torch.Tensor:
+                 torso: np.ndarray | None = None, session: np.ndarray | None = None) -> torch.Tensor:
     """(E * T, n_in) float32: a wrist model's inputs for (E, T, 18) IMU values: its channels, then,
     for a model with body inputs, ``body`` ((E, 3) or (3,) m, imureach.models.body; default the
     model's reference body), then, for a model with torso inputs, ``torso`` and its presence flag
     ((E, T, 9) TORSO_CHANNELS order; None, or NaN in a frame: absent there,
-    imureach.models.armvec.torso); a model without torso inputs ignores ``torso``."""
+    imureach.models.armvec.torso); a model without torso inputs ignores ``torso``; ``session`` as in
+    ``model_frames``."""
+    imu = model_frames(checkpoint, imu, session)
     index = [IMU_CHANNELS.index(c) for c in checkpoint.channels]
     samples = np.ascontiguousarray(imu[..., index], dtype=np.float32)
     reference = reference_body(checkpoint.model)
@@ -49,11 +68,12 @@ def wrist_inputs(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | N
 
 @torch.no_grad()
 def predict_wrist(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-                  batch: int = 65536, torso: np.ndarray | None = None) -> np.ndarray:
+                  batch: int = 65536, torso: np.ndarray | None = None,
+                  session: np.ndarray | None = None) -> np.ndarray:
     """(E, T, 3) m wrist estimates for (E, T, 18) IMU values (IMU_CHANNELS order), from a model
     whose ``predict`` maps (N, C) samples to (N, 3) positions; ``body`` and ``torso`` as in
     ``wrist_inputs``."""
-    flat = wrist_inputs(checkpoint, imu, body, torso)
+    flat = wrist_inputs(checkpoint, imu, body, torso, session)
     out = torch.cat([checkpoint.model.predict(flat[i:i + batch]) for i in range(0, len(flat), batch)])
     return out.numpy().reshape(imu.shape[:-1] + (3,))
 
@@ -81,12 +101,13 @@ def predict_targets(checkpoint: "Checkpoint", imu: np.ndarray, estimates: np.nda
 @torch.no_grad()
 def predict_separated(checkpoint: "Checkpoint", imu: np.ndarray, shoulder: np.ndarray | None = None,
                       batch: int = 65536, body: np.ndarray | None = None,
-                      torso: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                      torso: np.ndarray | None = None,
+                      session: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(E, T, 3) wrist estimates and (E, T, 3) arm vectors, m, board frame, of a model that keeps the
     shoulder separate (its module's ``arm_vector`` and ``shoulder``, e.g. kind "armvec"), for
     (E, T, 18) IMU values; ``shoulder``: (E, T, 3) or (3,) m, board frame (default, and in rows of
-    NaN, the model's own estimate); ``body`` and ``torso`` as in ``wrist_inputs``."""
-    flat = wrist_inputs(checkpoint, imu, body, torso)
+    NaN, the model's own estimate); ``body``, ``torso`` and ``session`` as in ``wrist_inputs``."""
+    flat = wrist_inputs(checkpoint, imu, body, torso, session)
     given = None if shoulder is None else torch.from_numpy(
         np.array(np.broadcast_to(np.asarray(shoulder, np.float32), imu.shape[:-1] + (3,))).reshape(-1, 3))
     model, arms, wrists = checkpoint.model, [], []

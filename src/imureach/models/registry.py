@@ -140,16 +140,26 @@ def kind_names() -> str:
 
 
 def predict(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-            torso: np.ndarray | None = None) -> np.ndarray:
+            torso: np.ndarray | None = None, session: np.ndarray | None = None) -> np.ndarray:
     """(E, T, 3) m batch predictions of any checkpoint for (E, T, 18) IMU values (IMU_CHANNELS order);
     ``body``: (E, 3) or (3,) m (imureach.models.body), for a wrist model that takes it (default its
     reference body), ignored by one that does not; ``torso``: (E, T, 9) the torso band
     (TORSO_CHANNELS order; None or NaN: absent), for a wrist model that reads it and a target model
-    whose wrist model does (trained on those estimates), ignored by any other."""
+    whose wrist model does (trained on those estimates), ignored by any other; ``session``: (E,)
+    donning-session labels, for a wrist model that reads the bands in the nominal mount's frames (its
+    mount is fitted per session; None: the episodes are one session), ignored by any other."""
     kind = model_kind(checkpoint.kind)
+    extra = {"session": session} if reads_mount(checkpoint) else {}
     if reads_torso(checkpoint):
-        return kind.predict(checkpoint, imu, body, torso=torso)
-    return kind.predict(checkpoint, imu, body)
+        extra["torso"] = torso
+    return kind.predict(checkpoint, imu, body, **extra)
+
+
+def reads_mount(checkpoint: "Checkpoint") -> bool:
+    """Whether the checkpoint's wrist model (itself, or a target model's) reads the bands in the
+    nominal mount's frames (``ArmVecModelConfig.mount_frame``)."""
+    wrist = checkpoint if model_kind(checkpoint.kind).family == WRIST else checkpoint.wrist
+    return wrist is not None and bool(getattr(wrist.model.config, "mount_frame", False))
 
 
 def reads_torso(checkpoint: "Checkpoint") -> bool:
@@ -175,9 +185,9 @@ def _target_inputs(config: TargetModelConfig, channels: Sequence[str]) -> int:
 
 
 def _window_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-                    torso: np.ndarray | None = None) -> np.ndarray:
+                    torso: np.ndarray | None = None, session: np.ndarray | None = None) -> np.ndarray:
     config = checkpoint.model.config
-    estimates = predict(checkpoint.wrist, imu, body, torso) if config.uses_positions else None
+    estimates = predict(checkpoint.wrist, imu, body, torso, session) if config.uses_positions else None
     return predict_targets(checkpoint, imu, estimates)
 
 
@@ -238,9 +248,9 @@ register(ModelKind(
 
 
 def _recurrent_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarray | None = None,
-                       torso: np.ndarray | None = None) -> np.ndarray:
+                       torso: np.ndarray | None = None, session: np.ndarray | None = None) -> np.ndarray:
     config = checkpoint.model.config
-    estimates = predict(checkpoint.wrist, imu, body, torso) if config.uses_positions else None
+    estimates = predict(checkpoint.wrist, imu, body, torso, session) if config.uses_positions else None
     return predict_from_start(checkpoint.model, step_inputs(config, imu, estimates))
 
 

@@ -19,9 +19,11 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
+from imureach.features.mount import Mount, MountTracker
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
+from imureach.models.inference import mount_device
 from imureach.models.registry import WRIST, model_kind
 from imureach.models.stepper import Stepper
 from imureach.models.target import assemble_inputs
@@ -138,6 +140,10 @@ class StreamingPredictor:
         # whether the wrist model reads the torso band (a target model on it was trained on its
         # estimates with the torso: imureach.models.registry.predict)
         self._reads_torso = bool(self.wrist_model) and reads_torso(self.wrist_model.model)
+        # a wrist model that reads the bands in the nominal mount's frames learns this donning's mount
+        # from the stream's poses at rest (imureach.features.mount); None: it reads them as they come
+        device = mount_device(self.wrist_model.model) if self.wrist_model else None
+        self._mount = None if device is None else MountTracker(device)
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
         lean = getattr(self.wrist_model.model, "lean", None) if self.wrist_model else None
         self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
@@ -202,6 +208,12 @@ class StreamingPredictor:
         """(9,) the newest sample's torso band reading, for a wrist model that reads it (None: absent,
         or a model that does not)."""
         return self._torso
+
+    @property
+    def mount(self) -> Mount | None:
+        """The bands' mount the wrist model reads them by, as learnt so far (``Mount.fitted`` False:
+        still the nominal one); None for a model that reads the bands as they come."""
+        return None if self._mount is None else self._mount.mount
 
     @property
     def reach(self) -> int:
@@ -350,6 +362,8 @@ class StreamingPredictor:
     def _take(self, values: np.ndarray) -> tuple[np.ndarray | None, bool]:
         """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
         values = np.asarray(values, dtype=np.float32)
+        if self._mount is not None:
+            self._mount.observe(values)
         wrist = self._wrist_of(values) if self._wrist is not None else None
         if self._stepper is not None:
             raw = values[self._raw_index] if self._raw_index is not None else None
@@ -404,6 +418,8 @@ class StreamingPredictor:
     def _wrist_inputs(self, values: np.ndarray) -> tuple[np.ndarray, ...]:
         """The wrist graph's inputs for a sample: (1, C) values (then the body, then the torso's
         features where the model reads them), then the (1, 3) m shoulder if it takes one."""
+        if self._mount is not None:
+            values = self._mount.canonical(values)
         sample = values[self._wrist_index][None]
         if self.body_m is not None:
             sample = np.concatenate([sample, self.body_m[None]], axis=1)

@@ -94,7 +94,7 @@ class Job:
         from imureach.train.default_models import best_wrist_training
 
         if self.kind == "armvec":
-            return best_wrist_training(profile.training.wrist)
+            return best_wrist_training(profile.training.wrist, mount_frame=reads_mount_frame(self.feature_set))
         return profile.training.wrist if self.kind == "wrist" else profile.training.target
 
 
@@ -188,16 +188,26 @@ def _run_wrist(job: Job, dataset, folder: Path, profile: StudyProfile) -> dict[s
             "parameter_count": checkpoint.parameter_count, "epochs": len(checkpoint.history)}
 
 
+def reads_mount_frame(feature_set: str) -> bool:
+    """Whether the study's armvec model on ``feature_set`` reads the bands in the mount's frames: the
+    best model's choice, where every channel is there to fit the mount from."""
+    from imureach.train.default_models import BEST_MOUNT_FRAME
+
+    return BEST_MOUNT_FRAME and feature_set == "all"
+
+
 def _run_armvec(job: Job, dataset, folder: Path, profile: StudyProfile) -> dict[str, Any]:
-    """The armvec model on the job's feature set (reading the sternum band for a ``torso`` job),
-    trained as ``best_wrist_training`` says (the profile's wrist curriculum, mounting augmentation,
-    the epoch of lowest held-out error)."""
+    """The armvec model on the job's feature set (reading the sternum band for a ``torso`` job; in the
+    mount's frames on all channels), trained as ``best_wrist_training`` says (the profile's wrist
+    curriculum, the epoch of lowest held-out error, mounting augmentation where it reads the bands as
+    they come)."""
     from imureach.eval.evaluate import evaluate_checkpoint
     from imureach.models.armvec import ArmVecModelConfig
     from imureach.models.checkpoint import save_checkpoint
     from imureach.train.armvec import train_armvec
 
-    config = ArmVecModelConfig(feature_set=job.feature_set, torso_inputs=job.torso)
+    config = ArmVecModelConfig(feature_set=job.feature_set, torso_inputs=job.torso,
+                               mount_frame=reads_mount_frame(job.feature_set))
     checkpoint = train_armvec(dataset, config, job.training(profile), progress=False)
     save_checkpoint(checkpoint, folder / "model")
     return {"status": checkpoint.metrics["status"], "evaluations": [evaluate_checkpoint(checkpoint, dataset).to_dict()],

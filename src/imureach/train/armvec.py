@@ -19,6 +19,8 @@ from imureach.calibration.fit import HOLD_S
 from imureach.config import to_dict
 from imureach.data.dataset import Dataset
 from imureach.errors import InputError
+from imureach.features.device import DeviceCalibration, fit_device
+from imureach.features.mount import session_frames
 from imureach.features.sets import feature_channels
 from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
 from imureach.models.armvec.lean import select_lean
@@ -97,6 +99,9 @@ def train_armvec(
     if model_config.torso_inputs:
         check_torso(dataset)
     arrays = episode_arrays(dataset, "train")
+    device, mount_report = None, None
+    if model_config.mount_frame:
+        arrays, device, mount_report = in_mount_frame(arrays)
     shoulder = dataset.frames(SHOULDER, "train").astype(np.float32)
     train, val = split_by_session(dataclasses.replace(arrays, wrist=arrays.wrist - shoulder),
                                   train_config.val_sessions)
@@ -105,6 +110,8 @@ def train_armvec(
     def build(n_inputs: int) -> ArmVecMLP:
         model = ArmVecMLP(model_config, n_inputs)
         model.set_shoulder_prior(prior.mean(axis=0), prior.std(axis=0))
+        if device is not None:
+            model.set_device(device)
         return model
 
     body = model_config.body_inputs
@@ -136,8 +143,20 @@ def train_armvec(
                  **({} if head is None else {"shoulder": head}),
                  **({} if lean is None else {"trunk_lean": lean}),
                  "touch_slope": slope,
+                 **({} if mount_report is None else {"mount": mount_report}),
                  "validation_sessions": sorted(int(s) for s in np.unique(val.session))},
     )
+
+
+def in_mount_frame(arrays: EpisodeArrays) -> tuple[EpisodeArrays, DeviceCalibration, dict]:
+    """The training episodes in the nominal mount's frames: the device's errors fitted on all of them,
+    each donning's mount on its own poses at rest (imureach.features.mount); and what was fitted."""
+    device = fit_device(arrays.imu)
+    imu, mounts = session_frames(arrays.imu, arrays.donnings, device)
+    fitted = [m for m in mounts.values() if m.fitted]
+    report = {"donnings": len(mounts), "fitted": len(fitted),
+              "constraint_rms": float(np.mean([m.rms for m in fitted])) if fitted else None}
+    return dataclasses.replace(arrays, imu=imu), device, report
 
 
 def fit_trunk_lean(model: ArmVecMLP, arrays: EpisodeArrays, shoulder: np.ndarray, val_sessions: int) -> dict:

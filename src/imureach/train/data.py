@@ -29,6 +29,12 @@ class EpisodeArrays:
         return len(self.session)
 
     @property
+    def donnings(self) -> np.ndarray:
+        """(E,) str: each episode's donning, participant and session ("p1/3"): the bands are put on
+        once per donning, so a mount is fitted per donning (imureach.features.mount)."""
+        return np.char.add(np.char.add(self.participant.astype(str), "/"), self.session.astype(str))
+
+    @property
     def final_wrist(self) -> np.ndarray:
         """(E, 3) m: the label of the target models, the wrist at the episode's last frame."""
         return self.wrist[:, -1]

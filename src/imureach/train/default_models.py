@@ -2,9 +2,9 @@
 the rendezvous study uses when none is given: the demo's, or one trained now.
 
 Two wrist models: the paper's MLP (kind "wrist", trained as the paper trains it) and the best
-model here (kind "armvec": the arm vector and the shoulder apart, each from its own MLP, trained
-on mounting-augmented samples and kept at its best held-out epoch; ``benchmarks/bench_armvec.py``
-measures the two side by side)."""
+model here (kind "armvec": the arm vector and the shoulder apart, each from its own MLP, reading
+the bands in the nominal mount's frames, each donning's mount fitted from its poses at rest, and
+kept at its best held-out epoch; ``benchmarks/bench_armvec.py`` measures them side by side)."""
 
 from __future__ import annotations
 
@@ -30,10 +30,16 @@ WRIST_KINDS = ("wrist", "armvec")  # the paper's MLP; the best model here
 BEST_WRIST = "armvec"
 
 
-def best_wrist_training(training: WristTrainConfig) -> WristTrainConfig:
-    """The best wrist model's training from a profile's: mounting augmentation, and the epoch of
-    lowest held-out error whatever the curriculum's stage."""
-    return dataclasses.replace(training, selection="every_epoch", mount_augment=MountAugmentConfig(enabled=True))
+BEST_MOUNT_FRAME = True  # the best model reads the bands in the mount's frames (imureach.features.mount)
+
+
+def best_wrist_training(training: WristTrainConfig, mount_frame: bool = BEST_MOUNT_FRAME) -> WristTrainConfig:
+    """The best wrist model's training from a profile's: the epoch of lowest held-out error whatever
+    the curriculum's stage, and, for a model that reads the bands as they come, mounting augmentation
+    (one in the mount's frames sees each session's mount taken out, and the augmentation's turns
+    would put back what the fit removed: bench_armvec measures both)."""
+    return dataclasses.replace(training, selection="every_epoch",
+                               mount_augment=MountAugmentConfig(enabled=not mount_frame))
 
 
 def train_wrist_kind(dataset: Dataset, kind: str, training: WristTrainConfig, progress: bool = True,
@@ -47,7 +53,8 @@ def train_wrist_kind(dataset: Dataset, kind: str, training: WristTrainConfig, pr
     if kind == "wrist":
         return train_wrist(dataset, WristModelConfig(), training, progress=progress)
     if kind == "armvec":
-        config = ArmVecModelConfig(body_inputs=body_inputs, torso_inputs=torso_inputs, trunk_lean=torso_inputs)
+        config = ArmVecModelConfig(body_inputs=body_inputs, torso_inputs=torso_inputs, trunk_lean=torso_inputs,
+                                   mount_frame=BEST_MOUNT_FRAME)
         return train_armvec(dataset, config, best_wrist_training(training), progress=progress)
     raise InputError(f"unknown wrist kind {kind!r}; choose from {', '.join(WRIST_KINDS)}")
 

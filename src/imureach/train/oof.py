@@ -97,8 +97,9 @@ def fold_estimates(dataset: Dataset, wrist: Checkpoint, train: EpisodeArrays, va
                   f"from a wrist model trained on sessions {kept}", flush=True)
         model = retrain_wrist(wrist, training_sessions(dataset, kept + _sessions(val.session)), val_sessions, progress)
         torso = None if train.torso is None else train.torso[held_out]
-        estimates[held_out] = predict_wrist(model, train.imu[held_out], train.body_m[held_out], torso=torso)
-        val_estimate = predict_wrist(model, val.imu, val.body_m, torso=val.torso)
+        estimates[held_out] = predict_wrist(model, train.imu[held_out], train.body_m[held_out], torso=torso,
+                                            session=train.donnings[held_out])
+        val_estimate = predict_wrist(model, val.imu, val.body_m, torso=val.torso, session=val.donnings)
         val_estimates[val_fold == k] = val_estimate[val_fold == k]
         reports.append({"sessions": _sessions(train.session[held_out]), "train_sessions": kept,
                         "val_sessions": model.metrics.get("validation_sessions"),

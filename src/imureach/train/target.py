@@ -145,10 +145,11 @@ def wrist_estimates(dataset: Dataset, wrist: Checkpoint | None, model_config: Ta
     if not model_config.uses_positions:
         return (None, None), {}
     if train_config.oof_folds == 0:
-        made = (predict_wrist(wrist, train.imu, train.body_m, torso=train.torso),
-                predict_wrist(wrist, val.imu, val.body_m, torso=val.torso))  # the torso where the wrist model reads it
+        made = (predict_wrist(wrist, train.imu, train.body_m, torso=train.torso, session=train.donnings),
+                predict_wrist(wrist, val.imu, val.body_m, torso=val.torso, session=val.donnings))  # the torso where the wrist model reads it
         errors = {"train_mm": error_mm(made[0], train.wrist), "val_mm": error_mm(made[1], val.wrist)}
         return made, {"wrist_inputs": {"mode": "in_sample", **errors}}
     folds = fold_estimates(dataset, wrist, train, val, train_config.oof_folds, train_config.val_sessions, progress)
-    in_sample_mm = error_mm(predict_wrist(wrist, train.imu, train.body_m, torso=train.torso), train.wrist)
+    in_sample_mm = error_mm(predict_wrist(wrist, train.imu, train.body_m, torso=train.torso, session=train.donnings),
+                            train.wrist)
     return (folds.train, folds.val), {"wrist_inputs": {**folds.report, "in_sample_train_mm": in_sample_mm}}

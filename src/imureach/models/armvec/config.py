@@ -34,6 +34,10 @@ class ArmVecModelConfig(WristModelConfig):
     # with torso inputs: also the trunk's lean since the reach began, from the torso band
     # (imureach.models.armvec.lean), which moves a shoulder given at run time with the trunk
     trunk_lean: bool = False
+    # read the bands in the nominal mount's frames: the device's own errors taken out (fitted on the
+    # training split, kept in the checkpoint) and each donning session's mount estimated from its
+    # poses at rest (imureach.features.mount); needs every channel (the fit reads all three sensors)
+    mount_frame: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -49,6 +53,11 @@ class ArmVecModelConfig(WristModelConfig):
         if self.trunk_lean and not self.torso_inputs:
             raise InputError("armvec model: the trunk's lean is estimated from the torso band; set torso_inputs "
                              "or drop trunk_lean")
+        if not isinstance(self.mount_frame, bool):
+            raise InputError(f"armvec model: mount_frame must be true or false, got {self.mount_frame!r}")
+        if self.mount_frame and self.feature_set != "all":
+            raise InputError(f"armvec model: the mount frame is fitted from all three sensors of both bands; use "
+                             f"feature_set 'all' (got {self.feature_set!r}) or drop mount_frame")
         if not (isinstance(self.torso_dropout, (int, float)) and 0.0 <= self.torso_dropout < 1.0):
             raise InputError(f"armvec model: torso_dropout must be in [0, 1), got {self.torso_dropout!r}")
         if not (isinstance(self.torso_mount_deg, (int, float)) and 0.0 <= self.torso_mount_deg <= 30.0):

@@ -13,6 +13,9 @@ bands see; the torso tells how the body is turned), which ignores the features o
 flag is 0. A run time that knows the shoulder better (calibration) gives it in place of the estimate, row by
 row; NaN rows keep the model's own. With ``trunk_lean`` the model also holds the trunk's lean
 estimator (imureach.models.armvec.lean), which the streaming predictor adds to a given shoulder.
+With ``mount_frame`` the samples it reads are the bands' vectors in the nominal mount's frames
+(imureach.features.mount), which every run time makes from the raw ones with ``device()`` and the
+session's mount.
 """
 
 from __future__ import annotations
@@ -21,9 +24,12 @@ import numpy as np
 import torch
 from torch import nn
 
+from imureach.features.device import DeviceCalibration
 from imureach.models.armvec.config import ArmVecModelConfig
 from imureach.models.armvec.lean import N_FEATURES, LeanFit
 from imureach.models.wrist.model import WristMLP
+
+N_DEVICE = 42  # DeviceCalibration.to_vector: 21 numbers per arm band
 
 
 class GatedMLP(WristMLP):
@@ -59,6 +65,8 @@ class ArmVecMLP(WristMLP):
         self.register_buffer("shoulder_std", torch.zeros(3))  # m, per axis: the estimate's uncertainty
         self.shoulder_head = (GatedMLP(config.shoulder_config(), n_inputs, config.torso_width)
                               if config.shoulder_hidden_sizes else None)
+        if config.mount_frame:  # the device's errors, fitted on the training split (imureach.features.device)
+            self.register_buffer("device_calibration", torch.zeros(N_DEVICE))
         if config.trunk_lean:  # the lean estimator (imureach.models.armvec.lean), fitted after training
             self.register_buffer("lean_mean", torch.zeros(N_FEATURES))
             self.register_buffer("lean_scale", torch.ones(N_FEATURES))
@@ -75,6 +83,16 @@ class ArmVecMLP(WristMLP):
             return None
         return LeanFit(*(getattr(self, name).detach().cpu().numpy().astype(np.float64)
                          for name in ("lean_mean", "lean_scale", "lean_weights")))
+
+    def set_device(self, device: DeviceCalibration) -> None:
+        self.device_calibration.copy_(torch.as_tensor(device.to_vector(), dtype=torch.float32))
+
+    def device(self) -> DeviceCalibration | None:
+        """The bands' fitted errors a mount-frame model's inputs are corrected by; None for a model that
+        reads the bands as they come."""
+        if not self.config.mount_frame:
+            return None
+        return DeviceCalibration.from_vector(self.device_calibration.detach().cpu().numpy().astype(np.float64))
 
     def reference_body(self) -> np.ndarray | None:
         """(3,) m: the training frames' mean body (imureach.models.body), which stands in where a

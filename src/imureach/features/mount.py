@@ -1,0 +1,245 @@
+"""How a session put the bands on, from the elbow's two axes seen at rest.
+
+The elbow turns the forearm about two axes: its hinge, fixed in the upper arm, and the forearm's
+own long axis (pronation), fixed in the forearm. So for every pose the hinge as the upper-arm band
+sees it, ``j1``, and the forearm's axis as the wrist band sees it, ``j2``, satisfy
+
+    j1 . (R_upper^T R_wrist) j2 = 0,
+
+where R_upper^T R_wrist is the wrist band's orientation relative to the upper-arm band's (the
+axes stay perpendicular whatever the flexion and pronation). Over a session's poses at rest (each
+reach's start and end: a few seconds) the two unit vectors that best satisfy it are the session's
+mount (Laidig, Müller & Seel 2017 use the same two-axis constraint on gyroscope rates). The relative
+orientation comes from each band's gravity and field at rest (TRIAD), after the device's own
+errors are taken out (imureach.features.device).
+
+What it fixes: the wrist band's tilt on the forearm (both cross axes: the forearm's direction is
+``j2``), and the upper-arm band's turn about the arm and its tilt towards the hinge. What no joint
+constraint shows: the upper-arm band's tilt within the arm's plane (about the hinge), and the wrist
+band's turn about the forearm (one with pronation); the first is left at the nominal mount, the
+second does not move the forearm's direction.
+
+``canonical`` turns each band's vectors into the nominal mount's frame (docs/simulator.md: x along
+the segment, z out of the skin), so that a model sees the same arm pose as the same readings from
+session to session.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imureach.data.schema import IMU_CHANNELS
+from imureach.errors import InputError
+from imureach.features.device import DeviceCalibration, quiet_mask
+
+# the nominal mount in each band's sensor frame: the hinge along -y of the upper-arm band, the
+# forearm along x of the wrist band (the simulator's and the firmware guide's strap orientation)
+NOMINAL_HINGE = np.array([0.0, -1.0, 0.0])
+NOMINAL_FOREARM = np.array([1.0, 0.0, 0.0])
+NOMINAL_UPPER = np.array([1.0, 0.0, 0.0])
+MIN_POSES = 120  # quiet samples (2 s of rest) before a session's own mount replaces the nominal
+MAX_TILT_DEG = 35.0  # a fit farther than this from the nominal mount is a bad fit, not a band
+FIT_TOLERANCE = 0.05  # rms of the constraint (about 3 deg) above which the poses do not agree on one mount
+
+
+@dataclass(frozen=True)
+class Mount:
+    """One session's mount: the hinge in the upper-arm band's frame and the forearm's axis in the
+    wrist band's (unit vectors), ``poses`` the quiet samples it was fitted from (0: nominal)."""
+
+    hinge: np.ndarray = field(default_factory=NOMINAL_HINGE.copy)
+    forearm: np.ndarray = field(default_factory=NOMINAL_FOREARM.copy)
+    poses: int = 0
+    rms: float = 0.0
+
+    @property
+    def fitted(self) -> bool:
+        return self.poses > 0
+
+    def rotations(self) -> tuple[np.ndarray, np.ndarray]:
+        """(3, 3) rotations from the upper-arm band's and the wrist band's frame into the nominal ones."""
+        upper = NOMINAL_UPPER - (NOMINAL_UPPER @ self.hinge) * self.hinge
+        upper /= np.linalg.norm(upper)
+        to_upper = np.stack([upper, -self.hinge, np.cross(upper, -self.hinge)])
+        return to_upper, _shortest_rotation(self.forearm, NOMINAL_FOREARM)
+
+    def to_vector(self) -> np.ndarray:
+        return np.concatenate([self.hinge, self.forearm, [self.poses, self.rms]])
+
+    @classmethod
+    def from_vector(cls, values) -> "Mount":
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (8,):
+            raise InputError(f"a mount is 8 numbers (hinge, forearm, poses, rms), got shape {values.shape}")
+        return cls(values[:3] / np.linalg.norm(values[:3]), values[3:6] / np.linalg.norm(values[3:6]),
+                   int(values[6]), float(values[7]))
+
+
+def _shortest_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(3, 3) the smallest rotation taking unit ``source`` to unit ``target``."""
+    axis = np.cross(source, target)
+    sin, cos = np.linalg.norm(axis), float(source @ target)
+    if sin < 1e-12:
+        return np.eye(3)
+    k = axis / sin
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + sin * skew + (1.0 - cos) * skew @ skew
+
+
+def attitude(accel: np.ndarray, mag: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) sensor-to-earth rotations (east, north, up) from corrected accel and mag at rest."""
+    up = accel / np.linalg.norm(accel, axis=-1, keepdims=True)
+    east = np.cross(mag, up)
+    east /= np.linalg.norm(east, axis=-1, keepdims=True)
+    return np.stack([east, np.cross(up, east), up], axis=-2)
+
+
+def relative_rotations(corrected: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) the wrist band's orientation in the upper-arm band's frame, from (N, 18) corrected
+    samples at rest."""
+    frames = {}
+    for band in ("upper_arm", "wrist"):
+        start = IMU_CHANNELS.index(f"{band}_accel_x")
+        frames[band] = attitude(corrected[:, start:start + 3], corrected[:, start + 3:start + 6])
+    return np.einsum("nji,njk->nik", frames["upper_arm"], frames["wrist"])
+
+
+class MountStatistic:
+    """What a session's poses at rest tell of its mount, kept as one (3, 3, 3, 3) sum: the least-squares
+    constraint over N poses, sum_n (j1 . R_n j2)^2, is a quartic form in (j1, j2) whose coefficients
+    are sum_n R_n[a, i] R_n[b, k]. So a stream adds each pose at constant cost and refits at any time,
+    and the batch fit over a session is the same fit over the same poses."""
+
+    def __init__(self) -> None:
+        self.moments = np.zeros((3, 3, 3, 3))
+        self.poses = 0
+
+    def add(self, relative: np.ndarray) -> "MountStatistic":
+        """Add (N, 3, 3) or (3, 3) relative rotations at rest (``relative_rotations``)."""
+        relative = np.asarray(relative, dtype=np.float64).reshape(-1, 3, 3)
+        self.moments += np.einsum("nai,nbk->aibk", relative, relative)
+        self.poses += len(relative)
+        return self
+
+    def fit(self, start: "Mount | None" = None, rounds: int = 400, tolerance: float = 1e-9) -> "Mount":
+        """The mount that best satisfies the constraint, from ``start`` (default the nominal mount);
+        the nominal one with fewer than MIN_POSES poses or where the poses do not agree on one."""
+        if self.poses < MIN_POSES:
+            return Mount()
+        hinge, forearm = _alternate(self.moments, *(_axes(start) if start and start.fitted else _axes(Mount())),
+                                    rounds, tolerance)
+        rms = float(np.sqrt(max(_objective(self.moments, hinge, forearm), 0.0) / self.poses))
+        tilt = max(_angle_deg(hinge, NOMINAL_HINGE), _angle_deg(forearm, NOMINAL_FOREARM))
+        if rms > FIT_TOLERANCE or tilt > MAX_TILT_DEG:
+            return Mount()
+        return Mount(hinge, forearm, self.poses, rms)
+
+
+def fit_mount(relative: np.ndarray) -> Mount:
+    """The session's mount from (N, 3, 3) relative rotations at rest (``MountStatistic``)."""
+    return MountStatistic().add(relative).fit()
+
+
+def _axes(mount: Mount) -> tuple[np.ndarray, np.ndarray]:
+    return mount.hinge, mount.forearm
+
+
+def _objective(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray) -> float:
+    return float(np.einsum("aibk,a,i,b,k->", moments, hinge, forearm, hinge, forearm))
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
+
+
+def _alternate(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray, rounds: int, tolerance: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Each axis in turn as the least-squares null direction given the other, until neither moves
+    by more than ``tolerance`` (a cosine's distance from 1) or ``rounds`` pass."""
+    by_forearm = moments.transpose(0, 2, 1, 3).reshape(9, 9)  # [(a, b), (i, k)]
+    by_hinge = moments.transpose(1, 3, 0, 2).reshape(9, 9)  # [(i, k), (a, b)]
+    for _ in range(rounds):
+        new_hinge = _smallest((by_forearm @ np.outer(forearm, forearm).reshape(9)).reshape(3, 3), hinge)
+        new_forearm = _smallest((by_hinge @ np.outer(new_hinge, new_hinge).reshape(9)).reshape(3, 3), forearm)
+        moved = max(1.0 - abs(new_hinge @ hinge), 1.0 - abs(new_forearm @ forearm))
+        hinge, forearm = new_hinge, new_forearm
+        if moved < tolerance:
+            break
+    return hinge, forearm
+
+
+def _smallest(scatter: np.ndarray, near: np.ndarray) -> np.ndarray:
+    vector = np.linalg.eigh(scatter)[1][:, 0]
+    return vector if vector @ near >= 0 else -vector
+
+
+def canonical(corrected: np.ndarray, mount: Mount) -> np.ndarray:
+    """(..., 18) corrected IMU_CHANNELS -> the same vectors in the nominal mount's frames."""
+    out = np.array(corrected, dtype=np.float64)
+    for band, rotation in zip(("upper_arm", "wrist"), mount.rotations()):
+        start = IMU_CHANNELS.index(f"{band}_gyro_x")
+        for k in range(3):
+            block = slice(start + 3 * k, start + 3 * k + 3)
+            out[..., block] = out[..., block] @ rotation.T
+    return out
+
+
+def session_frames(imu: np.ndarray, session: np.ndarray | None, device: DeviceCalibration
+                   ) -> tuple[np.ndarray, dict]:
+    """(E, T, 18) raw IMU_CHANNELS -> (E, T, 18) float32 in the nominal mount's frames, each donning
+    session's mount fitted from its own poses at rest (``session``: (E,) labels; None: the episodes
+    are one session), and {session: Mount}."""
+    imu = np.asarray(imu)
+    labels = np.zeros(len(imu), dtype=int) if session is None else np.asarray(session)
+    if len(labels) != len(imu):
+        raise InputError(f"one session label per episode: {len(labels)} labels for {len(imu)} episodes")
+    corrected = device.correct(imu)
+    out = np.empty(imu.shape, dtype=np.float32)
+    mounts = {}
+    for label in np.unique(labels):
+        mine = labels == label
+        samples = corrected[mine].reshape(-1, corrected.shape[-1])
+        quiet = quiet_mask(imu[mine].reshape(-1, imu.shape[-1])) & np.all(np.isfinite(samples), axis=1)
+        mounts[label.item() if hasattr(label, "item") else label] = mount = fit_mount(
+            relative_rotations(samples[quiet]))
+        out[mine] = canonical(corrected[mine], mount)
+    return out, mounts
+
+
+class MountTracker:
+    """The mount as a stream learns it: every sample at rest adds its pose (``MountStatistic``), and
+    every ``refit_every`` new poses the mount is refitted from the last one (a few cheap rounds: the
+    fit moves little between refits). Until MIN_POSES poses, the nominal mount; ``fixed`` (a mount
+    fitted elsewhere, e.g. a calibration) is used as it is and never refitted."""
+
+    def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30,
+                 rounds: int = 40) -> None:
+        self.device = device
+        self.statistic = MountStatistic()
+        self.learning = fixed is None
+        self.refit_every, self.rounds = refit_every, rounds
+        self._fitted_at = 0
+        self._use(fixed or Mount())
+
+    def _use(self, mount: Mount) -> None:
+        self.mount = mount
+        self._rotations = mount.rotations()
+
+    def observe(self, raw: np.ndarray) -> None:
+        """Take one (18,) raw sample: its pose joins the fit where both bands are still."""
+        if not self.learning or not (quiet_mask(raw) and np.all(np.isfinite(raw))):
+            return
+        self.statistic.add(relative_rotations(self.device.correct(raw)[None]))
+        if self.statistic.poses - self._fitted_at >= self.refit_every:
+            self._fitted_at = self.statistic.poses
+            self._use(self.statistic.fit(self.mount, rounds=self.rounds))
+
+    def canonical(self, raw: np.ndarray) -> np.ndarray:
+        """(18,) raw -> float32 in the nominal mount's frames, with the current mount."""
+        corrected = self.device.correct(raw)
+        for band, rotation in zip(("upper_arm", "wrist"), self._rotations):
+            start = IMU_CHANNELS.index(f"{band}_gyro_x")
+            corrected[start:start + 9] = (corrected[start:start + 9].reshape(3, 3) @ rotation.T).reshape(9)
+        return corrected.astype(np.float32)
