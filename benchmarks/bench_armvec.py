@@ -3,8 +3,9 @@
 The armvec model is trained three times: reading the bands in the nominal mount's frames (the best
 model, imureach.features.mount: the device's errors fitted on the training split, each donning's
 mount from its poses at rest), and reading them as they come, with and without mounting
-augmentation (imureach.train.augment, the donning model's rotations); otherwise all are trained the same way (default model sizes,
-WristTrainConfig with the reverse curriculum, the same validation session; each selects its epoch
+augmentation (imureach.train.augment, the donning model's rotations); otherwise all are trained the
+same way (default model sizes, WristTrainConfig with the reverse curriculum, the same validation
+session; each selects its epoch
 on its own label's validation error over every epoch, the fair rule) from the same training seeds
 on one simulated campaign (SimulatorConfig(), 840 / 336 reaches). Reports, on the test split: the
 MLP's wrist error; the armvec model's wrist error with its own shoulder estimate (its shoulder
@@ -231,8 +232,9 @@ def _mount_sentence(results: dict) -> str:
             f"(with mounting augmentation): by {fmt(gain)} mm (paired by seed) from "
             f"{results['armvec_raw']['arm_vector_mm']['mean']:.1f} mm, and the wrist error with its own shoulder by "
             f"{fmt(own)} mm. The fitted mounts of the {fit['donnings']} test donnings are off the simulator's true "
-            f"ones by {fit['hinge_deg']:.2f} deg (the hinge in the upper-arm band's frame) and {fit['forearm_deg']:.2f} "
-            f"deg (the forearm in the wrist band's) on average, the nominal mount by {fit['nominal_hinge_deg']:.1f} and "
+            f"ones by {fit['hinge_deg']:.2f} deg (the hinge in the upper-arm band's frame) and "
+            f"{fit['forearm_deg']:.2f} deg (the forearm in the wrist band's) on average, the nominal mount by "
+            f"{fit['nominal_hinge_deg']:.1f} and "
             f"{fit['nominal_forearm_deg']:.1f} deg.")
 
 

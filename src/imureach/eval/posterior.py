@@ -27,7 +27,8 @@ def posterior_scores(checkpoint, arrays: EpisodeArrays, onset_s: np.ndarray | No
     """``{"cells": {...}, "regions": {...}}`` for the split's episodes; without motion labels (a
     recording), the regions pooled over every frame and no phase curve."""
     config = checkpoint.model.config
-    estimates = predict(checkpoint.wrist, arrays.imu, arrays.body_m, session=arrays.donnings) if config.uses_positions else None
+    estimates = (predict(checkpoint.wrist, arrays.imu, arrays.body_m, session=arrays.donnings)
+                 if config.uses_positions else None)
     probs, means, sds = predict_distribution(checkpoint.model, step_inputs(config, arrays.imu, estimates))
     truth = cell_indices(board, config, arrays.target_cell)
     true_p = np.take_along_axis(probs, truth[:, None, None].repeat(probs.shape[1], 1), axis=2)

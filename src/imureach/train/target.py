@@ -145,8 +145,9 @@ def wrist_estimates(dataset: Dataset, wrist: Checkpoint | None, model_config: Ta
     if not model_config.uses_positions:
         return (None, None), {}
     if train_config.oof_folds == 0:
+        # the torso where the wrist model reads it, each episode's donning where it fits the mount
         made = (predict_wrist(wrist, train.imu, train.body_m, torso=train.torso, session=train.donnings),
-                predict_wrist(wrist, val.imu, val.body_m, torso=val.torso, session=val.donnings))  # the torso where the wrist model reads it
+                predict_wrist(wrist, val.imu, val.body_m, torso=val.torso, session=val.donnings))
         errors = {"train_mm": error_mm(made[0], train.wrist), "val_mm": error_mm(made[1], val.wrist)}
         return made, {"wrist_inputs": {"mode": "in_sample", **errors}}
     folds = fold_estimates(dataset, wrist, train, val, train_config.oof_folds, train_config.val_sessions, progress)
