@@ -123,7 +123,7 @@ class MountStatistic:
         self.poses += len(relative)
         return self
 
-    def fit(self, start: "Mount | None" = None, rounds: int = 400, tolerance: float = 1e-9) -> "Mount":
+    def fit(self, start: "Mount | None" = None, rounds: int = 1000, tolerance: float = 1e-15) -> "Mount":
         """The mount that best satisfies the constraint, from ``start`` (default the nominal mount);
         the nominal one with fewer than MIN_POSES poses or where the poses do not agree on one."""
         if self.poses < MIN_POSES:
