@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from imureach.data.schema import IMU_CHANNELS
+from imureach.data.schema import BANDS, IMU_CHANNELS
 from imureach.errors import InputError
-from imureach.features.device import DeviceCalibration, quiet_mask
+from imureach.features.device import QUIET_RAD_S, DeviceCalibration, quiet_mask
 
 # the nominal mount in each band's sensor frame: the hinge along -y of the upper-arm band, the
 # forearm along x of the wrist band (the simulator's and the firmware guide's strap orientation)
@@ -91,9 +91,16 @@ def _shortest_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
 def attitude(accel: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """(..., 3, 3) sensor-to-earth rotations (east, north, up) from corrected accel and mag at rest."""
     up = accel / np.linalg.norm(accel, axis=-1, keepdims=True)
-    east = np.cross(mag, up)
+    east = _cross(mag, up)
     east /= np.linalg.norm(east, axis=-1, keepdims=True)
-    return np.stack([east, np.cross(up, east), up], axis=-2)
+    return np.stack([east, _cross(up, east), up], axis=-2)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross written out: the same values, several times quicker on one sample's vectors."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
 
 
 def relative_rotations(corrected: np.ndarray) -> np.ndarray:
@@ -130,6 +137,13 @@ class MountStatistic:
             return Mount()
         hinge, forearm = _alternate(self.moments, *(_axes(start) if start and start.fitted else _axes(Mount())),
                                     rounds, tolerance)
+        return self.checked(hinge, forearm)
+
+    def checked(self, hinge: np.ndarray, forearm: np.ndarray) -> "Mount":
+        """The mount of these axes, or the nominal one where the poses do not agree on it (the
+        constraint's rms above FIT_TOLERANCE) or it lies farther than MAX_TILT_DEG from the nominal."""
+        if self.poses < MIN_POSES:
+            return Mount()
         rms = float(np.sqrt(max(_objective(self.moments, hinge, forearm), 0.0) / self.poses))
         tilt = max(_angle_deg(hinge, NOMINAL_HINGE), _angle_deg(forearm, NOMINAL_FOREARM))
         if rms > FIT_TOLERANCE or tilt > MAX_TILT_DEG:
@@ -210,36 +224,67 @@ def session_frames(imu: np.ndarray, session: np.ndarray | None, device: DeviceCa
 
 class MountTracker:
     """The mount as a stream learns it: every sample at rest adds its pose (``MountStatistic``), and
-    every ``refit_every`` new poses the mount is refitted from the last one (a few cheap rounds: the
-    fit moves little between refits). Until MIN_POSES poses, the nominal mount; ``fixed`` (a mount
-    fitted elsewhere, e.g. a calibration) is used as it is and never refitted."""
+    each pose after the first MIN_POSES moves the working fit by ``rounds`` of the alternation (the
+    batch fit's iterations, spread over the samples: a constant, small cost per sample), and every
+    ``refit_every`` new poses the working fit, checked as the batch fit checks it, becomes the mount.
+    Until then, the nominal mount; ``fixed`` (a mount fitted elsewhere, e.g. a calibration) is used
+    as it is and never refitted.
+
+    One sample at a time on the 60 Hz path: the device's correction, the attitude and the rotation
+    into the mount's frames run on the (band, sensor, axis) view of the 18 values, a few small
+    array operations, the same arithmetic as ``DeviceCalibration.correct`` and ``canonical``."""
 
     def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30,
-                 rounds: int = 40) -> None:
+                 rounds: int = 1) -> None:
+        if tuple(IMU_CHANNELS[:9]) != tuple(f"{BANDS[0]}_{s}_{a}" for s in ("gyro", "accel", "mag") for a in "xyz"):
+            raise AssertionError("MountTracker reads IMU_CHANNELS as (band, sensor, axis) blocks")
         self.device = device
         self.statistic = MountStatistic()
         self.learning = fixed is None
         self.refit_every, self.rounds = refit_every, rounds
         self._fitted_at = 0
+        bands = [device.bands[band] for band in BANDS]
+        self._gyro_offset = np.stack([b.gyro_offset_rad_s for b in bands])  # (2, 3), BANDS order
+        self._accel_offset = np.stack([b.accel_offset_m_s2 for b in bands])
+        self._accel_scale = np.stack([b.accel_scale for b in bands])
+        self._mag_centre = np.stack([b.mag_centre_uT for b in bands])
+        self._mag_matrix = np.stack([b.mag_matrix for b in bands])  # (2, 3, 3)
+        self._upper, self._wrist = BANDS.index("upper_arm"), BANDS.index("wrist")
+        self._working = _axes(Mount())
         self._use(fixed or Mount())
 
     def _use(self, mount: Mount) -> None:
         self.mount = mount
-        self._rotations = mount.rotations()
+        to_upper, to_wrist = mount.rotations()
+        self._rotations = np.stack([to_wrist, to_upper] if BANDS == ("wrist", "upper_arm") else [to_upper, to_wrist])
+
+    def _corrected(self, raw: np.ndarray) -> np.ndarray:
+        """(2, 3, 3) [band, sensor, axis] the sample with the device's errors taken out, float64."""
+        blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3)
+        mag = np.einsum("bij,bj->bi", self._mag_matrix, blocks[:, 2] - self._mag_centre)
+        return np.stack([blocks[:, 0] - self._gyro_offset, (blocks[:, 1] - self._accel_offset) / self._accel_scale,
+                         mag], axis=1)
 
     def observe(self, raw: np.ndarray) -> None:
         """Take one (18,) raw sample: its pose joins the fit where both bands are still."""
-        if not self.learning or not (quiet_mask(raw) and np.all(np.isfinite(raw))):
+        if not self.learning:
             return
-        self.statistic.add(relative_rotations(self.device.correct(raw)[None]))
+        blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3)
+        if not (np.all(np.linalg.norm(blocks[:, 0], axis=1) < QUIET_RAD_S) and np.all(np.isfinite(blocks))):
+            return
+        corrected = self._corrected(raw)
+        frames = attitude(corrected[:, 1], corrected[:, 2])  # (2, 3, 3)
+        relative = frames[self._upper].T @ frames[self._wrist]
+        flat = relative.reshape(9)
+        self.statistic.moments += np.outer(flat, flat).reshape(3, 3, 3, 3)
+        self.statistic.poses += 1
+        if self.statistic.poses < MIN_POSES:
+            return
+        self._working = _alternate(self.statistic.moments, *self._working, self.rounds, 0.0)
         if self.statistic.poses - self._fitted_at >= self.refit_every:
             self._fitted_at = self.statistic.poses
-            self._use(self.statistic.fit(self.mount, rounds=self.rounds))
+            self._use(self.statistic.checked(*self._working))
 
     def canonical(self, raw: np.ndarray) -> np.ndarray:
         """(18,) raw -> float32 in the nominal mount's frames, with the current mount."""
-        corrected = self.device.correct(raw)
-        for band, rotation in zip(("upper_arm", "wrist"), self._rotations):
-            start = IMU_CHANNELS.index(f"{band}_gyro_x")
-            corrected[start:start + 9] = (corrected[start:start + 9].reshape(3, 3) @ rotation.T).reshape(9)
-        return corrected.astype(np.float32)
+        return np.einsum("bij,bsj->bsi", self._rotations, self._corrected(raw)).reshape(18).astype(np.float32)
