@@ -70,3 +70,13 @@ def tiny_armvec(written_dataset: Dataset) -> Checkpoint:
 
     config = ArmVecModelConfig(hidden_sizes=(16,), shoulder_hidden_sizes=(16,))
     return train_armvec(written_dataset, config, TINY_WRIST_TRAIN, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_mount_armvec(written_dataset: Dataset) -> Checkpoint:
+    """``tiny_armvec`` reading the bands in the mount's frames (imureach.features.mount)."""
+    from imureach.models.armvec import ArmVecModelConfig
+    from imureach.train.armvec import train_armvec
+
+    config = ArmVecModelConfig(hidden_sizes=(16,), shoulder_hidden_sizes=(16,), mount_frame=True)
+    return train_armvec(written_dataset, config, TINY_WRIST_TRAIN, progress=False)

@@ -170,23 +170,42 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 def _alternate(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray, rounds: int, tolerance: float
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Each axis in turn as the least-squares null direction given the other, until neither moves
-    by more than ``tolerance`` (a cosine's distance from 1) or ``rounds`` pass."""
-    by_forearm = moments.transpose(0, 2, 1, 3).reshape(9, 9)  # [(a, b), (i, k)]
-    by_hinge = moments.transpose(1, 3, 0, 2).reshape(9, 9)  # [(i, k), (a, b)]
+    """Gauss-Newton steps on both axes at once (each on its sphere, in the plane tangent to it), until
+    neither moves by more than ``tolerance`` (a cosine's distance from 1) or ``rounds`` pass. Every
+    sum the step needs is a contraction of the moments, so a step costs the same for any number of
+    poses; near the fit it converges quadratically (the constraint holds up to noise there)."""
     for _ in range(rounds):
-        new_hinge = _smallest((by_forearm @ np.outer(forearm, forearm).reshape(9)).reshape(3, 3), hinge)
-        new_forearm = _smallest((by_hinge @ np.outer(new_hinge, new_hinge).reshape(9)).reshape(3, 3), forearm)
+        new_hinge, new_forearm = _gauss_newton_step(moments, hinge, forearm)
         moved = max(1.0 - abs(new_hinge @ hinge), 1.0 - abs(new_forearm @ forearm))
         hinge, forearm = new_hinge, new_forearm
-        if moved < tolerance:
+        if moved <= tolerance:
             break
     return hinge, forearm
 
 
-def _smallest(scatter: np.ndarray, near: np.ndarray) -> np.ndarray:
-    vector = np.linalg.eigh(scatter)[1][:, 0]
-    return vector if vector @ near >= 0 else -vector
+def _tangent(unit: np.ndarray) -> np.ndarray:
+    """(3, 2) an orthonormal basis of the plane perpendicular to ``unit``."""
+    helper = np.eye(3)[int(np.argmin(np.abs(unit)))]
+    first = np.cross(unit, helper)
+    first /= np.linalg.norm(first)
+    return np.stack([first, np.cross(unit, first)], axis=1)
+
+
+def _gauss_newton_step(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """One step on r_n = hinge . R_n forearm: with u_n = R_n forearm and v_n = R_n^T hinge, the
+    normal equations need sum u u^T, sum v v^T and sum u v^T, each a contraction of the moments."""
+    # the contractions as (9, 9) products: einsum's overhead is most of a step's cost on the 60 Hz path
+    uu = (moments.transpose(0, 2, 1, 3).reshape(9, 9) @ np.outer(forearm, forearm).reshape(9)).reshape(3, 3)
+    vv = (moments.transpose(1, 3, 0, 2).reshape(9, 9) @ np.outer(hinge, hinge).reshape(9)).reshape(3, 3)
+    uv = (moments.transpose(0, 3, 1, 2).reshape(9, 9) @ np.outer(forearm, hinge).reshape(9)).reshape(3, 3)
+    a, b = _tangent(hinge), _tangent(forearm)
+    normal = np.block([[a.T @ uu @ a, a.T @ uv @ b], [b.T @ uv.T @ a, b.T @ vv @ b]])
+    gradient = np.concatenate([a.T @ uu @ hinge, b.T @ vv @ forearm])
+    damping = 1e-9 * np.trace(normal) + 1e-300  # Levenberg's, for poses that pin an axis poorly
+    step = np.linalg.solve(normal + damping * np.eye(4), -gradient)
+    new_hinge, new_forearm = hinge + a @ step[:2], forearm + b @ step[2:]
+    return new_hinge / np.linalg.norm(new_hinge), new_forearm / np.linalg.norm(new_forearm)
 
 
 def canonical(corrected: np.ndarray, mount: Mount) -> np.ndarray:
@@ -224,9 +243,10 @@ def session_frames(imu: np.ndarray, session: np.ndarray | None, device: DeviceCa
 
 class MountTracker:
     """The mount as a stream learns it: every sample at rest adds its pose (``MountStatistic``), and
-    each pose after the first MIN_POSES moves the working fit by ``rounds`` of the alternation (the
-    batch fit's iterations, spread over the samples: a constant, small cost per sample), and every
-    ``refit_every`` new poses the working fit, checked as the batch fit checks it, becomes the mount.
+    every ``step_every`` poses after the first MIN_POSES move the working fit by one of the batch
+    fit's Gauss-Newton steps (which converge in about three, and the fit moves little between
+    steps), and every ``refit_every`` new poses the working fit, checked as the batch fit checks
+    it, becomes the mount.
     Until then, the nominal mount; ``fixed`` (a mount fitted elsewhere, e.g. a calibration) is used
     as it is and never refitted.
 
@@ -235,13 +255,13 @@ class MountTracker:
     array operations, the same arithmetic as ``DeviceCalibration.correct`` and ``canonical``."""
 
     def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30,
-                 rounds: int = 1) -> None:
+                 step_every: int = 10) -> None:
         if tuple(IMU_CHANNELS[:9]) != tuple(f"{BANDS[0]}_{s}_{a}" for s in ("gyro", "accel", "mag") for a in "xyz"):
             raise AssertionError("MountTracker reads IMU_CHANNELS as (band, sensor, axis) blocks")
         self.device = device
         self.statistic = MountStatistic()
         self.learning = fixed is None
-        self.refit_every, self.rounds = refit_every, rounds
+        self.refit_every, self.step_every = refit_every, step_every
         self._fitted_at = 0
         bands = [device.bands[band] for band in BANDS]
         self._gyro_offset = np.stack([b.gyro_offset_rad_s for b in bands])  # (2, 3), BANDS order
@@ -280,7 +300,8 @@ class MountTracker:
         self.statistic.poses += 1
         if self.statistic.poses < MIN_POSES:
             return
-        self._working = _alternate(self.statistic.moments, *self._working, self.rounds, 0.0)
+        if self.statistic.poses % self.step_every == 0:
+            self._working = _gauss_newton_step(self.statistic.moments, *self._working)
         if self.statistic.poses - self._fitted_at >= self.refit_every:
             self._fitted_at = self.statistic.poses
             self._use(self.statistic.checked(*self._working))
