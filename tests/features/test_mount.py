@@ -43,10 +43,11 @@ def test_a_known_mount_is_recovered_exactly_from_exact_poses():
     rng = np.random.default_rng(1)
     upper = rot_x(np.deg2rad(14.0)) @ rot_y(np.deg2rad(-4.0)) @ rot_z(np.deg2rad(2.5)) @ NOMINAL
     wrist = rot_x(np.deg2rad(-9.0)) @ rot_y(np.deg2rad(3.0)) @ rot_z(np.deg2rad(-3.5)) @ NOMINAL
-    mount = fit_mount(_elbow_poses(upper, wrist, 400, rng))
-    assert mount.fitted and mount.rms < 1e-6
-    assert _angle_deg(mount.hinge, upper.T @ [0.0, 0.0, 1.0]) < 1e-4
-    assert _angle_deg(mount.forearm, wrist.T @ [1.0, 0.0, 0.0]) < 1e-4
+    mount = fit_mount(_elbow_poses(upper, wrist, 4000, rng))
+    # exact but for the prior's pull towards the nominal mount, which 4000 poses outweigh
+    assert mount.fitted and mount.rms < 1e-3
+    assert _angle_deg(mount.hinge, upper.T @ [0.0, 0.0, 1.0]) < 0.1
+    assert _angle_deg(mount.forearm, wrist.T @ [1.0, 0.0, 0.0]) < 0.1
     to_upper, to_wrist = mount.rotations()
     for rotation in (to_upper, to_wrist):
         np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
@@ -69,6 +70,22 @@ def test_the_statistic_adds_up_so_a_stream_fits_what_the_batch_fits():
         np.testing.assert_allclose(other.moments, whole.moments, atol=1e-10)
         assert other.poses == whole.poses == 300
     np.testing.assert_allclose(one_by_one.fit().hinge, whole.fit().hinge, atol=1e-9)
+
+
+def test_few_poses_move_the_fit_little_from_the_nominal_mount():
+    """The prior (the donning spread) holds a fit from one pose near the nominal mount; each new
+    pose pulls it towards the truth."""
+    rng = np.random.default_rng(4)
+    upper = rot_x(np.deg2rad(10.0)) @ rot_y(np.deg2rad(3.0)) @ NOMINAL
+    wrist = rot_y(np.deg2rad(-3.0)) @ rot_z(np.deg2rad(3.0)) @ NOMINAL
+    truth = (upper.T @ [0.0, 0.0, 1.0], wrist.T @ [1.0, 0.0, 0.0])
+    one_pose = np.repeat(_elbow_poses(upper, wrist, 1, rng), MIN_POSES, axis=0)
+    errors = []
+    for poses in (one_pose, _elbow_poses(upper, wrist, MIN_POSES, rng)):
+        mount = fit_mount(poses)
+        errors.append(max(_angle_deg(mount.hinge, truth[0]), _angle_deg(mount.forearm, truth[1])))
+    nominal = max(_angle_deg(NOMINAL_HINGE, truth[0]), _angle_deg(NOMINAL_FOREARM, truth[1]))
+    assert errors[0] < nominal + 0.5 and errors[1] < 0.3 * nominal
 
 
 def test_too_few_or_disagreeing_poses_keep_the_nominal_mount():

@@ -40,6 +40,14 @@ NOMINAL_HINGE = np.array([0.0, -1.0, 0.0])
 NOMINAL_FOREARM = np.array([1.0, 0.0, 0.0])
 NOMINAL_UPPER = np.array([1.0, 0.0, 0.0])
 MIN_POSES = 120  # quiet samples (2 s of rest) before a session's own mount replaces the nominal
+# The prior the fit starts from and shrinks to where few poses pin it: the donning spread about the
+# nominal mount (docs/simulator.md: 12 deg about the segment, which turns the hinge in the upper-arm
+# band's frame, and 3 deg about each cross axis, which tilts the forearm's axis), against the
+# constraint's noise at rest (about 0.026 rms per sample, from the simulated sessions; the samples of
+# one rest share their pose's error, so about POSE_SAMPLES of them count as one observation)
+PRIOR_SD_RAD = {"hinge": np.deg2rad(12.0), "forearm": np.deg2rad(4.0)}
+NOISE_RMS = 0.026
+POSE_SAMPLES = 30
 MAX_TILT_DEG = 35.0  # a fit farther than this from the nominal mount is a bad fit, not a band
 FIT_TOLERANCE = 0.05  # rms of the constraint (about 3 deg) above which the poses do not agree on one mount
 
@@ -193,8 +201,9 @@ def _tangent(unit: np.ndarray) -> np.ndarray:
 
 def _gauss_newton_step(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """One step on r_n = hinge . R_n forearm: with u_n = R_n forearm and v_n = R_n^T hinge, the
-    normal equations need sum u u^T, sum v v^T and sum u v^T, each a contraction of the moments."""
+    """One step on r_n = hinge . R_n forearm, with the prior about the nominal mount (PRIOR_SD_RAD)
+    as two more residuals: with u_n = R_n forearm and v_n = R_n^T hinge, the normal equations need
+    sum u u^T, sum v v^T and sum u v^T, each a contraction of the moments."""
     # the contractions as (9, 9) products: einsum's overhead is most of a step's cost on the 60 Hz path
     uu = (moments.transpose(0, 2, 1, 3).reshape(9, 9) @ np.outer(forearm, forearm).reshape(9)).reshape(3, 3)
     vv = (moments.transpose(1, 3, 0, 2).reshape(9, 9) @ np.outer(hinge, hinge).reshape(9)).reshape(3, 3)
@@ -202,8 +211,10 @@ def _gauss_newton_step(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarr
     a, b = _tangent(hinge), _tangent(forearm)
     normal = np.block([[a.T @ uu @ a, a.T @ uv @ b], [b.T @ uv.T @ a, b.T @ vv @ b]])
     gradient = np.concatenate([a.T @ uu @ hinge, b.T @ vv @ forearm])
-    damping = 1e-9 * np.trace(normal) + 1e-300  # Levenberg's, for poses that pin an axis poorly
-    step = np.linalg.solve(normal + damping * np.eye(4), -gradient)
+    weight = POSE_SAMPLES * NOISE_RMS**2 / np.array([PRIOR_SD_RAD["hinge"]] * 2 + [PRIOR_SD_RAD["forearm"]] * 2) ** 2
+    normal = normal + np.diag(weight)
+    gradient = gradient + weight * np.concatenate([a.T @ (hinge - NOMINAL_HINGE), b.T @ (forearm - NOMINAL_FOREARM)])
+    step = np.linalg.solve(normal, -gradient)
     new_hinge, new_forearm = hinge + a @ step[:2], forearm + b @ step[2:]
     return new_hinge / np.linalg.norm(new_hinge), new_forearm / np.linalg.norm(new_forearm)
 
