@@ -2,7 +2,7 @@
 
 Three trainings per seed, each the armvec model (arm vector + shoulder head) trained as the best
 wrist model is (imureach.train.default_models.best_wrist_training: WristTrainConfig, the reverse
-curriculum, mounting augmentation, 'every_epoch' selection): on the default
+curriculum, in the mount's frames, 'every_epoch' selection): on the default
 campaign (p1 alone, as the paper trains), on the population campaign (24 simulated bodies, 1,008
 training reaches) without body inputs, and on the same population with each participant's height
 and segment lengths as inputs. All three are tested on the same reaches of the paper's three
@@ -37,7 +37,7 @@ from imureach.sim.reaches import study_campaign  # noqa: E402
 from imureach.sim.simulator import simulate_dataset  # noqa: E402
 from imureach.train.armvec import SHOULDER, train_armvec  # noqa: E402
 from imureach.train.data import episode_arrays  # noqa: E402
-from imureach.train.default_models import best_wrist_training  # noqa: E402
+from imureach.train.default_models import BEST_MOUNT_FRAME, best_wrist_training  # noqa: E402
 from imureach.train.wrist import WristTrainConfig  # noqa: E402
 
 PAPER = ("p1", "p2", "p3")
@@ -88,7 +88,7 @@ def measure(seeds: list[int], epochs: int, threads: int) -> dict:
     for seed in seeds:
         for name, (training, body) in MODELS.items():
             begun = time.perf_counter()
-            config = ArmVecModelConfig(body_inputs=body)
+            config = ArmVecModelConfig(body_inputs=body, mount_frame=BEST_MOUNT_FRAME)
             train = best_wrist_training(WristTrainConfig(seed=seed, epochs=epochs))
             checkpoint = train_armvec(data[training], config, train, progress=False)
             paper = {p: per_person(checkpoint, people[p])[p] for p in PAPER}
@@ -180,7 +180,7 @@ def report(results: dict) -> str:
     summary = results["summary"]
     statuses = [r["status"] for runs in results["runs"].values() for r in runs]
     return "\n".join([
-        f"armvec models (default sizes, {results['epochs']} epochs, mounting augmentation, every-epoch selection, "
+        f"armvec models (default sizes, {results['epochs']} epochs, in the mount's frames, every-epoch selection, "
         f"{len(results['seeds'])} training seeds) trained on p1 alone ({results['episodes']['full']['train']} "
         f"reaches), on {results['bodies']} simulated bodies ({results['episodes']['population']['train']} reaches), "
         "and on the same bodies with each one's height and segment lengths as inputs; tested on "

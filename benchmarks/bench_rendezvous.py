@@ -3,7 +3,7 @@ and waiting time, predictive robot against reactive, beside the paper's figures.
 
 Models trained here on the default p1 campaign (seed 0): as the demo trains them (quick) and with
 the full profile's training, each as LSTM-Pos on the paper's wrist MLP and on the armvec wrist
-model (imureach.train.default_models: mounting augmentation, every-epoch selection), all in one
+model (imureach.train.default_models: in the mount's frames, every-epoch selection), all in one
 run on the same reaches. Writes its section of docs/benchmarks.md.
 """
 

@@ -70,15 +70,15 @@ def _train(folder: str, torso: bool) -> str:
     from imureach.sim.config import SimulatorConfig, TorsoConfig
     from imureach.sim.simulator import simulate_dataset
     from imureach.train.armvec import train_armvec
-    from imureach.train.default_models import best_wrist_training
+    from imureach.train.default_models import BEST_MOUNT_FRAME, best_wrist_training
     from imureach.train.profiles import training_profile
     from imureach.train.target import train_target
 
     torch.set_num_threads(1)
     dataset = simulate_dataset(SimulatorConfig(torso=TorsoConfig(enabled=torso)))
     profile = training_profile("quick").with_seed(0)
-    wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso, trunk_lean=torso),
-                         best_wrist_training(profile.wrist), progress=False)
+    config = ArmVecModelConfig(torso_inputs=torso, trunk_lean=torso, mount_frame=BEST_MOUNT_FRAME)
+    wrist = train_armvec(dataset, config, best_wrist_training(profile.wrist), progress=False)
     target = train_target(dataset, wrist, TargetModelConfig(), profile.target, progress=False)
     return str(save_checkpoint(target, Path(folder) / ("lstm_pos_torso" if torso else "lstm_pos")))
 

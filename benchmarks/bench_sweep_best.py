@@ -1,7 +1,7 @@
 """The best wrist model in the error budget's difficulty sweep, beside the paper's MLP.
 
 Trains the armvec model as the best wrist model trains (imureach.train.default_models:
-mounting augmentation, every-epoch selection) on each campaign of the sweep in
+in the mount's frames, every-epoch selection) on each campaign of the sweep in
 bench_wrist_budget.py (stance spread x 0, 0.5, 1, 1.5), from the same seeds and epochs as the
 budget's saved run (benchmarks/results/wrist-budget.json), and rewrites that section with the new
 column: its wrist error with its own shoulder estimate, and its arm-vector error.

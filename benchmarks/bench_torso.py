@@ -1,17 +1,18 @@
 """The torso band in the armvec wrist model: with and without torso inputs, and the stance term.
 
-The default campaign simulated with the sternum band (SimulatorConfig(torso=TorsoConfig(enabled=True)),
-840 / 336 reaches; the arm's readings, markers and targets are those of the same campaign without
-it, checked here), and the error budget's shoulder-fixed campaign (benchmarks/bench_wrist_budget.py:
-facing only, no yaw jitter, distance and lateral place at their midpoints) with the band too. On
-each, per training seed, the armvec model without and with torso inputs (the torso band's readings
-and a presence flag, read by the shoulder head), trained as the quick profile trains the best wrist
-model (8 epochs, mounting augmentation, every-epoch selection). Reports on the test split: wrist
-error (the model's own shoulder), arm-vector error and shoulder-estimate error; the torso model
-without its torso (its two-band path); the shoulder estimate by stance and by axis; the stance
-term, the default campaign's wrist error minus the shoulder-fixed campaign's, paired by seed, and
-its ratio with the torso over without; shoulder oracles from the torso's true heading; and, on the
-first seed, the torso model without turning the torso band in training (torso_mount_deg=0).
+The default campaign simulated with the sternum band
+(SimulatorConfig(torso=TorsoConfig(enabled=True)), 840 / 336 reaches; the arm's readings, markers
+and targets are those of the same campaign without it, checked here), and the error budget's
+shoulder-fixed campaign (benchmarks/bench_wrist_budget.py: facing only, no yaw jitter, distance and
+lateral place at their midpoints) with the band too. On each, per training seed, the armvec model
+without and with torso inputs (the torso band's readings and a presence flag, read by the shoulder
+head), trained as the quick profile trains the best wrist model (8 epochs, in the mount's frames,
+the sternum band turned in training, every-epoch selection). Reports on the test split: wrist error
+(the model's own shoulder), arm-vector error and shoulder-estimate error; the torso model without
+its torso (its two-band path); the shoulder estimate by stance and by axis; the stance term, the
+default campaign's wrist error minus the shoulder-fixed campaign's, paired by seed, and its ratio
+with the torso over without; shoulder oracles from the torso's true heading; and, on the first seed,
+the torso model without turning the torso band in training (torso_mount_deg=0).
 
     python benchmarks/bench_torso.py [--seeds 3] [--epochs 8] [--threads 1] [--print-only]
 """
@@ -39,7 +40,7 @@ from imureach.sim.config import SimulatorConfig, TorsoConfig  # noqa: E402
 from imureach.sim.simulator import run_simulation, to_dataset  # noqa: E402
 from imureach.train.armvec import train_armvec  # noqa: E402
 from imureach.train.data import episode_arrays  # noqa: E402
-from imureach.train.default_models import best_wrist_training  # noqa: E402
+from imureach.train.default_models import BEST_MOUNT_FRAME, best_wrist_training  # noqa: E402
 from imureach.train.profiles import QUICK  # noqa: E402
 
 SHOULDER = ("shoulder_x", "shoulder_y", "shoulder_z")
@@ -119,8 +120,10 @@ def fit(dataset: Dataset, stances: np.ndarray, config: ArmVecModelConfig, seed: 
     return run
 
 
-MODELS = {"armvec": ArmVecModelConfig(), "armvec_torso": ArmVecModelConfig(torso_inputs=True)}
-UNTURNED = ArmVecModelConfig(torso_inputs=True, torso_mount_deg=0.0)  # the torso band never turned in training
+MODELS = {"armvec": ArmVecModelConfig(mount_frame=BEST_MOUNT_FRAME),
+          "armvec_torso": ArmVecModelConfig(torso_inputs=True, mount_frame=BEST_MOUNT_FRAME)}
+# the torso band never turned in training
+UNTURNED = ArmVecModelConfig(torso_inputs=True, torso_mount_deg=0.0, mount_frame=BEST_MOUNT_FRAME)
 
 
 def measure(seeds: list[int], epochs: int, threads: int) -> dict:

@@ -43,7 +43,7 @@ def _train(folder: Path, seed: int) -> dict[str, str]:
     from imureach.sim.config import SimulatorConfig, TorsoConfig
     from imureach.sim.simulator import simulate_dataset
     from imureach.train.armvec import train_armvec
-    from imureach.train.default_models import best_wrist_training
+    from imureach.train.default_models import BEST_MOUNT_FRAME, best_wrist_training
     from imureach.train.profiles import training_profile
     from imureach.train.target import train_target
 
@@ -52,8 +52,8 @@ def _train(folder: Path, seed: int) -> dict[str, str]:
     profile = training_profile("quick").with_seed(seed)
     out = {}
     for name, torso in zip(MODELS, (False, True)):
-        wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso), best_wrist_training(profile.wrist),
-                             progress=False)
+        wrist = train_armvec(dataset, ArmVecModelConfig(torso_inputs=torso, mount_frame=BEST_MOUNT_FRAME),
+                             best_wrist_training(profile.wrist), progress=False)
         target = train_target(dataset, wrist, TargetModelConfig(), profile.target, progress=False)
         out[name] = str(save_checkpoint(target, folder / f"seed{seed}" / name.replace(" ", "_")))
     return out
@@ -105,7 +105,7 @@ def _ci(values: list) -> str:
 
 def report(errors: list[dict], studies: dict, seconds: dict, reaches: int) -> str:
     lines = [f"The default campaign with the sternum band, {len(errors)} training seeds; LSTM-Pos (quick profile) "
-             "on the armvec wrist model without and with torso inputs (quick, mounting augmentation, every-epoch "
+             "on the armvec wrist model without and with torso inputs (quick, in the mount's frames, every-epoch "
              "selection). Test split, mm, mean over the seeds [95 % t-interval]; the difference paired by seed "
              "(with minus without). LSTM-Pos predicts from its first window (1 s): a phase some reaches have not "
              "reached by then is a mean over the others (share in brackets, first seed).", "",

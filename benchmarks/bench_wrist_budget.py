@@ -451,7 +451,7 @@ def report(results: dict) -> str:
         "The stance spread (shoulder distance and lateral ranges about their midpoints, the turned stance's "
         "back-off, the facing yaw's std) scaled; stance types, turned angles and the seat stay as they are. x 1 is "
         "the default campaign (the same runs as above)."
-        + (" The best model: armvec trained as imureach.train.default_models trains it (mounting augmentation, "
+        + (" The best model: armvec trained as imureach.train.default_models trains it (in the mount's frames, "
            "every-epoch selection), the same seeds and epochs, its wrist error with its own shoulder estimate."
            if results.get("sweep_best") else " The best new model's column is added by bench_sweep_best.py."),
         "",

@@ -373,3 +373,16 @@ def test_a_touch_implies_the_shoulder_before_the_reach(lean_model: Checkpoint, t
     _, arm = predict_separated(lean_model, imu[None], torso=torso[None])
     lean = lean_model.model.lean().predict(torso, torso[0])
     np.testing.assert_allclose(implied, label - (arm[0][-count:] + lean[-count:]).mean(axis=0), atol=2e-5)
+
+
+def test_the_sternum_strap_is_turned_in_training_where_the_arm_bands_mounts_are_fitted() -> None:
+    """In the mount's frames the arm bands' mounts are fitted, not augmented; the strap's is not
+    fitted, so the shoulder head still trains on it turned."""
+    from imureach.train.armvec import shoulder_task
+    from imureach.train.augment import MountAugmentConfig
+    from imureach.train.wrist import WristTrainConfig
+
+    plain = WristTrainConfig(mount_augment=MountAugmentConfig(enabled=False))
+    for config, turned in ((ArmVecModelConfig(torso_inputs=True, mount_frame=True), 4.0),
+                           (ArmVecModelConfig(torso_inputs=True), 0.0)):
+        assert shoulder_task(config, plain).keywords["torso"].mount.axial_std_deg == turned

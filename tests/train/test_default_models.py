@@ -25,12 +25,15 @@ def test_the_pair_trains_with_the_profiles_configs(written_dataset, tmp_path: Pa
     assert saved.weights_hash == target.weights_hash and saved.wrist.weights_hash == wrist.weights_hash
 
 
-def test_the_best_pair_is_armvec_with_augmentation_and_every_epoch_selection(written_dataset, tmp_path: Path) -> None:
+def test_the_best_pair_is_armvec_in_the_mount_frame_with_every_epoch_selection(written_dataset, tmp_path: Path) -> None:
     profile = training_profile("tiny")
     wrist, target = train_pair(written_dataset, profile, tmp_path, progress=False, wrist_kind="armvec")
     assert (wrist.kind, target.wrist.kind) == ("armvec", "armvec")
+    assert wrist.model.config.mount_frame and wrist.metrics["mount"]["donnings"] == 2
     assert wrist.train_config == to_dict(best_wrist_training(profile.wrist))
-    assert wrist.train_config["selection"] == "every_epoch" and wrist.train_config["mount_augment"]["enabled"]
+    # the mount is fitted, not augmented: turning the bands in training would put back what the fit took out
+    assert wrist.train_config["selection"] == "every_epoch" and not wrist.train_config["mount_augment"]["enabled"]
+    assert best_wrist_training(profile.wrist, mount_frame=False).mount_augment.enabled
     assert load_checkpoint(tmp_path / "lstm_pos_armvec").wrist.weights_hash == wrist.weights_hash
     with pytest.raises(InputError, match="^unknown wrist kind 'gru'; choose from wrist, armvec$"):
         train_pair(written_dataset, profile, tmp_path, progress=False, wrist_kind="gru")

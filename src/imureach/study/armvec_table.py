@@ -1,10 +1,11 @@
 """The armvec wrist model beside the paper's MLP: its Table 1 row, its arm-vector and shoulder
 errors, and the finding computed from those numbers.
 
-The armvec model is trained with the profile's wrist curriculum, mounting augmentation and the
-epoch of lowest held-out error (imureach.train.default_models.best_wrist_training), so it is
-compared with the paper's MLP under the same every-epoch selection: the difference is the model
-and its augmentation, not the selection rule. Differences are paired by seed, and a run is
+The armvec model is trained with the profile's wrist curriculum and the epoch of lowest held-out
+error (imureach.train.default_models.best_wrist_training), reading the bands in the mount's frames
+on all channels and with mounting augmentation on a subset (imureach.study.jobs), so it is compared
+with the paper's MLP under the same every-epoch selection: the difference is the model and its
+inputs, not the selection rule. Differences are paired by seed, and a run is
 counted as Table 1 counts the MLP's (imureach.study.wrist_table).
 """
 
@@ -24,7 +25,8 @@ from imureach.study.wrist_table import (
 )
 
 SELECTION = "every_epoch"  # the armvec model's rule, and the MLP's it is compared with
-LABEL = "{} (arm vector + shoulder head, mounting augmentation, every-epoch selection{})"
+LABEL = ("{} (arm vector + shoulder head, in the mount's frames on all channels, mounting augmentation on a subset, "
+         "every-epoch selection{})")
 TORSO_NOTE = ", the sternum band read by the shoulder head"
 # the wrist with the true shoulder given errs exactly as the arm vector does, so it is not shown twice
 MEASURES = {"mean_mm": "wrist (its own shoulder)", "arm_vector_mm": "arm vector", "shoulder_mm": "shoulder"}

@@ -36,7 +36,7 @@ def wrist_label(profile: StudyProfile) -> str:
     """The wrist model the target tables stand on, in words."""
     if profile.wrist_kind == "armvec":
         torso = ", reading the sternum band" if profile.torso else ""
-        return ("the armvec wrist model (arm vector + shoulder head, mounting augmentation, every-epoch selection"
+        return ("the armvec wrist model (arm vector + shoulder head, in the mount's frames, every-epoch selection"
                 f"{torso})")
     return f"the paper's wrist MLP (curriculum-trained, {SHORT_LABELS[profile.training.wrist.selection]})"
 
@@ -286,8 +286,9 @@ def write_report(results_list: list[dict[str, Any]], profile: StudyProfile, boar
               "the mean over seeds [95 % t-interval across seeds]; a difference is curriculum minus direct, paired "
               "by seed [its interval]; curriculum runs disqualified or incomplete are counted beside the numbers, "
               "never averaged in; disqualified runs elsewhere likewise. The armvec rows: the armvec wrist model "
-              "(arm vector + shoulder head) trained with the same curriculum, mounting augmentation and every-epoch "
-              "selection, compared with the paper's MLP under that selection. Tables 2-4 (target models and "
+              "(arm vector + shoulder head) trained with the same curriculum and every-epoch selection, in "
+              "the mount's frames on all channels and with mounting augmentation on a subset, compared with the "
+              "paper's MLP under that selection. Tables 2-4 (target models and "
               f"baselines) stand on {wrist_label(profile)}; a raw+positions row on that wrist model "
               "for its own feature set.")
     if wall_s is not None:

@@ -9,6 +9,7 @@ otherwise; it validates with the torso present. The arm vector's network trains 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -231,13 +232,14 @@ def model_inputs(config: ArmVecModelConfig):
 
 
 def shoulder_task(config: ArmVecModelConfig, train_config: WristTrainConfig):
-    """The shoulder head's task: its torso inputs augmented where the model reads them (turned only
-    where the training's mounting augmentation is on)."""
-    mount_deg = config.torso_mount_deg if train_config.mount_augment.enabled else 0.0
+    """The shoulder head's task: its torso inputs augmented where the model reads them (turned where
+    the training's mounting augmentation is on, and in the mount's frames, which fit the arm bands'
+    mounts but not the sternum strap's)."""
+    turned = train_config.mount_augment.enabled or config.mount_frame
+    mount_deg = config.torso_mount_deg if turned else 0.0
     if not config.torso_inputs or not (config.torso_dropout or mount_deg):
         return TorsoTask
-    torso = TorsoAugment(config.torso_dropout, mount_deg)
-    return lambda *args: TorsoTask(*args, torso=torso)
+    return functools.partial(TorsoTask, torso=TorsoAugment(config.torso_dropout, mount_deg))
 
 
 def check_torso(dataset: Dataset) -> None:
