@@ -75,7 +75,27 @@ def kind_models(folder: Path) -> dict[str, Path]:
         save_checkpoint(target, folder / name)
         export_onnx(load_checkpoint(folder / name))
         out[kind.label(config)] = folder / name
+    for mount_frame in (False, True):  # LSTM-Pos on the best wrist model, as it reads the bands then and now
+        name = "armvec_mount" if mount_frame else "armvec"
+        target = Checkpoint(TargetLSTM(TargetModelConfig(), 3), "target", (), 60.0, "untrained",
+                            wrist=armvec_wrist(mount_frame))
+        save_checkpoint(target, folder / name)
+        export_onnx(load_checkpoint(folder / name))
+        out[f"lstm_pos[positions] on armvec{' in the mount frame' if mount_frame else ''}"] = folder / name
     return out
+
+
+def armvec_wrist(mount_frame: bool) -> Checkpoint:
+    """The armvec wrist model's default architecture, untrained; in the mount frame with a device
+    calibration that changes nothing (the mount is learnt from the stream all the same)."""
+    from imureach.features.device import BandCalibration, DeviceCalibration
+    from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
+
+    channels = feature_channels("all")
+    model = ArmVecMLP(ArmVecModelConfig(mount_frame=mount_frame), len(channels))
+    if mount_frame:
+        model.set_device(DeviceCalibration({band: BandCalibration.identity() for band in ("wrist", "upper_arm")}))
+    return Checkpoint(model, "armvec", channels, 60.0, "untrained")
 
 
 def device_process(link: str, protocol: str, rate_hz: float, seconds: float, ready, result) -> None:
@@ -300,7 +320,9 @@ def kinds_report(kinds: list[dict]) -> str:
         f"{'below' if r['p99_ms'] < P99_GOAL_MS else 'not below'} {P99_GOAL_MS} ms"
         for r in kinds if r["model"] != kinds[0]["model"])
     seconds = kinds[0]["seconds"]
-    return "\n".join(["", "", f"The target kinds side by side (each with the wrist MLP on every sample; default "
+    return "\n".join(["", "", f"The target kinds side by side (each with the wrist MLP on every sample, and LSTM-Pos "
+                       "also on the armvec wrist model, reading the bands as they come and in the mount's frames, "
+                       "which learns the mount from the stream's samples at rest; default "
                        f"architectures, untrained: latency does not depend on the weights), ONNX Runtime, legacy "
                        f"protocol through the pseudo-terminal at 60 Hz, {seconds:.0f} s each, one after another in "
                        "this run; the stateful kinds step once per sample from the reach's start, the posterior "
