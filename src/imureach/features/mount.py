@@ -35,7 +35,8 @@ from imureach.errors import InputError
 from imureach.features.device import QUIET_RAD_S, DeviceCalibration, quiet_mask
 
 # the nominal mount in each band's sensor frame: the hinge along -y of the upper-arm band, the
-# forearm along x of the wrist band (the simulator's and the firmware guide's strap orientation)
+# forearm along x of the wrist band (x along the segment, z out of the skin: docs/simulator.md, and
+# how firmware/README.md says to wear them)
 NOMINAL_HINGE = np.array([0.0, -1.0, 0.0])
 NOMINAL_FOREARM = np.array([1.0, 0.0, 0.0])
 NOMINAL_UPPER = np.array([1.0, 0.0, 0.0])
