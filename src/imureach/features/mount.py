@@ -74,17 +74,6 @@ class Mount:
         to_upper = np.stack([upper, -self.hinge, np.cross(upper, -self.hinge)])
         return to_upper, _shortest_rotation(self.forearm, NOMINAL_FOREARM)
 
-    def to_vector(self) -> np.ndarray:
-        return np.concatenate([self.hinge, self.forearm, [self.poses, self.rms]])
-
-    @classmethod
-    def from_vector(cls, values) -> "Mount":
-        values = np.asarray(values, dtype=np.float64)
-        if values.shape != (8,):
-            raise InputError(f"a mount is 8 numbers (hinge, forearm, poses, rms), got shape {values.shape}")
-        return cls(values[:3] / np.linalg.norm(values[:3]), values[3:6] / np.linalg.norm(values[3:6]),
-                   int(values[6]), float(values[7]))
-
 
 def _shortest_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(3, 3) the smallest rotation taking unit ``source`` to unit ``target``."""
@@ -287,8 +276,8 @@ class MountTracker:
 
     def _use(self, mount: Mount) -> None:
         self.mount = mount
-        to_upper, to_wrist = mount.rotations()
-        self._rotations = np.stack([to_wrist, to_upper] if BANDS == ("wrist", "upper_arm") else [to_upper, to_wrist])
+        to_band = dict(zip(("upper_arm", "wrist"), mount.rotations()))
+        self._rotations = np.stack([to_band[band] for band in BANDS])  # (2, 3, 3), BANDS order
 
     def _corrected(self, raw: np.ndarray) -> np.ndarray:
         """(2, 3, 3) [band, sensor, axis] the sample with the device's errors taken out, float64."""
