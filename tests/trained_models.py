@@ -80,3 +80,10 @@ def tiny_mount_armvec(written_dataset: Dataset) -> Checkpoint:
 
     config = ArmVecModelConfig(hidden_sizes=(16,), shoulder_hidden_sizes=(16,), mount_frame=True)
     return train_armvec(written_dataset, config, TINY_WRIST_TRAIN, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_mount_target(written_dataset: Dataset, tiny_mount_armvec: Checkpoint) -> Checkpoint:
+    """LSTM-Pos on ``tiny_mount_armvec``."""
+    torch.manual_seed(0)
+    return train_target(written_dataset, tiny_mount_armvec, TINY_TARGET, TINY_TARGET_TRAIN, progress=False)

@@ -264,6 +264,7 @@ class MountTracker:
         self.learning = fixed is None
         self.refit_every, self.step_every = refit_every, step_every
         self._fitted_at = 0
+        self.refused = 0  # refits whose poses did not agree on a mount (the nominal one kept)
         bands = [device.bands[band] for band in BANDS]
         self._gyro_offset = np.stack([b.gyro_offset_rad_s for b in bands])  # (2, 3), BANDS order
         self._accel_offset = np.stack([b.accel_offset_m_s2 for b in bands])
@@ -306,6 +307,7 @@ class MountTracker:
         if self.statistic.poses - self._fitted_at >= self.refit_every:
             self._fitted_at = self.statistic.poses
             self._use(self.statistic.checked(*self._working))
+            self.refused += not self.mount.fitted
 
     def canonical(self, raw: np.ndarray) -> np.ndarray:
         """(18,) raw -> float32 in the nominal mount's frames, with the current mount."""

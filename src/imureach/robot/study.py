@@ -279,6 +279,8 @@ def run_participant(predictor: StreamingPredictor, planner: RendezvousPlanner, r
     blocks = reaches.stance_block()
     trials = []
     for e in range(len(reaches)):
+        if reaches.donning is not None and e and reaches.donning[e] != reaches.donning[e - 1]:
+            predictor.new_donning()  # the bands were taken off and put on again between these reaches
         if config.shoulder != "estimate":  # in place of a calibrated place: no offset on top (the arm scale stays)
             predictor.set_offset(None)
             predictor.set_shoulder(reaches.shoulder[e, 0])

@@ -133,7 +133,8 @@ class Reaches:
     """``reaches`` simulated reaches of one participant. Per reach: IMU (E, T, 18) in the dataset's
     units; wrist, elbow, shoulder (E, T, 3) m, board frame (motion capture); motion end (E,) s;
     target cell (E,); where the sternum band was worn, its readings (E, T, 9) float32 in
-    TORSO_CHANNELS order and the dataset's units (None without it)."""
+    TORSO_CHANNELS order and the dataset's units (None without it); the donning each reach was made
+    in (E,) (the bands put on once per donning; None: all one)."""
 
     participant: str
     sample_rate_hz: float
@@ -144,6 +145,7 @@ class Reaches:
     motion_end_s: np.ndarray
     cells: np.ndarray
     torso: np.ndarray | None = None
+    donning: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.imu)
@@ -158,7 +160,7 @@ class Reaches:
 
     def drop_first(self, count: int) -> "Reaches":
         """The reaches after the first ``count`` (those went to calibration touches)."""
-        per_reach = ("imu", "wrist", "elbow", "shoulder", "motion_end_s", "cells", "torso")
+        per_reach = ("imu", "wrist", "elbow", "shoulder", "motion_end_s", "cells", "torso", "donning")
         return dataclasses.replace(self, **{f: getattr(self, f)[count:] for f in per_reach
                                             if getattr(self, f) is not None})
 
@@ -190,4 +192,5 @@ def study_reaches(name: str, reaches: int, seed: int, session: str = "shuffled",
         motion_end_s=dataset.frames(("motion_end_s",))[pick, 0, 0],
         cells=np.asarray(dataset.episodes().target_cell)[pick],
         torso=dataset.torso()[pick] if torso else None,
+        donning=np.asarray(dataset.episodes().session)[pick],
     )

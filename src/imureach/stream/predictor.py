@@ -36,6 +36,7 @@ ONSET_MODES = ("detect", "none")
 # onset "detect": the trunk lean's start reading follows the sternum band while the arm is still
 # with this weight per sample (about 0.25 s at 60 Hz): the rest before a reach, not one sample's noise
 LEAN_START_WEIGHT = 1.0 / 15.0
+MOUNT_REFUSALS_TOLD = 10  # refused refits (30 poses each: 5 s at rest) before the stream says so
 log = logging.getLogger(__name__)
 
 
@@ -209,6 +210,12 @@ class StreamingPredictor:
         or a model that does not)."""
         return self._torso
 
+    def new_donning(self) -> None:
+        """The bands were put on again: a wrist model in the mount's frames learns their mount
+        afresh from the next samples at rest (the nominal mount until then); nothing for any other."""
+        if self._mount is not None:
+            self._mount = MountTracker(self._mount.device)
+
     @property
     def mount(self) -> Mount | None:
         """The bands' mount the wrist model reads them by, as learnt so far (``Mount.fitted`` False:
@@ -363,7 +370,7 @@ class StreamingPredictor:
         """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
         values = np.asarray(values, dtype=np.float32)
         if self._mount is not None:
-            self._mount.observe(values)
+            self._observe_mount(values)
         wrist = self._wrist_of(values) if self._wrist is not None else None
         if self._stepper is not None:
             raw = values[self._raw_index] if self._raw_index is not None else None
@@ -380,6 +387,17 @@ class StreamingPredictor:
         self._count += 1
         self._last_values = values
         return wrist, onset
+
+    def _observe_mount(self, values: np.ndarray) -> None:
+        """The sample joins the mount's fit; refits that keep refusing are said once."""
+        refused = self._mount.refused
+        self._mount.observe(values)
+        if self._mount.refused > refused:
+            self.counters["mount_refused"] += 1
+            if self._mount.refused == MOUNT_REFUSALS_TOLD:
+                log.warning("the bands' readings at rest do not agree on one mount (%d poses): a band other than the "
+                            "one the model was trained with, or one worn otherwise than firmware/README.md says; "
+                            "reading them by the nominal mount (counted in mount_refused)", self._mount.statistic.poses)
 
     def _wrist_of(self, values: np.ndarray) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample, its arm vector scaled by ``arm_scale``;
