@@ -80,7 +80,8 @@ def _fit(train, config, dataset, seed: int, epochs: int, augment: bool = False) 
     extra = {}
     if "arm_vector_mm" in result.info:  # the same checkpoint with the training split's mean shoulder
         test = episode_arrays(dataset, "test")
-        wrist, _ = predict_separated(checkpoint, test.imu, checkpoint.model.shoulder_mean.numpy())
+        mean_shoulder = checkpoint.model.shoulder_mean.numpy()
+        wrist, _ = predict_separated(checkpoint, test.imu, mean_shoulder, session=test.donnings)
         extra = {"wrist_mean_shoulder_mm": float(errors_mm(wrist, test.wrist).mean()),
                  "shoulder_mm": result.info["shoulder_mm"]}
     best = min(

@@ -59,7 +59,7 @@ def per_person(checkpoint, dataset: Dataset) -> dict[str, dict]:
     each episode's body."""
     test = episode_arrays(dataset, "test")
     shoulder = dataset.frames(SHOULDER, "test")
-    own, arm = predict_separated(checkpoint, test.imu, body=test.body_m)
+    own, arm = predict_separated(checkpoint, test.imu, body=test.body_m, session=test.donnings)
     figures = {}
     for name in np.unique(test.participant):
         e = test.participant == name

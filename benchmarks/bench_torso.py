@@ -98,7 +98,8 @@ def shoulder_detail(checkpoint, dataset: Dataset, stances: np.ndarray, torso: bo
     """The shoulder estimate's test error (mean mm over frames) by stance, and its mean absolute
     error per axis (x along the board, y towards it, z up), mm."""
     test = episode_arrays(dataset, "test")
-    own, arm = predict_separated(checkpoint, test.imu, body=test.body_m, torso=test.torso if torso else None)
+    own, arm = predict_separated(checkpoint, test.imu, body=test.body_m, torso=test.torso if torso else None,
+                                 session=test.donnings)
     truth = dataset.frames(SHOULDER, "test")
     error = errors_mm(own - arm, truth)
     by_stance = {s: float(error[stances == s].mean()) for s in STANCES if np.any(stances == s)}
