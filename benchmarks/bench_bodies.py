@@ -54,12 +54,16 @@ def paper_people(reaches: int = 84, seed: int = 100) -> dict[str, Dataset]:
     return {name: simulate_dataset(study_campaign(name, reaches, seed + i)) for i, name in enumerate(PAPER)}
 
 
-def per_person(checkpoint, dataset: Dataset) -> dict[str, dict]:
+def per_person(checkpoint, dataset: Dataset, measures: bool = False) -> dict[str, dict]:
     """For each participant of the test split: errors and vertical biases (mm) of the model given
-    each episode's body."""
+    each episode's body; with ``measures``, corrected by them as `--body` or a measured profile
+    corrects a model without body inputs (imureach.calibration.apply: the arm vector scaled by
+    their arm over the training body's, the shoulder raised by their height's difference)."""
     test = episode_arrays(dataset, "test")
     shoulder = dataset.frames(SHOULDER, "test")
     own, arm = predict_separated(checkpoint, test.imu, body=test.body_m, session=test.donnings)
+    if measures:
+        own, arm = _measured(checkpoint, test, own, arm)
     figures = {}
     for name in np.unique(test.participant):
         e = test.participant == name
@@ -75,6 +79,19 @@ def per_person(checkpoint, dataset: Dataset) -> dict[str, dict]:
     return figures
 
 
+def _measured(checkpoint, test, own: np.ndarray, arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from imureach.calibration.apply import arm_scale_for, height_shift_for
+
+    own, arm = own.copy(), arm.copy()
+    for name in np.unique(test.participant):
+        e = test.participant == name
+        body = test.body_m[e][0].astype(np.float64)
+        scaled = arm[e] * arm_scale_for(checkpoint, body)
+        own[e] = own[e] - arm[e] + height_shift_for(checkpoint, body) + scaled
+        arm[e] = scaled
+    return own, arm
+
+
 def _population_summary(figures: dict[str, dict]) -> dict:
     bodies = [f for name, f in figures.items() if name not in PAPER]
     return {key: float(np.mean([f[key] for f in bodies])) for key in bodies[0] if key != "episodes"}
@@ -84,7 +101,7 @@ def measure(seeds: list[int], epochs: int, threads: int) -> dict:
     started = time.perf_counter()
     data = {name: simulate_dataset(campaign(name)) for name in ("full", "population")}
     people = paper_people()
-    runs = {name: [] for name in MODELS}
+    runs = {name: [] for name in MODELS}  # and "<model> + measures" for each model without body inputs
     for seed in seeds:
         for name, (training, body) in MODELS.items():
             begun = time.perf_counter()
@@ -94,6 +111,9 @@ def measure(seeds: list[int], epochs: int, threads: int) -> dict:
             paper = {p: per_person(checkpoint, people[p])[p] for p in PAPER}
             run = {"seed": seed, "status": checkpoint.metrics["status"], "paper": paper,
                    "train_seconds": time.perf_counter() - begun}
+            if not body:  # the same model corrected by each person's measures, as a run time given them does
+                measured = {p: per_person(checkpoint, people[p], measures=True)[p] for p in PAPER}
+                runs.setdefault(f"{name} + measures", []).append({**run, "paper": measured})
             if training == "population":
                 run["population"] = _population_summary(per_person(checkpoint, data["population"]))
             runs[name].append(run)
@@ -153,14 +173,19 @@ def _verdict(entry: dict, goal: float, absolute: bool = False) -> str:
     return "met on the mean, not by the whole interval"
 
 
+GOAL_MODELS = ("population + body", "p1 only + measures")  # the body given as the model's inputs, or as measures
+
+
 def goal_lines(summary: dict) -> list[str]:
-    best = summary["population + body"]
     lines = []
-    for p in ("p2", "p3"):
-        lines.append(f"- {p}: vertical bias at most {GOAL_BIAS_MM:g} mm: {fmt(best[p]['vertical_bias_mm'], True)} mm, "
-                     f"{_verdict(best[p]['vertical_bias_mm'], GOAL_BIAS_MM, absolute=True)}; arm-vector error at most "
-                     f"{GOAL_ARM_RATIO:g} x p1's: {fmt(best[p]['arm_over_p1'])} x, "
-                     f"{_verdict(best[p]['arm_over_p1'], GOAL_ARM_RATIO)}.")
+    for model in GOAL_MODELS:
+        best = summary[model]
+        for p in ("p2", "p3"):
+            lines.append(
+                f"- {model}, {p}: vertical bias at most {GOAL_BIAS_MM:g} mm: {fmt(best[p]['vertical_bias_mm'], True)} "
+                f"mm, {_verdict(best[p]['vertical_bias_mm'], GOAL_BIAS_MM, absolute=True)}; arm-vector error at most "
+                f"{GOAL_ARM_RATIO:g} x p1's: {fmt(best[p]['arm_over_p1'])} x, "
+                f"{_verdict(best[p]['arm_over_p1'], GOAL_ARM_RATIO)}.")
     return lines
 
 
@@ -183,7 +208,10 @@ def report(results: dict) -> str:
         f"armvec models (default sizes, {results['epochs']} epochs, in the mount's frames, every-epoch selection, "
         f"{len(results['seeds'])} training seeds) trained on p1 alone ({results['episodes']['full']['train']} "
         f"reaches), on {results['bodies']} simulated bodies ({results['episodes']['population']['train']} reaches), "
-        "and on the same bodies with each one's height and segment lengths as inputs; tested on "
+        "and on the same bodies with each one's height and segment lengths as inputs; each model without body "
+        "inputs also corrected by each person's measures (*+ measures*: the arm vector scaled by their arm over the "
+        "training body's, the shoulder raised by 0.818 of their height's difference, as `--body` or a measured "
+        "profile does at run time); tested on "
         f"{results['episodes']['paper']['p1']['test']} reaches each of p1, p2 and p3 (as the rendezvous study draws "
         "them; p2 and p3 never trained on), and on the population's own test reaches (mean over its bodies). "
         "Errors: mean over all frames, mm "
@@ -192,7 +220,7 @@ def report(results: dict) -> str:
         "",
         *_table(summary),
         "",
-        "Against the goals (the population + body model):",
+        "Against the goals (the body as the model's inputs, and as measures correcting the model trained on p1):",
         *goal_lines(summary),
         "",
         *finding_lines(summary),
