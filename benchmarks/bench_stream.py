@@ -86,15 +86,18 @@ def kind_models(folder: Path) -> dict[str, Path]:
 
 
 def armvec_wrist(mount_frame: bool) -> Checkpoint:
-    """The armvec wrist model's default architecture, untrained; in the mount frame with a device
-    calibration that changes nothing (the mount is learnt from the stream all the same)."""
-    from imureach.features.device import BandCalibration, DeviceCalibration
+    """The armvec wrist model's default architecture, untrained; in the mount frame with the device
+    calibration of the simulated band (fitted on the default campaign's training split, as training
+    fits it), so the stream fits and uses the band's mount as a trained model's would."""
+    from imureach.features.device import fit_device
     from imureach.models.armvec import ArmVecMLP, ArmVecModelConfig
+    from imureach.sim.config import SimulatorConfig
+    from imureach.sim.simulator import simulate_dataset
 
     channels = feature_channels("all")
     model = ArmVecMLP(ArmVecModelConfig(mount_frame=mount_frame), len(channels))
     if mount_frame:
-        model.set_device(DeviceCalibration({band: BandCalibration.identity() for band in ("wrist", "upper_arm")}))
+        model.set_device(fit_device(simulate_dataset(SimulatorConfig()).imu("train")))
     return Checkpoint(model, "armvec", channels, 60.0, "untrained")
 
 

@@ -26,6 +26,7 @@ session to session.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,17 +89,41 @@ def _shortest_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def attitude(accel: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """(..., 3, 3) sensor-to-earth rotations (east, north, up) from corrected accel and mag at rest."""
-    up = accel / np.linalg.norm(accel, axis=-1, keepdims=True)
+    up = accel / np.sqrt((accel**2).sum(axis=-1, keepdims=True))
     east = _cross(mag, up)
-    east /= np.linalg.norm(east, axis=-1, keepdims=True)
-    return np.stack([east, _cross(up, east), up], axis=-2)
+    east /= np.sqrt((east**2).sum(axis=-1, keepdims=True))
+    out = np.empty(up.shape[:-1] + (3, 3))
+    out[..., 0, :], out[..., 1, :], out[..., 2, :] = east, _cross(up, east), up
+    return out
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.cross written out: the same values, several times quicker on one sample's vectors."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+    """np.cross written out (the same values, several times quicker on one sample's vectors):
+    a x b = a[1:2:0] * b[2:0:1] - a[2:0:1] * b[1:2:0], by rolling the axes."""
+    return a[..., _NEXT] * b[..., _LAST] - a[..., _LAST] * b[..., _NEXT]
+
+
+_NEXT, _LAST = [1, 2, 0], [2, 0, 1]
+
+
+def _attitude_one(accel: list[float], mag: list[float]) -> tuple[tuple[float, ...], ...]:
+    """``attitude`` of one band's one sample in plain floats (its rows east, north, up): on the
+    60 Hz path, a few microseconds where array operations on 3 numbers cost tens."""
+    norm = math.sqrt(accel[0] ** 2 + accel[1] ** 2 + accel[2] ** 2)
+    up = (accel[0] / norm, accel[1] / norm, accel[2] / norm)
+    east = _cross_one(mag, up)
+    norm = math.sqrt(east[0] ** 2 + east[1] ** 2 + east[2] ** 2)
+    east = (east[0] / norm, east[1] / norm, east[2] / norm)
+    return east, _cross_one(up, east), up
+
+
+def _cross_one(a, b) -> tuple[float, float, float]:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _relative_one(upper, wrist) -> list[float]:
+    """The 9 entries, row-major, of upper^T @ wrist for two ``_attitude_one`` frames."""
+    return [sum(upper[k][i] * wrist[k][j] for k in range(3)) for i in range(3) for j in range(3)]
 
 
 def relative_rotations(corrected: np.ndarray) -> np.ndarray:
@@ -184,9 +209,9 @@ def _alternate(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray, roun
 def _tangent(unit: np.ndarray) -> np.ndarray:
     """(3, 2) an orthonormal basis of the plane perpendicular to ``unit``."""
     helper = np.eye(3)[int(np.argmin(np.abs(unit)))]
-    first = np.cross(unit, helper)
-    first /= np.linalg.norm(first)
-    return np.stack([first, np.cross(unit, first)], axis=1)
+    first = np.array(_cross_one(unit, helper))
+    first /= math.sqrt(first @ first)
+    return np.column_stack([first, _cross_one(unit, first)])
 
 
 def _gauss_newton_step(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray
@@ -199,7 +224,9 @@ def _gauss_newton_step(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarr
     vv = (moments.transpose(1, 3, 0, 2).reshape(9, 9) @ np.outer(hinge, hinge).reshape(9)).reshape(3, 3)
     uv = (moments.transpose(0, 3, 1, 2).reshape(9, 9) @ np.outer(forearm, hinge).reshape(9)).reshape(3, 3)
     a, b = _tangent(hinge), _tangent(forearm)
-    normal = np.block([[a.T @ uu @ a, a.T @ uv @ b], [b.T @ uv.T @ a, b.T @ vv @ b]])
+    normal = np.empty((4, 4))
+    normal[:2, :2], normal[:2, 2:], normal[2:, 2:] = a.T @ uu @ a, a.T @ uv @ b, b.T @ vv @ b
+    normal[2:, :2] = normal[:2, 2:].T
     gradient = np.concatenate([a.T @ uu @ hinge, b.T @ vv @ forearm])
     weight = POSE_SAMPLES * NOISE_RMS**2 / np.array([PRIOR_SD_RAD["hinge"]] * 2 + [PRIOR_SD_RAD["forearm"]] * 2) ** 2
     normal = normal + np.diag(weight)
@@ -244,33 +271,31 @@ def session_frames(imu: np.ndarray, session: np.ndarray | None, device: DeviceCa
 
 class MountTracker:
     """The mount as a stream learns it: every sample at rest adds its pose (``MountStatistic``), and
-    every ``step_every`` poses after the first MIN_POSES move the working fit by one of the batch
+    every ``refit_every`` new poses after the first MIN_POSES the working fit takes one of the batch
     fit's Gauss-Newton steps (which converge in about three, and the fit moves little between
-    steps), and every ``refit_every`` new poses the working fit, checked as the batch fit checks
-    it, becomes the mount.
-    Until then, the nominal mount; ``fixed`` (a mount fitted elsewhere, e.g. a calibration) is used
-    as it is and never refitted.
+    refits) and, checked as the batch fit checks it, becomes the mount. Until then, the nominal
+    mount; ``fixed`` (a mount fitted elsewhere, e.g. a calibration) is used as it is and never
+    refitted.
 
-    One sample at a time on the 60 Hz path: the device's correction, the attitude and the rotation
-    into the mount's frames run on the (band, sensor, axis) view of the 18 values, a few small
-    array operations, the same arithmetic as ``DeviceCalibration.correct`` and ``canonical``."""
+    One sample at a time on the 60 Hz path: each of the six (band, sensor) vectors is corrected and
+    turned by one affine map, A (v - c), with A the mount's rotation times the device's scale or iron
+    matrix (rebuilt when the mount changes): the same arithmetic as ``DeviceCalibration.correct``
+    then ``canonical``, in one small batched product."""
 
-    def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30,
-                 step_every: int = 10) -> None:
+    def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30) -> None:
         if tuple(IMU_CHANNELS[:9]) != tuple(f"{BANDS[0]}_{s}_{a}" for s in ("gyro", "accel", "mag") for a in "xyz"):
             raise AssertionError("MountTracker reads IMU_CHANNELS as (band, sensor, axis) blocks")
         self.device = device
         self.statistic = MountStatistic()
         self.learning = fixed is None
-        self.refit_every, self.step_every = refit_every, step_every
+        self.refit_every = refit_every
         self._fitted_at = 0
         self.refused = 0  # refits whose poses did not agree on a mount (the nominal one kept)
         bands = [device.bands[band] for band in BANDS]
-        self._gyro_offset = np.stack([b.gyro_offset_rad_s for b in bands])  # (2, 3), BANDS order
-        self._accel_offset = np.stack([b.accel_offset_m_s2 for b in bands])
-        self._accel_scale = np.stack([b.accel_scale for b in bands])
-        self._mag_centre = np.stack([b.mag_centre_uT for b in bands])
-        self._mag_matrix = np.stack([b.mag_matrix for b in bands])  # (2, 3, 3)
+        # (2, 3, 3, 1) offsets and (2, 3, 3, 3) matrices per [band, sensor]: v -> matrix @ (v - offset)
+        self._offset = np.stack([np.stack([b.gyro_offset_rad_s, b.accel_offset_m_s2, b.mag_centre_uT])
+                                 for b in bands])[..., None]
+        self._device = np.stack([np.stack([np.eye(3), np.diag(1.0 / b.accel_scale), b.mag_matrix]) for b in bands])
         self._upper, self._wrist = BANDS.index("upper_arm"), BANDS.index("wrist")
         self._working = _axes(Mount())
         self._use(fixed or Mount())
@@ -278,37 +303,29 @@ class MountTracker:
     def _use(self, mount: Mount) -> None:
         self.mount = mount
         to_band = dict(zip(("upper_arm", "wrist"), mount.rotations()))
-        self._rotations = np.stack([to_band[band] for band in BANDS])  # (2, 3, 3), BANDS order
-
-    def _corrected(self, raw: np.ndarray) -> np.ndarray:
-        """(2, 3, 3) [band, sensor, axis] the sample with the device's errors taken out, float64."""
-        blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3)
-        mag = np.einsum("bij,bj->bi", self._mag_matrix, blocks[:, 2] - self._mag_centre)
-        return np.stack([blocks[:, 0] - self._gyro_offset, (blocks[:, 1] - self._accel_offset) / self._accel_scale,
-                         mag], axis=1)
+        rotations = np.stack([to_band[band] for band in BANDS])  # (2, 3, 3), BANDS order
+        self._affine = rotations[:, None] @ self._device  # (2, 3, 3, 3): the device's correction, then the turn
 
     def observe(self, raw: np.ndarray) -> None:
         """Take one (18,) raw sample: its pose joins the fit where both bands are still."""
         if not self.learning:
             return
         blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3)
-        if not (np.all(np.linalg.norm(blocks[:, 0], axis=1) < QUIET_RAD_S) and np.all(np.isfinite(blocks))):
+        turning = blocks[:, 0] ** 2
+        if not (turning.sum(axis=1) < QUIET_RAD_S**2).all() or not np.isfinite(blocks).all():
             return
-        corrected = self._corrected(raw)
-        frames = attitude(corrected[:, 1], corrected[:, 2])  # (2, 3, 3)
-        relative = frames[self._upper].T @ frames[self._wrist]
-        flat = relative.reshape(9)
+        corrected = (self._device[:, 1:] @ (blocks[:, 1:, :, None] - self._offset[:, 1:]))[..., 0]  # accel, mag
+        upper, wrist = corrected[self._upper].tolist(), corrected[self._wrist].tolist()
+        flat = np.array(_relative_one(_attitude_one(*upper), _attitude_one(*wrist)))
         self.statistic.moments += np.outer(flat, flat).reshape(3, 3, 3, 3)
         self.statistic.poses += 1
-        if self.statistic.poses < MIN_POSES:
-            return
-        if self.statistic.poses % self.step_every == 0:
-            self._working = _gauss_newton_step(self.statistic.moments, *self._working)
-        if self.statistic.poses - self._fitted_at >= self.refit_every:
+        if self.statistic.poses >= MIN_POSES and self.statistic.poses - self._fitted_at >= self.refit_every:
             self._fitted_at = self.statistic.poses
+            self._working = _gauss_newton_step(self.statistic.moments, *self._working)
             self._use(self.statistic.checked(*self._working))
             self.refused += not self.mount.fitted
 
     def canonical(self, raw: np.ndarray) -> np.ndarray:
         """(18,) raw -> float32 in the nominal mount's frames, with the current mount."""
-        return np.einsum("bij,bsj->bsi", self._rotations, self._corrected(raw)).reshape(18).astype(np.float32)
+        blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3, 1)
+        return (self._affine @ (blocks - self._offset)).reshape(18).astype(np.float32)
