@@ -132,10 +132,13 @@ def test_sink_specs() -> None:
         first.close()
 
 
-@pytest.mark.parametrize("spec", ["zmq:tcp://127.0.0.1:56794", "zmq+msgpack:tcp://127.0.0.1:56795"])
-def test_both_encodings_reach_the_listener_unchanged(tiny_target: Checkpoint, episode: np.ndarray, spec: str) -> None:
+@pytest.mark.parametrize("encoding", ["zmq", "zmq+msgpack"])
+def test_both_encodings_reach_the_listener_unchanged(tiny_target: Checkpoint, episode: np.ndarray,
+                                                     encoding: str) -> None:
     from imureach.stream.listen import Listener
+    from tests.stream.test_listen_fuzz import free_port
 
+    spec = f"{encoding}:tcp://127.0.0.1:{free_port()}"  # a fixed port was once taken by another socket of the suite
     sink = make_sink(spec)
     listener = Listener(spec.split(":", 1)[1])
     time.sleep(0.2)
