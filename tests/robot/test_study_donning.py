@@ -6,25 +6,15 @@ import numpy as np
 
 from imureach.features.device import quiet_mask
 from imureach.models.checkpoint import Checkpoint
-from imureach.robot.planner import RobotState
 from imureach.robot.study import StudyConfig, run_participant
 from imureach.sim.reaches import study_reaches
 from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from tests.robot.test_study import _HandOnWrist
 
 
-class _StillHand:
+def _still_hand() -> _HandOnWrist:
     """A stand-in planner whose hand stays at the board's origin."""
-
-    def reset(self) -> None:
-        self.cycles = 0
-
-    def set_target(self, goal: np.ndarray) -> bool:
-        return True
-
-    def step(self) -> RobotState:
-        self.cycles += 1
-        still = np.zeros(7)
-        return RobotState(self.cycles / 60.0, still, still, still, np.zeros(3), None)
+    return _HandOnWrist(np.zeros((1, 3)))
 
 
 class _Spy(StreamingPredictor):
@@ -45,7 +35,7 @@ def test_each_donning_of_a_shuffled_session_learns_its_own_mount(tiny_mount_targ
     first_of_second = int(np.argmax(reaches.donning != reaches.donning[0]))
     predictor = _Spy(tiny_mount_target, PredictorConfig(onset="none"))
     predictor.told, predictor.streamed = [], 0
-    run_participant(predictor, _StillHand(), reaches, StudyConfig())
+    run_participant(predictor, _still_hand(), reaches, StudyConfig())
     # told once, before the second donning's first reach streams, when the first donning's poses were in
     quiet = [int(quiet_mask(episode).sum()) for episode in reaches.imu]
     assert predictor.told == [(first_of_second, sum(quiet[:first_of_second]))]
@@ -59,7 +49,7 @@ def test_a_band_other_than_the_trained_one_is_said_and_read_by_the_nominal_mount
     reaches = study_reaches("p1", 30, seed=5, session="handover")
     predictor = StreamingPredictor(tiny_mount_target, PredictorConfig(onset="none"))
     with caplog.at_level("WARNING", logger="imureach.stream.predictor"):
-        run_participant(predictor, _StillHand(), reaches, StudyConfig())
+        run_participant(predictor, _still_hand(), reaches, StudyConfig())
     assert not predictor.mount.fitted and predictor.counters["mount_refused"] >= 10
     told = [r.getMessage() for r in caplog.records if "do not agree on one mount" in r.getMessage()]
     assert len(told) == 1 and "a band other than the one the model was trained with" in told[0]

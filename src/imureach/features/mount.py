@@ -153,13 +153,12 @@ class MountStatistic:
         self.poses += len(relative)
         return self
 
-    def fit(self, start: "Mount | None" = None, rounds: int = 1000, tolerance: float = 1e-15) -> "Mount":
-        """The mount that best satisfies the constraint, from ``start`` (default the nominal mount);
-        the nominal one with fewer than MIN_POSES poses or where the poses do not agree on one."""
+    def fit(self, rounds: int = 1000, tolerance: float = 1e-15) -> "Mount":
+        """The mount that best satisfies the constraint, from the nominal mount; the nominal one with
+        fewer than MIN_POSES poses or where the poses do not agree on one."""
         if self.poses < MIN_POSES:
             return Mount()
-        hinge, forearm = _alternate(self.moments, *(_axes(start) if start and start.fitted else _axes(Mount())),
-                                    rounds, tolerance)
+        hinge, forearm = _gauss_newton(self.moments, *_axes(Mount()), rounds, tolerance)
         return self.checked(hinge, forearm)
 
     def checked(self, hinge: np.ndarray, forearm: np.ndarray) -> "Mount":
@@ -191,7 +190,7 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
 
 
-def _alternate(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray, rounds: int, tolerance: float
+def _gauss_newton(moments: np.ndarray, hinge: np.ndarray, forearm: np.ndarray, rounds: int, tolerance: float
                ) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton steps on both axes at once (each on its sphere, in the plane tangent to it), until
     neither moves by more than ``tolerance`` (a cosine's distance from 1) or ``rounds`` pass. Every
