@@ -32,6 +32,10 @@ from imureach.viz.dataset import plot_coverage, plot_episode
 from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 from imureach.viz.motion import plot_error_over_motion
 
+# the demo stops each training 2 epochs after its best held-out epoch: on the default campaign the
+# quick profile's models peak at epoch 3-7 of 8, and the 8 epochs would not fit the demo in 3 minutes
+DEMO_PATIENCE = 2
+
 
 @dataclasses.dataclass
 class DemoContext:
@@ -79,7 +83,7 @@ def _figures(ctx: DemoContext) -> None:
 
 def _train(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    profile = training_profile(ctx.profile).with_seed(ctx.seed)
+    profile = training_profile(ctx.profile).with_seed(ctx.seed).with_patience(DEMO_PATIENCE)
     wrists = {}
     for kind, label in (("wrist", "the paper's wrist MLP"), ("armvec", "armvec (arm vector + shoulder head)")):
         wrist, target = train_pair(dataset, profile, ctx.out / "models", wrist_kind=kind,

@@ -171,6 +171,7 @@ def test_the_epoch_hook_sees_the_disqualifying_epoch_last() -> None:
     ({"grad_clip": math.inf}, "training: grad_clip is inf; expected a finite gradient norm > 0, e.g. 1"),
     ({"lr_factor": 1.0}, "training: lr_factor is 1.0; expected a factor between 0 and 1, e.g. 0.8"),
     ({"val_sessions": 0}, "training: val_sessions is 0; expected a whole number from 1 to 100000"),
+    ({"patience": -1}, "training: patience (--patience) is -1; expected a whole number from 0 to 100000"),
 ])
 def test_train_config_validation(changes, message: str) -> None:
     with pytest.raises(ValueError) as error:
@@ -250,3 +251,38 @@ def test_selection_is_validated() -> None:
     with pytest.raises(InputError, match="training: selection is 'best'; expected one of after_curriculum, "
                                          "every_epoch"):
         TrainConfig(selection="best")
+
+
+# --- early stopping ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("selection", "trained"), [("every_epoch", 3), ("after_curriculum", 6)])
+def test_patience_stops_the_run_where_its_rule_stopped_improving(selection: str, trained: int) -> None:
+    """SELECTION_VAL with patience 2: every_epoch keeps epoch 1 and stops after 3; the paper's rule
+    counts only the epochs after the curriculum completes (epoch 2): its epoch 4, then 5 and 6 worse."""
+    cfg = dataclasses.replace(selection_config(selection), epochs=8, patience=2)
+    whole_task, whole_model = ScriptedTask(25, SELECTION_VAL + [99.0, 99.0]), ScriptedModel([40.0])
+    whole = fit(whole_model, whole_task, dataclasses.replace(cfg, patience=0), progress=False)
+    task, model = ScriptedTask(25, SELECTION_VAL + [99.0, 99.0]), ScriptedModel([40.0])
+    stopped = fit(model, task, cfg, progress=False)
+    assert len(task.weights_seen) == len(stopped.history) == trained
+    assert stopped.history == whole.history[:trained]  # the same epochs as the run of every epoch
+    assert stopped.selection_summary()[selection] == whole.selection_summary()[selection]
+    assert float(model.weight.detach()) == float(whole_model.weight.detach())  # and the same weights kept
+
+
+def test_patience_is_reset_by_every_better_epoch() -> None:
+    curriculum_off = TrainConfig(epochs=10, learning_rate=0.01, patience=2, curriculum=CurriculumConfig(enabled=False))
+    task = ScriptedTask(25, [90.0, 95.0, 80.0, 85.0, 70.0, 75.0, 76.0, 10.0])
+    result = fit(ScriptedModel([10.0]), task, curriculum_off, progress=False)
+    assert [h["epoch"] for h in result.history] == [1, 2, 3, 4, 5, 6, 7]  # 8 would have been better: never seen
+    assert result.best_val_mm == 70.0
+
+
+def test_a_resumed_run_whose_patience_is_spent_trains_nothing(tmp_path) -> None:
+    curriculum_off = TrainConfig(epochs=10, learning_rate=0.01, patience=2, curriculum=CurriculumConfig(enabled=False))
+    fit(ScriptedModel([10.0]), ScriptedTask(25, [70.0, 80.0, 90.0]), curriculum_off, state_dir=tmp_path / "state",
+        progress=False)
+    task = ScriptedTask(25, [1.0])
+    again = fit(ScriptedModel([10.0]), task, curriculum_off, state_dir=tmp_path / "state", progress=False)
+    assert task.admitted_seen == []
+    assert len(again.history) == 3 and again.best_val_mm == 70.0

@@ -31,6 +31,14 @@ def test_with_seed_reseeds_both_models_and_nothing_else() -> None:
     assert seeded.with_seed(quick.wrist.seed) == quick
 
 
+def test_with_patience_stops_both_models_early_and_changes_nothing_else() -> None:
+    quick = training_profile("quick")
+    patient = quick.with_patience(2)
+    assert (patient.wrist.patience, patient.target.patience) == (2, 2)
+    assert (quick.wrist.patience, quick.target.patience) == (0, 0)  # the profiles themselves train every epoch
+    assert patient.with_patience(0) == quick
+
+
 @pytest.mark.parametrize("name", sorted(study_profiles.PROFILES))
 def test_each_study_profile_trains_on_the_training_profile_of_its_name(name: str) -> None:
     assert study_profiles.PROFILES[name]().training == training_profile(name)

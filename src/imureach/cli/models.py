@@ -66,6 +66,9 @@ def _train_common(p) -> None:
     p.add_argument("--selection", choices=("after_curriculum", "every_epoch"),
                    help="the epoch kept: the best held-out one after the curriculum completes (default, the "
                         "paper's rule) or over every epoch")
+    p.add_argument("--patience", type=int, metavar="N",
+                   help="stop once N epochs that count for --selection bring no better validation error "
+                        "(default 0: every epoch)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last epoch")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -78,7 +81,7 @@ def _train_config(args: argparse.Namespace, base):
                if v is not None}
     curriculum = dataclasses.replace(curriculum, enabled=not args.no_curriculum, **changes)
     top = {k: v for k, v in {"epochs": args.epochs, "batch_size": args.batch_size, "learning_rate": args.lr,
-                             "selection": args.selection}.items() if v is not None}
+                             "selection": args.selection, "patience": args.patience}.items() if v is not None}
     return dataclasses.replace(base, seed=args.seed, curriculum=curriculum, **top)
 
 

@@ -40,6 +40,9 @@ class TrainConfig:
     seed: int = 0
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     selection: str = "after_curriculum"  # which epoch's weights the run keeps (SELECTIONS; the paper's rule)
+    # early stopping: end the run once this many epochs that count for ``selection`` brought no better
+    # validation error than the kept one; 0 trains every epoch (the paper's runs)
+    patience: int = 0
 
     def without_curriculum(self):
         """The same training, directly on every time step."""
@@ -54,6 +57,7 @@ class TrainConfig:
         check_number("lr_factor", self.lr_factor, "a factor between 0 and 1, e.g. 0.8", lambda v: 0 < v < 1)
         check_count("lr_patience", self.lr_patience, 0, MAX_EPOCHS)
         check_count("val_sessions", self.val_sessions, 1, MAX_EPOCHS)
+        check_count("patience", self.patience, 0, MAX_EPOCHS, "--patience")
         if self.selection not in SELECTIONS:
             raise InputError(f"training: selection is {self.selection!r}; expected one of {', '.join(SELECTIONS)} "
                              "(after_curriculum: the paper's rule; every_epoch: as direct training selects)")
@@ -178,6 +182,8 @@ def fit(
     bar = tqdm(range(start, config.epochs), desc=label, disable=not progress, unit="epoch", initial=start,
                total=config.epochs, leave=False)
     for epoch in bar:
+        if _patience_spent(best[config.selection], epoch, config.patience):
+            break
         train_mm = _train_epoch(model, task, optimizer, curriculum.admitted, config, rng)
         admitted = curriculum.admitted
         threshold_mm = curriculum.threshold_mm if curriculum.state is State.TRAINING else None  # this epoch's bar
@@ -206,6 +212,12 @@ def fit(
     if best[config.selection].weights is not None:
         model.load_state_dict(best[config.selection].weights)
     return result
+
+
+def _patience_spent(kept: Selection, epochs_done: int, patience: int) -> bool:
+    """Whether early stopping ends the run: ``patience`` epochs since the kept one (epochs before the
+    rule's first qualifying epoch never count: the curriculum's stages, for the paper's rule)."""
+    return patience > 0 and kept.epoch is not None and epochs_done - kept.epoch >= patience
 
 
 def _result(history: list[dict[str, Any]], curriculum: ReverseCurriculum, best: dict[str, Selection],

@@ -24,6 +24,11 @@ class TrainingProfile:
         """The same training from another seed (initial weights, batch order)."""
         return replace(self, wrist=replace(self.wrist, seed=seed), target=replace(self.target, seed=seed))
 
+    def with_patience(self, epochs: int) -> "TrainingProfile":
+        """The same training stopped early, once ``epochs`` epochs bring no better held-out error
+        (TrainConfig.patience): the weights kept are the full run's wherever no later epoch beats them."""
+        return replace(self, wrist=replace(self.wrist, patience=epochs), target=replace(self.target, patience=epochs))
+
 
 # The least training that runs every stage of the curriculum: seconds on the smallest
 # campaigns, for the test suite and a first look (its errors mean little).
