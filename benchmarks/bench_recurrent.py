@@ -14,7 +14,11 @@ the posterior models, the true cell's top-1 / top-3 share against phase and the 
 targets in the 50 % and 90 % regions. Every figure is a mean over the seeds with a 95 %
 t-interval; the findings are computed from them.
 
-    python benchmarks/bench_recurrent.py [--seeds 3] [--cache DIR] [--print-only] [--report-only]
+    python benchmarks/bench_recurrent.py [--seeds 3] [--wrist-kind armvec] [--cache DIR] [--print-only] [--report-only]
+
+``--wrist-kind armvec``: every target model and baseline reads the best wrist model instead (armvec
+as imureach.train.default_models trains it, 8 epochs: in the mount's frames, each donning's mount
+fitted, every-epoch selection), reported in its own section (``recurrent-armvec``).
 
 ``--cache DIR`` keeps every checkpoint (DIR/seedN/NAME) and reuses those there: a rerun reports
 without training again (the table then has no training time for them).
@@ -55,6 +59,9 @@ from imureach.train.target import TargetTrainConfig, train_target  # noqa: E402
 from imureach.train.wrist import WristTrainConfig  # noqa: E402
 
 NAME = "recurrent"
+# the quick wrist model every target model of a seed reads: its section, and the report's words for it
+WRIST_KINDS = {"wrist": (NAME, "the paper's MLP, 8 epochs"),
+               "armvec": (f"{NAME}-armvec", "the best wrist model, armvec in the mount's frames, 8 epochs")}
 PHASES = (25.0, 50.0, 75.0)
 FROM_PHASE = tuple(float(p) for p in range(25, 101, 5))  # "at every phase from 25 % on"
 # on raw channels and positions: the better input of both (one seed: the recurrent model at t = 1 s
@@ -115,11 +122,11 @@ def step_cost_us(checkpoint: Checkpoint) -> dict:
             **{f"{part}_cpu": float(cpu[s].mean()) for part, s in parts}}
 
 
-def _seed(dataset, seed: int, cache: Path) -> dict:
-    folder = cache / f"seed{seed}"
-    wrist, _ = _cached(folder, "wrist", lambda: train_wrist_kind(dataset, "wrist", WristTrainConfig(epochs=8,
-                                                                                                   seed=seed),
-                                                                 progress=False))
+def _seed(dataset, seed: int, cache: Path, wrist_kind: str) -> dict:
+    folder = cache / (f"seed{seed}" if wrist_kind == "wrist" else f"{wrist_kind}-seed{seed}")  # never mixed
+    wrist, _ = _cached(folder, wrist_kind, lambda: train_wrist_kind(dataset, wrist_kind,
+                                                                    WristTrainConfig(epochs=8, seed=seed),
+                                                                    progress=False))
     lstm, lstm_s = _cached(folder, "lstm_pos", lambda: train_target(dataset, wrist, train_config=TargetTrainConfig(
         seed=seed), progress=False))
     rows = [_row(evaluate_checkpoint(wrist, dataset), parameters=wrist.parameter_count),
@@ -140,17 +147,17 @@ def _seed(dataset, seed: int, cache: Path) -> dict:
     return {"seed": seed, "rows": rows, "step_cost_us": cost}
 
 
-def measure(seeds: list[int], cache: Path) -> dict:
+def measure(seeds: list[int], cache: Path, wrist_kind: str = "wrist") -> dict:
     torch.set_num_threads(1)
     config = SimulatorConfig()
     dataset = to_dataset(run_simulation(config))
     test = dataset.episodes("test")
     onset_end = dataset.frames(("onset_s", "motion_end_s"), "test")[:, 0]
-    return {"seeds": seeds, "simulator_seed": config.seed,
+    return {"seeds": seeds, "simulator_seed": config.seed, "wrist_kind": wrist_kind,
             "episodes": {split: int(n) for split, n in dataset.meta.splits.items()},
             "test_motion_end_s_median": float(np.median(onset_end[:, 1])), "test_episodes": len(test.session),
             "frames": int(episode_arrays(dataset, "test").imu.shape[1]),
-            "runs": [_seed(dataset, seed, cache) for seed in seeds]}
+            "runs": [_seed(dataset, seed, cache, wrist_kind) for seed in seeds]}
 
 
 # --- the report ---------------------------------------------------------------------------------
@@ -279,11 +286,12 @@ def _posterior_table(rows: dict[str, list[dict]]) -> list[str]:
 def report(results: dict) -> str:
     episodes, end_s, seeds = results["episodes"], results["test_motion_end_s_median"], results["seeds"]
     rows = _by_name(results)
+    wrist = WRIST_KINDS[results.get("wrist_kind", "wrist")][1]
     lines = [f"One campaign (SimulatorConfig(), {episodes['train']} training / {episodes['test']} test reaches, "
              f"median motion end {end_s:.2f} s from the episode's start), training seeds {seeds} (each seed "
              "trains every model again: the wrist model too); mean over the seeds [95 % t-interval]. "
-             "Every target model and baseline of a seed reads that seed's quick wrist model (the paper's MLP, 8 "
-             "epochs; first row: its own wrist error). Mean error (mm) on the test split at a share of each "
+             f"Every target model and baseline of a seed reads that seed's quick wrist model ({wrist}; first "
+             "row: its own wrist error). Mean error (mm) on the test split at a share of each "
              "reach's motion (from its own onset to its motion end), at t = 1 s, and over the episode (the frames "
              "each model predicts); the earliest time from onset from which the mean stays below 87.5 mm. "
              "LSTM-Pos and the baselines with H = 60 predict from their first full window (1 s) on, the "
@@ -320,22 +328,26 @@ def _replot(path: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=1, help="training seeds (0 .. N-1); the table shows the first")
+    parser.add_argument("--wrist-kind", choices=sorted(WRIST_KINDS), default="wrist",
+                        help="the wrist model the target models read: the paper's MLP (default) or the best, armvec")
     parser.add_argument("--cache", type=Path, help="folder of saved checkpoints to reuse (and to save into)")
     parser.add_argument("--print-only", action="store_true", help="print the section; write nothing")
     parser.add_argument("--report-only", action="store_true",
                         help="report again from benchmarks/results/recurrent.json, training nothing")
     args = parser.parse_args()
+    name = WRIST_KINDS[args.wrist_kind][0]
     if args.report_only:
-        results = _replot(Path(__file__).resolve().parent / "results" / f"{NAME}.json")
+        results = _replot(Path(__file__).resolve().parent / "results" / f"{name}.json")
     elif args.cache is not None:
-        results = measure(list(range(args.seeds)), args.cache)
+        results = measure(list(range(args.seeds)), args.cache, args.wrist_kind)
     else:
         with tempfile.TemporaryDirectory() as folder:
-            results = measure(list(range(args.seeds)), Path(folder))
+            results = measure(list(range(args.seeds)), Path(folder), args.wrist_kind)
     body = report(results)
     print(body)
     if not args.print_only:
-        write_section(NAME, f"python benchmarks/bench_recurrent.py --seeds {args.seeds}", body, results)
+        flag = "" if args.wrist_kind == "wrist" else f" --wrist-kind {args.wrist_kind}"
+        write_section(name, f"python benchmarks/bench_recurrent.py --seeds {args.seeds}{flag}", body, results)
 
 
 if __name__ == "__main__":
