@@ -160,3 +160,24 @@ def test_a_tracker_learns_the_batch_fit_from_the_stream(campaign):
     fixed = MountTracker(device, fixed=batch)
     fixed.observe(samples[0])
     assert fixed.mount is batch and fixed.statistic.poses == 0
+
+
+def test_a_refit_waits_for_settle_and_a_stream_that_never_settles_reads_the_same(campaign):
+    """A refit never runs inside ``observe`` (it lands on no sample's latency): it waits for ``settle``
+    (what a stream calls once its prediction is out), or for the next pose; either way the next
+    sample is read by the same mount."""
+    _, dataset, device = campaign
+    test = episode_arrays(dataset, "test")
+    samples = test.imu[test.session == test.session[0]].reshape(-1, 18)
+    settled, unsettled = MountTracker(device), MountTracker(device)
+    refits = 0
+    for sample in samples:
+        before = settled.mount
+        settled.observe(sample)
+        assert settled.mount is before  # observe only adds the pose
+        read = settled.canonical(sample)
+        refits += settled.settle()  # after the sample is read, as a stream does once it has published
+        unsettled.observe(sample)
+        np.testing.assert_array_equal(unsettled.canonical(sample), read)
+    assert refits == (settled.statistic.poses - MIN_POSES) // settled.refit_every + 1
+    assert not settled.settle()  # nothing due twice

@@ -73,6 +73,47 @@ def test_the_stream_learns_the_mount_and_predicts_what_the_batch_does(
     assert np.abs(streamed[-1, -1] - batch[-1, -1]).max() < 0.0005
 
 
+def test_the_pipeline_refits_after_publishing_and_predicts_what_direct_steps_do(
+        exported: Checkpoint, written_dataset: Dataset) -> None:
+    """The refit a sample makes due waits until its prediction is published (off its latency); the
+    next sample is read by the refitted mount, as a caller that only steps has it."""
+    from collections import Counter
+
+    from imureach.data.schema import IMU_CHANNELS
+    from imureach.stream.pipeline import Pipeline
+
+    samples = [ImuSample(values=v, received_s=0.0) for v in episode_arrays(written_dataset, "test").imu[:6]
+               .reshape(-1, 18)]
+    predictor = StreamingPredictor(exported, REPLAY)
+
+    class Source:
+        channels, sample_rate_hz, description, counters = IMU_CHANNELS, 60.0, "the test list", Counter()
+
+        def __iter__(self):
+            return iter(samples)
+
+    class Sink:
+        counters: Counter = Counter()
+        published: list[tuple[list[float], bool]] = []
+
+        def publish(self, message: dict) -> None:
+            self.published.append((message["wrist_m"], predictor._mount.refit_due))
+
+        def publish_counters(self, counters) -> None:
+            pass
+
+    Pipeline(Source(), predictor, [Sink()]).run()
+    direct = StreamingPredictor(exported, REPLAY)
+    stepped = [direct.step(sample).wrist_m for sample in samples]
+    due = [was_due for _, was_due in Sink.published]
+    assert sum(due) >= 2 and not predictor._mount.refit_due  # refits were pending at publication, none left
+    # equal to the message's rounding (a micrometre)
+    np.testing.assert_allclose(np.array([w for w, _ in Sink.published]), np.array(stepped), rtol=0, atol=6e-7)
+    assert predictor.mount.fitted and predictor.mount.poses == direct.mount.poses
+    np.testing.assert_array_equal(predictor.mount.hinge, direct.mount.hinge)
+    np.testing.assert_array_equal(predictor.mount.forearm, direct.mount.forearm)
+
+
 def _poses_by(predictor: StreamingPredictor, imu: np.ndarray, k: int) -> int:
     """Quiet samples among the stream's first k + 1 (the poses the tracker has added by then)."""
     return int(quiet_mask(imu.reshape(-1, 18)[:k + 1]).sum())

@@ -279,7 +279,11 @@ class MountTracker:
     One sample at a time on the 60 Hz path: each of the six (band, sensor) vectors is corrected and
     turned by one affine map, A (v - c), with A the mount's rotation times the device's scale or iron
     matrix (rebuilt when the mount changes): the same arithmetic as ``DeviceCalibration.correct``
-    then ``canonical``, in one small batched product."""
+    then ``canonical``, in one small batched product.
+
+    A refit (about 0.25 ms, against 15 us for a pose) waits for ``settle``, which a stream calls
+    once its prediction is out, so that it never lands on a sample's latency; a stream that never
+    settles has it done before the next pose is added (the mount then changes one sample later)."""
 
     def __init__(self, device: DeviceCalibration, fixed: Mount | None = None, refit_every: int = 30) -> None:
         if tuple(IMU_CHANNELS[:9]) != tuple(f"{BANDS[0]}_{s}_{a}" for s in ("gyro", "accel", "mag") for a in "xyz"):
@@ -289,6 +293,7 @@ class MountTracker:
         self.learning = fixed is None
         self.refit_every = refit_every
         self._fitted_at = 0
+        self._refit_due = False
         self.refused = 0  # refits whose poses did not agree on a mount (the nominal one kept)
         bands = [device.bands[band] for band in BANDS]
         # (2, 3, 3, 1) offsets and (2, 3, 3, 3) matrices per [band, sensor]: v -> matrix @ (v - offset)
@@ -309,6 +314,7 @@ class MountTracker:
         """Take one (18,) raw sample: its pose joins the fit where both bands are still."""
         if not self.learning:
             return
+        self.settle()
         blocks = np.asarray(raw, dtype=np.float64).reshape(2, 3, 3)
         turning = blocks[:, 0] ** 2
         if not (turning.sum(axis=1) < QUIET_RAD_S**2).all() or not np.isfinite(blocks).all():
@@ -320,9 +326,23 @@ class MountTracker:
         self.statistic.poses += 1
         if self.statistic.poses >= MIN_POSES and self.statistic.poses - self._fitted_at >= self.refit_every:
             self._fitted_at = self.statistic.poses
-            self._working = _gauss_newton_step(self.statistic.moments, *self._working)
-            self._use(self.statistic.checked(*self._working))
-            self.refused += not self.mount.fitted
+            self._refit_due = True
+
+    @property
+    def refit_due(self) -> bool:
+        """Whether the last pose made a refit due that ``settle`` has not yet done."""
+        return self._refit_due
+
+    def settle(self) -> bool:
+        """Do the refit the last pose made due, if any (True): one Gauss-Newton step of the working
+        fit over every pose so far, which becomes the mount if it passes the batch fit's check."""
+        if not self._refit_due:
+            return False
+        self._refit_due = False
+        self._working = _gauss_newton_step(self.statistic.moments, *self._working)
+        self._use(self.statistic.checked(*self._working))
+        self.refused += not self.mount.fitted
+        return True
 
     def canonical(self, raw: np.ndarray) -> np.ndarray:
         """(18,) raw -> float32 in the nominal mount's frames, with the current mount."""

@@ -170,6 +170,17 @@ class Pipeline:
                 self.counters["sink_errors"] += 1
         if self.on_message is not None:
             self.on_message(message, self.truth)
+        self._settle()
+
+    def _settle(self) -> None:
+        """What the predictor can do once the prediction is out (a refit of the bands' mount): off the
+        sample's latency. A failure there is the predictor's, counted as one, and never stops the loop."""
+        try:
+            self.predictor.settle()
+        except Exception:
+            self.counters["predictor_errors"] += 1
+            if self.counters["predictor_errors"] == 1:
+                log.exception("predictor failed after a sample; counting further failures silently")
 
     def all_counters(self) -> Counter[str]:
         merged = Counter(self.counters)

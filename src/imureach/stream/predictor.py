@@ -219,8 +219,19 @@ class StreamingPredictor:
     @property
     def mount(self) -> Mount | None:
         """The bands' mount the wrist model reads them by, as learnt so far (``Mount.fitted`` False:
-        still the nominal one); None for a model that reads the bands as they come."""
-        return None if self._mount is None else self._mount.mount
+        still the nominal one), a refit that was due included; None for a model that reads the
+        bands as they come."""
+        if self._mount is None:
+            return None
+        self.settle()
+        return self._mount.mount
+
+    def settle(self) -> None:
+        """The work that can wait until a sample's prediction is out (the pipeline calls this after
+        publishing it): a refit of the bands' mount that the sample made due. Where nobody calls it,
+        the next sample does it first."""
+        if self._mount is not None:
+            self._count_refusal(self._mount.settle)
 
     @property
     def reach(self) -> int:
@@ -389,9 +400,13 @@ class StreamingPredictor:
         return wrist, onset
 
     def _observe_mount(self, values: np.ndarray) -> None:
-        """The sample joins the mount's fit; refits that keep refusing are said once."""
+        """The sample joins the mount's fit (after any refit still due)."""
+        self._count_refusal(lambda: self._mount.observe(values))
+
+    def _count_refusal(self, work) -> None:
+        """Run the tracker's ``work``; refits that keep refusing are counted and said once."""
         refused = self._mount.refused
-        self._mount.observe(values)
+        work()
         if self._mount.refused > refused:
             self.counters["mount_refused"] += 1
             if self._mount.refused == MOUNT_REFUSALS_TOLD:
