@@ -92,3 +92,14 @@ def test_too_few_samples_at_rest_are_refused(campaign):
     assert str(error.value) == (
         f"the device's calibration needs at least {MIN_QUIET_SAMPLES} samples at rest (both bands turning slower "
         "than 10 deg/s), got 0: record more reaches (each begins and ends at rest)")
+
+
+@pytest.mark.parametrize("damage", ["zeros", "nan"])
+def test_a_damaged_calibration_vector_is_refused(damage: str) -> None:
+    values = DeviceCalibration({band: BandCalibration.identity() for band in BANDS}).to_vector()
+    values = np.zeros_like(values) if damage == "zeros" else np.where(np.arange(values.size) == 4, np.nan, values)
+    with pytest.raises(InputError) as error:
+        DeviceCalibration.from_vector(values)
+    assert str(error.value) == (
+        "a band's calibration is damaged (numbers not finite, an accelerometer scale <= 0 or a singular magnetometer "
+        "matrix): the checkpoint's device_calibration was not written by imureach's training; retrain the model")

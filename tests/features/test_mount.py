@@ -181,3 +181,16 @@ def test_a_refit_waits_for_settle_and_a_stream_that_never_settles_reads_the_same
         np.testing.assert_array_equal(unsettled.canonical(sample), read)
     assert refits == (settled.statistic.poses - MIN_POSES) // settled.refit_every + 1
     assert not settled.settle()  # nothing due twice
+
+
+def test_damaged_poses_never_give_a_fitted_mount():
+    """NaN moments (a pose with NaN in it) fail every check: the nominal mount, not a NaN one."""
+    statistic = MountStatistic()
+    statistic.poses = MIN_POSES
+    statistic.moments[:] = np.nan
+    mount = statistic.checked(*_axes_of(Mount()))
+    assert not mount.fitted and np.isfinite(mount.hinge).all() and np.isfinite(mount.forearm).all()
+
+
+def _axes_of(mount: Mount):
+    return mount.hinge, mount.forearm

@@ -255,10 +255,10 @@ def test_selection_is_validated() -> None:
 
 # --- early stopping ----------------------------------------------------------------------------
 
-@pytest.mark.parametrize(("selection", "trained"), [("every_epoch", 3), ("after_curriculum", 6)])
+@pytest.mark.parametrize(("selection", "trained"), [("every_epoch", 4), ("after_curriculum", 6)])
 def test_patience_stops_the_run_where_its_rule_stopped_improving(selection: str, trained: int) -> None:
-    """SELECTION_VAL with patience 2: every_epoch keeps epoch 1 and stops after 3; the paper's rule
-    counts only the epochs after the curriculum completes (epoch 2): its epoch 4, then 5 and 6 worse."""
+    """SELECTION_VAL with patience 2, the curriculum complete at epoch 2: every_epoch keeps epoch 1
+    and stops 2 epochs after the completion; the paper's rule keeps epoch 4, then 5 and 6 are worse."""
     cfg = dataclasses.replace(selection_config(selection), epochs=8, patience=2)
     whole_task, whole_model = ScriptedTask(25, SELECTION_VAL + [99.0, 99.0]), ScriptedModel([40.0])
     whole = fit(whole_model, whole_task, dataclasses.replace(cfg, patience=0), progress=False)
@@ -286,3 +286,15 @@ def test_a_resumed_run_whose_patience_is_spent_trains_nothing(tmp_path) -> None:
     again = fit(ScriptedModel([10.0]), task, curriculum_off, state_dir=tmp_path / "state", progress=False)
     assert task.admitted_seen == []
     assert len(again.history) == 3 and again.best_val_mm == 70.0
+
+
+def test_patience_never_stops_a_run_inside_its_curriculum() -> None:
+    """Stage epochs without a better validation error (the learning rate reset by each advance) do not
+    end the run: it would be reported incomplete."""
+    cfg = dataclasses.replace(config(10, block=10, max_epochs_per_stage=5), selection="every_epoch", patience=1)
+    train = [80.0, 80.0, 40.0, 80.0, 40.0, 40.0]  # advance at epoch 3, complete at epoch 5 (25 steps)
+    task = ScriptedTask(25, [50.0, 60.0, 70.0, 80.0, 90.0, 95.0, 10.0])
+    result = fit(ScriptedModel(train), task, cfg, progress=False)
+    assert result.status == "complete"
+    assert [h["event"] for h in result.history] == ["stay", "stay", "advance", "stay", "completed", "stay"]
+    assert result.best_val_mm == 50.0  # epoch 1 kept; one epoch past the completion, then stopped

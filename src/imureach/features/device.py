@@ -53,6 +53,11 @@ class BandCalibration:
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (21,):
             raise InputError(f"a band's calibration is 21 numbers, got shape {values.shape}")
+        scale, iron = values[6:9], values[12:21].reshape(3, 3)
+        if not np.isfinite(values).all() or not (scale > 0).all() or not abs(np.linalg.det(iron)) > 1e-9:
+            raise InputError("a band's calibration is damaged (numbers not finite, an accelerometer scale <= 0 or a "
+                             "singular magnetometer matrix): the checkpoint's device_calibration was not written by "
+                             "imureach's training; retrain the model")
         return cls(values[0:3], values[3:6], values[6:9], values[9:12], values[12:21].reshape(3, 3))
 
     @classmethod

@@ -168,7 +168,7 @@ class MountStatistic:
             return Mount()
         rms = float(np.sqrt(max(_objective(self.moments, hinge, forearm), 0.0) / self.poses))
         tilt = max(_angle_deg(hinge, NOMINAL_HINGE), _angle_deg(forearm, NOMINAL_FOREARM))
-        if rms > FIT_TOLERANCE or tilt > MAX_TILT_DEG:
+        if not (rms <= FIT_TOLERANCE and tilt <= MAX_TILT_DEG):  # NaN (damaged poses) fails too
             return Mount()
         return Mount(hinge, forearm, self.poses, rms)
 

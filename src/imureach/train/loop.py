@@ -40,8 +40,8 @@ class TrainConfig:
     seed: int = 0
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     selection: str = "after_curriculum"  # which epoch's weights the run keeps (SELECTIONS; the paper's rule)
-    # early stopping: end the run once this many epochs that count for ``selection`` brought no better
-    # validation error than the kept one; 0 trains every epoch (the paper's runs)
+    # early stopping: end the run once this many epochs after the curriculum completes brought no better
+    # validation error than the one ``selection`` keeps; 0 trains every epoch (the paper's runs)
     patience: int = 0
 
     def without_curriculum(self):
@@ -182,7 +182,7 @@ def fit(
     bar = tqdm(range(start, config.epochs), desc=label, disable=not progress, unit="epoch", initial=start,
                total=config.epochs, leave=False)
     for epoch in bar:
-        if _patience_spent(best[config.selection], epoch, config.patience):
+        if _patience_spent(best[config.selection], history, curriculum, config.patience):
             break
         train_mm = _train_epoch(model, task, optimizer, curriculum.admitted, config, rng)
         admitted = curriculum.admitted
@@ -214,10 +214,15 @@ def fit(
     return result
 
 
-def _patience_spent(kept: Selection, epochs_done: int, patience: int) -> bool:
-    """Whether early stopping ends the run: ``patience`` epochs since the kept one (epochs before the
-    rule's first qualifying epoch never count: the curriculum's stages, for the paper's rule)."""
-    return patience > 0 and kept.epoch is not None and epochs_done - kept.epoch >= patience
+def _patience_spent(kept: Selection, history: list[dict[str, Any]], curriculum: ReverseCurriculum,
+                    patience: int) -> bool:
+    """Whether early stopping ends the run: ``patience`` epochs with no better one than the kept,
+    counted once the curriculum is complete (a stage's epochs never stop a run: it would end
+    "incomplete"), from the later of the kept epoch and the curriculum's completion."""
+    if patience == 0 or kept.epoch is None or curriculum.state is not State.COMPLETE:
+        return False
+    completed = next((h["epoch"] for h in history if h["event"] == Event.COMPLETED.value), 0)
+    return len(history) - max(kept.epoch, completed) >= patience
 
 
 def _result(history: list[dict[str, Any]], curriculum: ReverseCurriculum, best: dict[str, Selection],
