@@ -146,3 +146,29 @@ def test_a_persons_measures_scale_the_arm_and_move_the_shoulder(tiny_armvec: Che
     assert np.allclose(profile.value_m, [0.0, 0.0, SHOULDER_HEIGHT_FRACTION * 0.13], atol=1e-6)
     same = profile_from_body(armvec, "p1", trained)
     assert same.arm_scale == pytest.approx(1.0) and same.value_m is None
+
+
+def test_touches_are_read_by_the_mount_the_stream_of_their_donning_holds(tiny_mount_armvec, written_dataset,
+                                                                         monkeypatch) -> None:
+    """A model in the mount's frames: the touches' samples at rest fit the mount before they are read,
+    so the correction is the one a stream of that donning (which has learnt the mount) needs, not the
+    nominal mount's."""
+    from imureach.train.data import episode_arrays
+
+    test = episode_arrays(written_dataset, "test")
+    one = np.flatnonzero(test.donnings == test.donnings[0])[:5]
+    touches = [(str(test.target_cell[e]), test.imu[e]) for e in one]
+    learnt = _predictor(tiny_mount_armvec)
+    profile = fit_profile(learnt, tiny_mount_armvec, "p1", touches, 60.0, gate_m=1.0)
+    assert learnt.mount.fitted
+    streamed = _predictor(tiny_mount_armvec)  # a stream of the donning first, then the same touches
+    for _, imu in touches:
+        for k, values in enumerate(imu):
+            streamed.step(ImuSample(values=values, received_s=k / 60.0))
+        streamed.reset()
+    assert streamed.mount.fitted
+    after_stream = fit_profile(streamed, tiny_mount_armvec, "p1", touches, 60.0, gate_m=1.0)
+    np.testing.assert_allclose(profile.value_m, after_stream.value_m, atol=0.001)
+    monkeypatch.setattr(StreamingPredictor, "learn_mount", lambda self, imu: None)  # read by the nominal mount
+    nominal = fit_profile(_predictor(tiny_mount_armvec), tiny_mount_armvec, "p1", touches, 60.0, gate_m=1.0)
+    assert np.linalg.norm(np.subtract(nominal.value_m, after_stream.value_m)) > 0.003

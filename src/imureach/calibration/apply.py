@@ -102,7 +102,9 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     """The profile of ``participant`` from touches: (cell, (T, 18) IMU values of the reach to it and
     the hold there) each, or (cell, IMU values, (T, 9) sternum band readings or None) where the
     third band was worn (a model that reads it estimates with it). ``predictor`` runs
-    ``checkpoint``; it is left as it was.
+    ``checkpoint``; it is left as it was but for its mount (a model in the mount's frames), which
+    learns from the touches' samples at rest first: the touches are read by the mount a stream of
+    the same donning holds, so the correction is the one that stream needs.
 
     An armvec model that records its training body is corrected through the person's body: their
     measures (``body_m``) where given, or, with ``fit_body``, the body the touches measure
@@ -116,6 +118,8 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     space = space_for(wrist, space)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
+    for _, imu, _ in touches:
+        predictor.learn_mount(imu)
     if training_body_of(wrist) is not None and (body_m is not None or (fit_body and touch_slope_of(wrist) is not None)):
         return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
                                  gate_m, space, body_m)

@@ -226,6 +226,17 @@ class StreamingPredictor:
         self.settle()
         return self._mount.mount
 
+    def learn_mount(self, imu: np.ndarray) -> None:
+        """(N, 18) IMU values of this donning recorded outside the stream (a calibration session's):
+        their samples at rest join the mount's fit as streamed ones do, so that what is estimated from
+        them reads the bands by the mount the stream will hold. Nothing for a model that reads the
+        bands as they come."""
+        if self._mount is None:
+            return
+        for values in np.asarray(imu, dtype=np.float32).reshape(-1, len(IMU_CHANNELS)):
+            self._observe_mount(values)
+        self.settle()
+
     def settle(self) -> None:
         """The work that can wait until a sample's prediction is out (the pipeline calls this after
         publishing it): a refit of the bands' mount that the sample made due. Where nobody calls it,
