@@ -133,3 +133,26 @@ def test_the_mount_frame_needs_every_channel() -> None:
         ArmVecModelConfig(feature_set="accel", mount_frame=True)
     assert str(error.value) == ("armvec model: the mount frame is fitted from all three sensors of both bands; use "
                                 "feature_set 'all' (got 'accel') or drop mount_frame")
+
+
+def test_a_replay_learns_each_donnings_mount_afresh(exported: Checkpoint, small_dataset_dir) -> None:
+    """A replayed dataset's sessions are donnings: at each change the stream learns the mount anew
+    (the poses of two donnings together agree on no mount) and ends on the last donning's own fit."""
+    from imureach.data.dataset import read_dataset
+    from imureach.stream.pipeline import Pipeline
+    from imureach.stream.sources import ReplayConfig, ReplaySource
+
+    train = episode_arrays(read_dataset(small_dataset_dir), "train")
+    assert len(np.unique(train.donnings)) == 2
+    predictor = StreamingPredictor(exported, REPLAY)
+    counters = Pipeline(ReplaySource(ReplayConfig(dataset=small_dataset_dir, split="train")), predictor, []).run()
+    changes = int((train.donnings[1:] != train.donnings[:-1]).sum())
+    assert counters["new_donnings"] == changes >= 1 and counters["mount_refused"] == 0
+    since_change = train.imu[len(train.imu) - np.argmax(train.donnings[::-1] != train.donnings[-1]):]
+    samples = since_change.reshape(-1, 18)
+    poses = relative_rotations(mount_device(exported.model).correct(samples)[quiet_mask(samples)])
+    # the last donning's poses alone, as at its last refit (every 30 poses)
+    assert predictor.mount.fitted and len(poses) - 30 < predictor.mount.poses <= len(poses)
+    same = fit_mount(poses[:predictor.mount.poses])
+    assert _angle_deg(predictor.mount.hinge, same.hinge) < 0.05
+    assert _angle_deg(predictor.mount.forearm, same.forearm) < 0.05

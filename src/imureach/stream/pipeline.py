@@ -124,6 +124,10 @@ class Pipeline:
 
     def _boundary(self, boundary: Boundary) -> None:
         self.counters[f"boundary_{boundary.reason}"] += 1
+        donning = boundary.truth.get("donning")
+        if donning is not None and donning != self.truth.get("donning", donning):
+            self.counters["new_donnings"] += 1
+            self.predictor.new_donning()  # another session's bands: their mount is learnt afresh
         self.truth = boundary.truth
         self._pending_lost = 0
         self.predictor.reset()

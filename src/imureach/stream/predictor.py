@@ -4,6 +4,8 @@ H samples of the current reach exists) the reach's target out.
 It runs the same models on the same inputs as batch evaluation (the kind's batch ``predict`` in
 ``imureach.models.registry``), one sample at a time, the target model through its kind's stepper
 (``imureach.models.stepper``): a reach's prediction at its frame t equals the batch prediction at t.
+A wrist model in the mount's frames is the exception: the stream reads the bands by the mount
+learnt so far, batch by each donning's fit over all its samples (docs/streaming.md).
 Loads a checkpoint; imports no training code.
 """
 

@@ -29,7 +29,8 @@ from imureach.stream.sample import ImuSample
 
 @dataclass(frozen=True)
 class Boundary:
-    """The samples that follow start afresh; ``truth`` describes a replayed episode."""
+    """The samples that follow start afresh; ``truth`` describes a replayed episode (its
+    ``donning``, participant/session, changes where the bands were put on again)."""
 
     reason: str  # "episode" | "reconnect"
     truth: dict = field(default_factory=dict)
@@ -224,7 +225,9 @@ class ReplaySource:
         for episode, imu in enumerate(self._imu):
             yield Boundary("episode", {"episode_index": int(self._index.episode_index[episode]),
                                        "target_m": [float(v) for v in self._target[episode]],
-                                       "target_cell": str(self._index.target_cell[episode])})
+                                       "target_cell": str(self._index.target_cell[episode]),
+                                       # the bands put on once per participant and session (EpisodeArrays.donnings)
+                                       "donning": f"{self._index.participant[episode]}/{self._index.session[episode]}"})
             torso = [None] * len(imu) if self._torso is None else self._torso[episode]
             for values, sternum in zip(imu, torso):
                 if self.stop.is_set():
