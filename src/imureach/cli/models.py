@@ -67,8 +67,8 @@ def _train_common(p) -> None:
                    help="the epoch kept: the best held-out one after the curriculum completes (default, the "
                         "paper's rule) or over every epoch")
     p.add_argument("--patience", type=int, metavar="N",
-                   help="stop once N epochs that count for --selection bring no better validation error "
-                        "(default 0: every epoch)")
+                   help="stop once N epochs after the curriculum completes bring no better validation error "
+                        "than the one --selection keeps (default 0: every epoch)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last epoch")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
