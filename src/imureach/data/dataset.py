@@ -55,6 +55,17 @@ class EpisodeIndex:
     def __len__(self) -> int:
         return len(self.episode_index)
 
+    @property
+    def donnings(self) -> np.ndarray:
+        """(E,) str: each episode's donning (donning_labels)."""
+        return donning_labels(self.participant, self.session)
+
+
+def donning_labels(participant: np.ndarray, session: np.ndarray) -> np.ndarray:
+    """(E,) str: each episode's donning, participant and session ("p1/3"): the bands are put on
+    once per donning, so a mount is fitted per donning (imureach.features.mount)."""
+    return np.char.add(np.char.add(np.asarray(participant).astype(str), "/"), np.asarray(session).astype(str))
+
 
 @dataclass(frozen=True)
 class Dataset:

@@ -89,21 +89,10 @@ def _shortest_rotation(source: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def attitude(accel: np.ndarray, mag: np.ndarray) -> np.ndarray:
     """(..., 3, 3) sensor-to-earth rotations (east, north, up) from corrected accel and mag at rest."""
-    up = accel / np.sqrt((accel**2).sum(axis=-1, keepdims=True))
-    east = _cross(mag, up)
-    east /= np.sqrt((east**2).sum(axis=-1, keepdims=True))
-    out = np.empty(up.shape[:-1] + (3, 3))
-    out[..., 0, :], out[..., 1, :], out[..., 2, :] = east, _cross(up, east), up
-    return out
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """np.cross written out (the same values, several times quicker on one sample's vectors):
-    a x b = a[1:2:0] * b[2:0:1] - a[2:0:1] * b[1:2:0], by rolling the axes."""
-    return a[..., _NEXT] * b[..., _LAST] - a[..., _LAST] * b[..., _NEXT]
-
-
-_NEXT, _LAST = [1, 2, 0], [2, 0, 1]
+    up = accel / np.linalg.norm(accel, axis=-1, keepdims=True)
+    east = np.cross(mag, up)
+    east /= np.linalg.norm(east, axis=-1, keepdims=True)
+    return np.stack([east, np.cross(up, east), up], axis=-2)
 
 
 def _attitude_one(accel: list[float], mag: list[float]) -> tuple[tuple[float, ...], ...]:

@@ -151,9 +151,7 @@ class Pipeline:
         except StreamError:
             raise
         except Exception:  # a model or runtime failure must not stop the loop: count, log once, go on
-            self.counters["predictor_errors"] += 1
-            if self.counters["predictor_errors"] == 1:
-                log.exception("predictor failed on a sample; counting further failures silently")
+            self._predictor_failed("on a sample")
             self._waiting("a prediction (the model fails on the samples)")
             return
         self._last_received_s, self._warmed = sample.received_s, False
@@ -182,9 +180,13 @@ class Pipeline:
         try:
             self.predictor.settle()
         except Exception:
-            self.counters["predictor_errors"] += 1
-            if self.counters["predictor_errors"] == 1:
-                log.exception("predictor failed after a sample; counting further failures silently")
+            self._predictor_failed("after a sample")
+
+    def _predictor_failed(self, when: str) -> None:
+        """Count a predictor failure (inside an except block); the first one is logged with its traceback."""
+        self.counters["predictor_errors"] += 1
+        if self.counters["predictor_errors"] == 1:
+            log.exception("predictor failed %s; counting further failures silently", when)
 
     def all_counters(self) -> Counter[str]:
         merged = Counter(self.counters)

@@ -215,6 +215,7 @@ class ReplaySource:
         self._torso = dataset.torso(config.split) if dataset.has_torso else None  # (E, T, 9) float32
         self._target = dataset.frames(("target_x", "target_y", "target_z"), config.split)[:, 0]
         self._index = dataset.episodes(config.split)
+        self._donnings = self._index.donnings  # the bands put on once per participant and session
         if config.episodes is not None:
             self._imu = self._imu[: config.episodes]
 
@@ -226,8 +227,7 @@ class ReplaySource:
             yield Boundary("episode", {"episode_index": int(self._index.episode_index[episode]),
                                        "target_m": [float(v) for v in self._target[episode]],
                                        "target_cell": str(self._index.target_cell[episode]),
-                                       # the bands put on once per participant and session (EpisodeArrays.donnings)
-                                       "donning": f"{self._index.participant[episode]}/{self._index.session[episode]}"})
+                                       "donning": str(self._donnings[episode])})
             torso = [None] * len(imu) if self._torso is None else self._torso[episode]
             for values, sternum in zip(imu, torso):
                 if self.stop.is_set():

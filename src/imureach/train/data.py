@@ -6,7 +6,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from imureach.data.dataset import Dataset
+from imureach.data.dataset import Dataset, donning_labels
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import InputError
 from imureach.models.body import body_of
@@ -30,9 +30,8 @@ class EpisodeArrays:
 
     @property
     def donnings(self) -> np.ndarray:
-        """(E,) str: each episode's donning, participant and session ("p1/3"): the bands are put on
-        once per donning, so a mount is fitted per donning (imureach.features.mount)."""
-        return np.char.add(np.char.add(self.participant.astype(str), "/"), self.session.astype(str))
+        """(E,) str: each episode's donning (imureach.data.dataset.donning_labels)."""
+        return donning_labels(self.participant, self.session)
 
     @property
     def final_wrist(self) -> np.ndarray:
