@@ -22,6 +22,7 @@ from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
 from imureach.features.mount import Mount, MountTracker
+from imureach.models.armvec.board_lean import BoardLean
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
@@ -65,9 +66,10 @@ class PredictorConfig:
     # (kind "armvec"): the one run-time input that replaces the model's own estimate
     # (calibration, a torso band); None: the model's estimate. Refused for a model without one
     shoulder_m: tuple[float, float, float] | None = None
-    # a given shoulder (shoulder_m, a profile, hand-overs) is its place at the reach's start; where
-    # the wrist model estimates the trunk's lean from the torso band (ArmVecModelConfig.trunk_lean),
-    # add the lean since then (False: the given place all through the reach)
+    # a given shoulder (shoulder_m, a profile, hand-overs) is its place at the reach's start: add the
+    # trunk's lean since then, where the wrist model estimates it from the torso band
+    # (ArmVecModelConfig.trunk_lean), else the board's once the hand has stopped
+    # (imureach.models.armvec.board_lean); False: the given place all through the reach
     trunk_lean: bool = True
     # the participant's (height, upper arm, forearm), m, for a wrist model with body inputs
     # (imureach.models.body); None: the model's reference body (its training mean). Refused for
@@ -150,6 +152,8 @@ class StreamingPredictor:
         self._torso: np.ndarray | None = None  # (9,) the current sample's torso reading; None: absent
         lean = getattr(self.wrist_model.model, "lean", None) if self.wrist_model else None
         self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
+        # where no torso band's lean is at hand: the board's, at the reach's end (None: none)
+        self._board_lean = BoardLean(self.board) if config.trunk_lean and self.shoulder_m is not None else None
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
         self.offset_m: np.ndarray | None = None  # (3,) m added to the outputs (set_offset); None: none
@@ -293,6 +297,8 @@ class StreamingPredictor:
         self._held_extras: tuple[np.ndarray, ...] = ()  # the distribution with the held target
         self._last_extras: tuple[np.ndarray, ...] = ()
         self._detector.reset()
+        if self._board_lean is not None:
+            self._board_lean.reset()
         self._restart_target()
 
     def step(self, sample: ImuSample) -> Prediction:
@@ -375,6 +381,8 @@ class StreamingPredictor:
             return True
         self._history_start = self._count
         self._lean_start = None  # the reach (onset none) or the rest (detect) begins again after the gap
+        if self._board_lean is not None:
+            self._board_lean.reset()  # whether the hand stayed still through the gap is not known
         self._held = self._last_target = None
         if self._reach_start is not None:
             self._reach_start = self._count if self.config.onset == "none" else None
@@ -396,6 +404,9 @@ class StreamingPredictor:
         if self._mount is not None:
             self._observe_mount(values)
         wrist = self._wrist_of(values) if self._wrist is not None else None
+        if self._board_lean is not None:
+            self._board_lean.observe(values)
+            wrist = self._with_board_lean(wrist)
         if self._stepper is not None:
             raw = values[self._raw_index] if self._raw_index is not None else None
             self._stepper.push(assemble_inputs(self._target_config, raw, wrist))
@@ -443,11 +454,32 @@ class StreamingPredictor:
             shoulder = shoulder + lean
         return shoulder + np.float32(self.arm_scale) * arm
 
+    def _with_board_lean(self, wrist: np.ndarray | None) -> np.ndarray | None:
+        """The wrist of a given shoulder moved onto the board's plane once the hand has stopped,
+        where no torso band's lean was added (the stream's own samples only: a calibration's
+        estimate, wrist_estimate, is the shoulder plus the arm vector)."""
+        if wrist is None or not np.isfinite(self.shoulder_m).all() or self._torso_lean_at_hand():
+            return wrist
+        return self._board_lean.wrist(self.shoulder_m, wrist, self._arm_length_m())
+
+    def _arm_length_m(self) -> float | None:
+        """m: the person's upper arm + forearm, for a model that knows it: their body where the model
+        reads one, else its training body's times the arm scale (None: a checkpoint without it)."""
+        if self.body_m is not None:
+            return float(self.body_m[1] + self.body_m[2])
+        metrics = self.wrist_model.metrics if isinstance(self.wrist_model.metrics, dict) else {}
+        trained = metrics.get("training_body_m")
+        return None if not trained else float(self.arm_scale * (trained[1] + trained[2]))
+
+    def _torso_lean_at_hand(self) -> bool:
+        """Whether the current sample's lean comes from the torso band: an estimator, its reading and
+        the reading it is measured from."""
+        return self._lean is not None and self._torso is not None and self._lean_start is not None
+
     def _trunk_lean(self) -> np.ndarray | None:
         """(3,) m: the trunk's lean since the reach's start, for a given shoulder; None where there
         is none to add (the model's own shoulder, no estimator, no torso reading or start)."""
-        if (self._lean is None or self._torso is None or self._lean_start is None
-                or not np.isfinite(self.shoulder_m).all()):
+        if not self._torso_lean_at_hand() or not np.isfinite(self.shoulder_m).all():
             return None
         return self._lean.predict(self._torso, self._lean_start).astype(np.float32)
 
