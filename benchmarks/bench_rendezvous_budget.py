@@ -12,6 +12,9 @@ Conditions, each a run of `imureach rendezvous`:
 - known: the measures' arm scale and each reach's true shoulder at its start (`--shoulder-known`);
 - tracked: the measures' arm scale and the true shoulder at every sample (`--shoulder-tracked`).
 
+A given shoulder (calibrated, known) moves with the trunk's lean: with two bands the board's at the
+reach's end (imureach.models.armvec.board_lean); both also run without it (`--no-trunk-lean`).
+
 With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
 it) runs the own, measured, calibrated and known conditions too (the participants wear the band),
 the last two with and without the lean added to the given shoulder, and calibrated without leaving
@@ -48,13 +51,16 @@ CONDITIONS = {
     "known": {"measured_body": True, "shoulder": "known"},
     "tracked": {"measured_body": True, "shoulder": "tracked"},
 }
-# with the sternum band: a given shoulder moves with the trunk's lean the model estimates from it;
-# "no lean" keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`); "no turns":
+# a given shoulder moves with the trunk's lean: the one the model estimates from the sternum band,
+# or, two bands, the board's at the reach's end (imureach.models.armvec.board_lean); "no lean"
+# keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`); "no turns":
 # self-calibration follows stances by hand-overs alone, not by the trunk's turn at a reach's start
 # too (OnlineConfig.new_stance_turn_deg None)
-TORSO_CONDITIONS = {"own": {}, "measured": {}, "calibrated": {}, "calibrated, no lean": {"trunk_lean": False},
-                    "calibrated, no turns": {"online": "no turns"}, "known": {},
-                    "known, no lean": {"trunk_lean": False}}
+VARIANTS = {"calibrated, no lean": {"trunk_lean": False}, "calibrated, no turns": {"online": "no turns"},
+            "known, no lean": {"trunk_lean": False}}
+TWO_BAND_CONDITIONS = ("own", "measured", "calibrated", "calibrated, no lean", "known", "known, no lean", "tracked")
+TORSO_CONDITIONS = ("own", "measured", "calibrated", "calibrated, no lean", "calibrated, no turns", "known",
+                    "known, no lean")
 # the goals, p1 / p2 / p3, %: with the shoulder prior (measures or not), and with the shoulder known
 # or calibrated
 GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "calibrated": (90, 85, 85), "known": (90, 85, 85)}
@@ -93,7 +99,7 @@ def _study(model: str, condition: str, torso: bool, reaches: int, folder: str, s
     torch.set_num_threads(1)
     started = time.perf_counter()
     base = condition.split(",")[0]
-    changes = dict(TORSO_CONDITIONS[condition]) if torso else {}
+    changes = dict(VARIANTS.get(condition, {}))
     if changes.get("online") == "no turns":
         from imureach.calibration.online import OnlineConfig
 
@@ -160,7 +166,9 @@ def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
              "estimate; measured = the person's measures; calibrated = measures + self-calibration from the "
              "hand-overs; known = measures' "
              "arm scale + each reach's true shoulder at its start; tracked = the same + the true shoulder at every "
-             "sample (the trunk's lean too); *no lean*: the torso band's lean not added to a given shoulder; *no "
+             "sample (the trunk's lean too); *no lean*: no lean added to a given shoulder (the torso band's, or with "
+             "two bands the board's at the reach's end: the line from the shoulder along the arm to the hand's "
+             "plane); *no "
              "turns*: self-calibration leaves a stance only where a hand-over disagrees, not where the torso band "
              "sees the trunk turned at a reach's start. Studies: "
              + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
@@ -197,11 +205,12 @@ def findings(runs: list[dict]) -> list[str]:
         gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(two_band[condition], p)):+.1f}"
                           for p in PARTICIPANTS)
         lines.append(f"- With the torso band minus without, {condition} (points): {gains}.")
-    for condition in (c for c in torso if f"{c}, no lean" in torso):
-        plain = torso[f"{condition}, no lean"]
-        gains = ", ".join(f"{p} {100 * (_success(torso[condition], p) - _success(plain, p)):+.1f}"
-                          for p in PARTICIPANTS)
-        lines.append(f"- The trunk's lean added to the given shoulder, {condition} (torso band; points): {gains}.")
+    for band, by_condition in (("two bands, the board's", two_band), ("torso band", torso)):
+        for condition in (c for c in by_condition if f"{c}, no lean" in by_condition):
+            plain = by_condition[f"{condition}, no lean"]
+            gains = ", ".join(f"{p} {100 * (_success(by_condition[condition], p) - _success(plain, p)):+.1f}"
+                              for p in PARTICIPANTS)
+            lines.append(f"- The trunk's lean added to the given shoulder, {condition} ({band}; points): {gains}.")
     if "calibrated" in torso and "calibrated, no turns" in torso:
         plain = torso["calibrated, no turns"]
         gains = ", ".join(f"{p} {100 * (_success(torso['calibrated'], p) - _success(plain, p)):+.1f}"
@@ -238,7 +247,7 @@ def main() -> None:
         with ProcessPoolExecutor(max_workers=2) as pool:
             bands = [False, True] if args.torso else [False]
             models = dict(zip(bands, pool.map(_train, [folder] * len(bands), bands)))
-            plan = [(c, False, seed) for c in CONDITIONS for seed in seeds] + (
+            plan = [(c, False, seed) for c in TWO_BAND_CONDITIONS for seed in seeds] + (
                 [(c, True, seed) for c in TORSO_CONDITIONS for seed in seeds] if args.torso else [])
             runs = list(pool.map(_study, [models[t] for _, t, _ in plan], [c for c, _, _ in plan],
                                  [t for _, t, _ in plan], [args.reaches] * len(plan), [folder] * len(plan),
