@@ -14,6 +14,8 @@ Conditions, each a run of `imureach rendezvous`:
 
 A given shoulder (calibrated, known) moves with the trunk's lean: with two bands the board's at the
 reach's end (imureach.models.armvec.board_lean); both also run without it (`--no-trunk-lean`).
+"measured, held" holds the model's own shoulder through each reach from its rest and moves it by
+the lean as a given one (`--hold-shoulder`).
 
 With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
 it) runs the own, measured, calibrated and known conditions too (the participants wear the band),
@@ -56,14 +58,18 @@ CONDITIONS = {
 # keeps it where it was at the reach's start (`rendezvous --no-trunk-lean`); "no turns":
 # self-calibration follows stances by hand-overs alone, not by the trunk's turn at a reach's start
 # too (OnlineConfig.new_stance_turn_deg None)
-VARIANTS = {"calibrated, no lean": {"trunk_lean": False}, "calibrated, no turns": {"online": "no turns"},
-            "known, no lean": {"trunk_lean": False}}
-TWO_BAND_CONDITIONS = ("own", "measured", "calibrated", "calibrated, no lean", "known", "known, no lean", "tracked")
-TORSO_CONDITIONS = ("own", "measured", "calibrated", "calibrated, no lean", "calibrated, no turns", "known",
-                    "known, no lean")
+# "held": the model's own shoulder held through each reach from its rest, and moved by the lean
+# (`rendezvous --hold-shoulder`)
+VARIANTS = {"measured, held": {"hold_shoulder": True}, "calibrated, no lean": {"trunk_lean": False},
+            "calibrated, no turns": {"online": "no turns"}, "known, no lean": {"trunk_lean": False}}
+TWO_BAND_CONDITIONS = ("own", "measured", "measured, held", "calibrated", "calibrated, no lean", "known",
+                       "known, no lean", "tracked")
+TORSO_CONDITIONS = ("own", "measured", "measured, held", "calibrated", "calibrated, no lean", "calibrated, no turns",
+                    "known", "known, no lean")
 # the goals, p1 / p2 / p3, %: with the shoulder prior (measures or not), and with the shoulder known
 # or calibrated
-GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "calibrated": (90, 85, 85), "known": (90, 85, 85)}
+GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "measured, held": (60, 55, 55), "calibrated": (90, 85, 85),
+         "known": (90, 85, 85)}
 
 
 def _train(folder: str, torso: bool) -> str:
@@ -170,7 +176,8 @@ def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
              "two bands the board's at the reach's end: the line from the shoulder along the arm to the hand's "
              "plane); *no "
              "turns*: self-calibration leaves a stance only where a hand-over disagrees, not where the torso band "
-             "sees the trunk turned at a reach's start. Studies: "
+             "sees the trunk turned at a reach's start; *held*: the model's own shoulder held through each reach at "
+             "its mean over the rest before it (0.15 s) and moved by the lean. Studies: "
              + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
              + " (all seeds; 2 shared cores).", "",
              "| wrist model | condition | participant | predictive | per seed | reactive | from 2nd | end error |",
@@ -211,6 +218,11 @@ def findings(runs: list[dict]) -> list[str]:
             gains = ", ".join(f"{p} {100 * (_success(by_condition[condition], p) - _success(plain, p)):+.1f}"
                               for p in PARTICIPANTS)
             lines.append(f"- The trunk's lean added to the given shoulder, {condition} ({band}; points): {gains}.")
+    for band, by_condition in (("two bands", two_band), ("torso band", torso)):
+        if "measured" in by_condition and "measured, held" in by_condition:
+            held, plain = by_condition["measured, held"], by_condition["measured"]
+            gains = ", ".join(f"{p} {100 * (_success(held, p) - _success(plain, p)):+.1f}" for p in PARTICIPANTS)
+            lines.append(f"- The own shoulder held through the reach, measured ({band}; points): {gains}.")
     if "calibrated" in torso and "calibrated, no turns" in torso:
         plain = torso["calibrated, no turns"]
         gains = ", ".join(f"{p} {100 * (_success(torso['calibrated'], p) - _success(plain, p)):+.1f}"

@@ -113,7 +113,11 @@ def _add_stream(commands) -> None:
                    "wrist model (default: the model's own estimate)")
     p.add_argument("--no-trunk-lean", action="store_true",
                    help="keep a given shoulder (--shoulder, a profile, hand-overs) where it is through a reach, not "
-                        "moved with the trunk's lean that a torso model estimates")
+                        "moved with the trunk's lean (a torso model's estimate; two bands: the board's once the "
+                        "hand has stopped)")
+    p.add_argument("--hold-shoulder", action="store_true",
+                   help="without a given shoulder, hold the armvec model's own estimate through each reach at its "
+                        "mean over the rest before it, moved with the trunk's lean as a given one is")
     _body_options(p)
     p.add_argument("--profile", type=Path, metavar="FILE", help="the participant's profile from `imureach calibrate` "
                    "(their correction to this model; refused for another model or, with --participant, person)")
@@ -248,7 +252,7 @@ def _run_stream(args: argparse.Namespace) -> int:
     checkpoint = load_checkpoint(args.model)
     config = PredictorConfig(runtime=args.runtime, onset=args.onset, onnx_threads=args.threads,
                              shoulder_m=_shoulder(args.shoulder), body_m=_stream_body(args, checkpoint),
-                             trunk_lean=not args.no_trunk_lean)
+                             trunk_lean=not args.no_trunk_lean, hold_shoulder=args.hold_shoulder)
     predictor = StreamingPredictor(checkpoint, config)
     if args.learn_from is not None and args.profile is None:
         raise InputError("--learn-from needs --profile FILE, the profile it corrects (`imureach calibrate --touches 0` "

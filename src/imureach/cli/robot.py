@@ -89,7 +89,11 @@ def _add_rendezvous(commands) -> None:
                         "`train wrist --kind armvec --torso-inputs`); the same reaches otherwise")
     p.add_argument("--no-trunk-lean", action="store_true",
                    help="keep a given shoulder (calibration, hand-overs, --shoulder-known) where it was at the "
-                        "reach's start, not moved with the trunk's lean that a torso model estimates")
+                        "reach's start, not moved with the trunk's lean (a torso model's estimate; two bands: "
+                        "the board's once the hand has stopped)")
+    p.add_argument("--hold-shoulder", action="store_true",
+                   help="without a given shoulder, hold the armvec model's own estimate through each reach at its "
+                        "mean over the rest before it, moved with the trunk's lean as a given one is")
     _planner_options(p)
     _commit_options(p)
     from imureach.cli.view import add_rerun_option
@@ -113,7 +117,7 @@ def _run_rendezvous(args: argparse.Namespace) -> int:
                          touches=args.touches, correction=args.correction, self_calibrate=args.self_calibrate,
                          measured_body=args.measured_body, fit_body=args.fit_body, commit=_commit_config(args),
                          torso=args.torso,
-                         trunk_lean=not args.no_trunk_lean)
+                         trunk_lean=not args.no_trunk_lean, hold_shoulder=args.hold_shoulder)
     profiles = _profiles(args.profile or [])
     view = rerun_study_view(args.rerun)  # None without --rerun; a bad path is refused before any model is trained
     try:

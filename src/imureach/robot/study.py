@@ -75,6 +75,8 @@ class StudyConfig:
     # a given shoulder (calibration, hand-overs, "known") moves with the trunk's lean where the
     # wrist model estimates it from the torso band (PredictorConfig.trunk_lean); never "tracked"'s
     trunk_lean: bool = True
+    # the model's own shoulder held through each reach from its rest (PredictorConfig.hold_shoulder)
+    hold_shoulder: bool = False
 
     def __post_init__(self) -> None:
         if self.reaches < 1:
@@ -335,4 +337,4 @@ def make_predictor(checkpoint, config: StudyConfig, body_m: tuple[float, float, 
     ``body_m``: the participant's body, for a wrist model with body inputs."""
     lean = config.trunk_lean and config.shoulder != "tracked"  # a tracked shoulder has its lean already
     return StreamingPredictor(checkpoint, PredictorConfig(runtime=config.runtime, onset="none", body_m=body_m,
-                                                          trunk_lean=lean))
+                                                          trunk_lean=lean, hold_shoulder=config.hold_shoulder))

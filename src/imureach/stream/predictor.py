@@ -22,7 +22,7 @@ from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
 from imureach.features.mount import Mount, MountTracker
-from imureach.models.armvec.board_lean import BoardLean
+from imureach.models.armvec.board_lean import BoardLean, RestShoulder
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
@@ -39,6 +39,7 @@ ONSET_MODES = ("detect", "none")
 # onset "detect": the trunk lean's start reading follows the sternum band while the arm is still
 # with this weight per sample (about 0.25 s at 60 Hz): the rest before a reach, not one sample's noise
 LEAN_START_WEIGHT = 1.0 / 15.0
+HOLD_SHOULDER_S = 0.15  # PredictorConfig.hold_shoulder: the rest the own shoulder is held from (9 samples at 60 Hz)
 MOUNT_REFUSALS_TOLD = 10  # refused refits (30 poses each: 5 s at rest) before the stream says so
 log = logging.getLogger(__name__)
 
@@ -71,6 +72,12 @@ class PredictorConfig:
     # (ArmVecModelConfig.trunk_lean), else the board's once the hand has stopped
     # (imureach.models.armvec.board_lean); False: the given place all through the reach
     trunk_lean: bool = True
+    # the model's own shoulder (none given) held through each reach at its mean over the rest before
+    # it (the first HOLD_SHOULDER_S of the reach, onset "none"; the running mean while the arm is
+    # still, onset "detect"), and then moved with the trunk's lean as a given one is: where the person
+    # stands does not change within a reach, and a model that has seen one body reads a body never
+    # seen worse while the arm moves (docs/models.md). False: the estimate of each sample
+    hold_shoulder: bool = False
     # the participant's (height, upper arm, forearm), m, for a wrist model with body inputs
     # (imureach.models.body); None: the model's reference body (its training mean). Refused for
     # a model without body inputs
@@ -154,6 +161,11 @@ class StreamingPredictor:
         self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
         # where no torso band's lean is at hand: the board's, at the reach's end (None: none)
         self._board_lean = BoardLean(self.board) if config.trunk_lean and self.shoulder_m is not None else None
+        if config.hold_shoulder and self.shoulder_m is None:
+            raise StreamError("holding the shoulder needs a wrist model that keeps the shoulder separate (kind "
+                              "armvec); drop --hold-shoulder")
+        rest = round(HOLD_SHOULDER_S * self.sample_rate_hz)
+        self._rest_shoulder = RestShoulder(rest) if config.hold_shoulder else None  # the own shoulder, held
         self._torso_was_there = True  # whether the previous sample had it: a gap counts once, at its start
         self._told_two_band = False
         self.offset_m: np.ndarray | None = None  # (3,) m added to the outputs (set_offset); None: none
@@ -272,6 +284,7 @@ class StreamingPredictor:
         if self._wrist is None:
             raise StreamError("a plain LSTM has no wrist model to estimate the wrist with")
         saved, saved_torso, saved_start = self.shoulder_m, self._torso, self._lean_start
+        saved_rest, self._rest_shoulder = self._rest_shoulder, None  # this sample's shoulder, not a reach's held one
         try:
             if shoulder_m is not None:
                 self.set_shoulder(shoulder_m)
@@ -283,6 +296,7 @@ class StreamingPredictor:
             return np.asarray(self._wrist_of(np.asarray(values, np.float32)), np.float64)
         finally:
             self.shoulder_m, self._torso, self._lean_start = saved, saved_torso, saved_start
+            self._rest_shoulder = saved_rest
 
     def reset(self) -> None:
         """Forget the history: the next sample starts a new reach (onset "none") or waits for one."""
@@ -299,6 +313,8 @@ class StreamingPredictor:
         self._detector.reset()
         if self._board_lean is not None:
             self._board_lean.reset()
+        if self._rest_shoulder is not None:
+            self._rest_shoulder.reset()
         self._restart_target()
 
     def step(self, sample: ImuSample) -> Prediction:
@@ -383,6 +399,8 @@ class StreamingPredictor:
         self._lean_start = None  # the reach (onset none) or the rest (detect) begins again after the gap
         if self._board_lean is not None:
             self._board_lean.reset()  # whether the hand stayed still through the gap is not known
+        if self._rest_shoulder is not None:
+            self._rest_shoulder.reset()  # the rest before the next reach, as after a reset
         self._held = self._last_target = None
         if self._reach_start is not None:
             self._reach_start = self._count if self.config.onset == "none" else None
@@ -440,9 +458,9 @@ class StreamingPredictor:
 
     def _wrist_of(self, values: np.ndarray) -> np.ndarray:
         """(3,) m: the wrist model's estimate for one sample, its arm vector scaled by ``arm_scale``;
-        a given shoulder moved by the trunk's lean where the model estimates it."""
+        a given (or held) shoulder moved by the trunk's lean where the model estimates it."""
         lean = self._trunk_lean()
-        if self.arm_scale == 1.0:
+        if self.arm_scale == 1.0 and self._rest_shoulder is None:
             wrist = self._wrist(*self._wrist_inputs(values))[0][0]
             return wrist if lean is None else wrist + lean
         sample = self._wrist_inputs(values)[0]
@@ -450,17 +468,40 @@ class StreamingPredictor:
         shoulder = self.shoulder_m
         if not np.isfinite(shoulder).all():  # the model's own shoulder
             shoulder = self._wrist(sample, shoulder[None])[0][0] - arm
-        elif lean is not None:
+            if self._rest_shoulder is not None:
+                shoulder = self._hold_own(shoulder)
+        if lean is not None:
             shoulder = shoulder + lean
         return shoulder + np.float32(self.arm_scale) * arm
 
+    def _hold_own(self, shoulder: np.ndarray) -> np.ndarray:
+        """The own shoulder held through the reach: its mean over the rest before the reach (the
+        reach's first samples, onset "none"; while the arm is still, onset "detect")."""
+        rest = self._rest_shoulder
+        at_rest = (self._reach_samples() < rest.samples if self.config.onset == "none"
+                   else not self._detector.moving)
+        if at_rest or rest.mean_m is None:
+            rest.add(shoulder)
+        return rest.mean_m
+
+    def _fixed_shoulder(self) -> np.ndarray | None:
+        """(3,) m: the shoulder a reach keeps, which the trunk's lean moves: the given one, or the
+        own one held (hold_shoulder) once it has a rest; None: the model's own of each sample."""
+        if self.shoulder_m is not None and np.isfinite(self.shoulder_m).all():
+            return self.shoulder_m
+        return None if self._rest_shoulder is None else self._rest_shoulder.mean_m
+
     def _with_board_lean(self, wrist: np.ndarray | None) -> np.ndarray | None:
-        """The wrist of a given shoulder moved onto the board's plane once the hand has stopped,
-        where no torso band's lean was added (the stream's own samples only: a calibration's
-        estimate, wrist_estimate, is the shoulder plus the arm vector)."""
-        if wrist is None or not np.isfinite(self.shoulder_m).all() or self._torso_lean_at_hand():
+        """The wrist of a given (or held) shoulder moved onto the board's plane once the hand has
+        stopped, where no torso band's lean was added (the stream's own samples only: a
+        calibration's estimate, wrist_estimate, is the shoulder plus the arm vector). The plane is
+        the board's: the offset the sample's outputs get is added for it and taken off again."""
+        shoulder = self._fixed_shoulder()
+        if wrist is None or shoulder is None or self._torso_lean_at_hand():
             return wrist
-        return self._board_lean.wrist(self.shoulder_m, wrist, self._arm_length_m())
+        offset = np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
+        moved = self._board_lean.wrist(shoulder + offset, wrist + offset, self._arm_length_m())
+        return (moved - offset).astype(np.float32)
 
     def _arm_length_m(self) -> float | None:
         """m: the person's upper arm + forearm, for a model that knows it: their body where the model
@@ -479,7 +520,7 @@ class StreamingPredictor:
     def _trunk_lean(self) -> np.ndarray | None:
         """(3,) m: the trunk's lean since the reach's start, for a given shoulder; None where there
         is none to add (the model's own shoulder, no estimator, no torso reading or start)."""
-        if not self._torso_lean_at_hand() or not np.isfinite(self.shoulder_m).all():
+        if not self._torso_lean_at_hand() or self._fixed_shoulder() is None:
             return None
         return self._lean.predict(self._torso, self._lean_start).astype(np.float32)
 

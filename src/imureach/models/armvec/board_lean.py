@@ -125,3 +125,26 @@ class BoardLean:
         if point is None:
             return wrist_m
         return (wrist_m + weight * (point - wrist_m)).astype(np.asarray(wrist_m).dtype)
+
+
+class RestShoulder:
+    """A shoulder estimate held at its mean over a rest: the mean of the first ``samples`` added,
+    then a running mean over about that many (a stream that keeps adding while the arm is still)."""
+
+    def __init__(self, samples: int) -> None:
+        if samples < 1:
+            raise InputError(f"a rest of at least one sample, got {samples}")
+        self.samples = samples
+        self.reset()
+
+    def reset(self) -> None:
+        self.mean_m: np.ndarray | None = None  # (3,) m
+        self.count = 0
+
+    def add(self, shoulder_m: np.ndarray) -> None:
+        self.count += 1
+        shoulder = np.asarray(shoulder_m, np.float32)
+        if self.mean_m is None:
+            self.mean_m = shoulder.copy()
+        else:
+            self.mean_m = self.mean_m + np.float32(1.0 / min(self.count, self.samples)) * (shoulder - self.mean_m)
