@@ -85,3 +85,14 @@ def test_the_board_finds_the_simulated_trunks_lean_at_the_reach_end() -> None:
     assert np.percentile(without, 90) > 60  # the lean matters: far cells lean several cm
     assert np.median(with_board) < 25 and np.median(with_board) < 0.7 * np.median(without)
     assert np.percentile(with_board, 90) < 0.6 * np.percentile(without, 90)
+
+
+def test_one_samples_rest_is_the_quiet_mask_of_the_device_fit() -> None:
+    from imureach.features.device import quiet_mask
+
+    lean = BoardLean()
+    rng = np.random.default_rng(0)
+    for values in rng.normal(0.0, 0.12, (500, 18)).astype(np.float32):  # about the 10 deg/s threshold
+        before = lean.still
+        lean.observe(values)
+        assert (lean.still == before + 1) == bool(quiet_mask(values[None])[0])
