@@ -18,7 +18,7 @@ reach's end (imureach.models.armvec.board_lean); both also run without it (`--no
 the lean as a given one (`--hold-shoulder`).
 
 With ``--torso`` the armvec model that reads the sternum band (and estimates the trunk's lean from
-it) runs the own, measured, calibrated and known conditions too (the participants wear the band),
+it) runs the own, measured (and held), calibrated and known conditions too (the participants wear the band),
 the last two with and without the lean added to the given shoulder, and calibrated without leaving
 a stance where the band sees the trunk turned at a reach's start (hand-overs alone tell moves).
 Success within 60 mm, % [Wilson 95 % CI]; the share from the second reach of a stance on (a

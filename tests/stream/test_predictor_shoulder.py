@@ -18,7 +18,7 @@ from imureach.stream.predictor import PredictorConfig, StreamError, StreamingPre
 from imureach.stream.sample import ImuSample
 from imureach.train.data import episode_arrays
 
-REPLAY = PredictorConfig(onset="none")
+REPLAY = PredictorConfig(onset="none", trunk_lean=False)  # a stream's own lean aside, it predicts what batch does
 GIVEN = (0.05, -0.5, 0.42)
 
 

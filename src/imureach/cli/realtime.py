@@ -268,7 +268,8 @@ def _run_stream(args: argparse.Namespace) -> int:
           file=sys.stderr, flush=True)
     if predictor.shoulder_m is not None:
         place = ", ".join(f"{v:.3f}" for v in predictor.shoulder_m)
-        print(f"shoulder at {place} m (given)" if args.shoulder else "shoulder: the model's own estimate",
+        own = "shoulder: the model's own estimate" + (", held through each reach" if args.hold_shoulder else "")
+        print(f"shoulder at {place} m (given)" if args.shoulder else own,
               file=sys.stderr, flush=True)
     if predictor.body_m is not None:
         measures = ", ".join(f"{v:.3f}" for v in predictor.body_m)

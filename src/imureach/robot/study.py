@@ -72,8 +72,9 @@ class StudyConfig:
     # the participants wear the third band, on the sternum: its readings travel with every sample
     # (the arm's are those of the same reaches without it), for a wrist model that reads it
     torso: bool = False
-    # a given shoulder (calibration, hand-overs, "known") moves with the trunk's lean where the
-    # wrist model estimates it from the torso band (PredictorConfig.trunk_lean); never "tracked"'s
+    # a given shoulder (calibration, hand-overs, "known") moves with the trunk's lean: the torso
+    # band's where the wrist model estimates it, else the board's at the reach's end
+    # (PredictorConfig.trunk_lean); never "tracked"'s
     trunk_lean: bool = True
     # the model's own shoulder held through each reach from its rest (PredictorConfig.hold_shoulder)
     hold_shoulder: bool = False

@@ -4,8 +4,10 @@ H samples of the current reach exists) the reach's target out.
 It runs the same models on the same inputs as batch evaluation (the kind's batch ``predict`` in
 ``imureach.models.registry``), one sample at a time, the target model through its kind's stepper
 (``imureach.models.stepper``): a reach's prediction at its frame t equals the batch prediction at t.
-A wrist model in the mount's frames is the exception: the stream reads the bands by the mount
-learnt so far, batch by each donning's fit over all its samples (docs/streaming.md).
+The exceptions: a wrist model in the mount's frames (the stream reads the bands by the mount learnt
+so far, batch by each donning's fit over all its samples; docs/streaming.md); a given shoulder's
+lean from the board once the hand has stopped, and an own shoulder held through the reach
+(``PredictorConfig.trunk_lean``, ``hold_shoulder``), which only a stream applies.
 Loads a checkpoint; imports no training code.
 """
 
@@ -22,7 +24,7 @@ from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
 from imureach.features.mount import Mount, MountTracker
-from imureach.models.armvec.board_lean import BoardLean, RestShoulder
+from imureach.models.armvec.board_lean import BoardLean, RestShoulder, board_point
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
@@ -72,9 +74,10 @@ class PredictorConfig:
     # (ArmVecModelConfig.trunk_lean), else the board's once the hand has stopped
     # (imureach.models.armvec.board_lean); False: the given place all through the reach
     trunk_lean: bool = True
-    # the model's own shoulder (none given) held through each reach at its mean over the rest before
-    # it (the first HOLD_SHOULDER_S of the reach, onset "none"; the running mean while the arm is
-    # still, onset "detect"), and then moved with the trunk's lean as a given one is: where the person
+    # the model's own shoulder (none given) held through each reach at its mean over the reach's
+    # first HOLD_SHOULDER_S (onset "none": the episode begins at rest) or, onset "detect", its running
+    # mean while the arm is still away from the board, and then moved with the trunk's lean as a
+    # given one is: where the person
     # stands does not change within a reach, and a model that has seen one body reads a body never
     # seen worse while the arm moves (docs/models.md). False: the estimate of each sample
     hold_shoulder: bool = False
@@ -206,7 +209,10 @@ class StreamingPredictor:
         given = None if shoulder_m is None else tuple(float(v) for v in np.asarray(shoulder_m).reshape(-1))
         if given is not None and not (len(given) == 3 and np.isfinite(given).all()):
             raise InputError(f"shoulder_m must be three finite coordinates in m (x, y, z, board frame), got {given!r}")
+        was_given = self.shoulder_m is not None and bool(np.isfinite(self.shoulder_m).all())
         self.shoulder_m = _shoulder(self.wrist_model, given)
+        if was_given and given is None and self._rest_shoulder is not None:
+            self._rest_shoulder.reset()  # back to the own shoulder: held from its next rest, not an old one
 
     def set_offset(self, offset_m) -> None:
         """From the next sample on, add ``offset_m`` ((3,) m, board frame) to every wrist estimate and
@@ -469,20 +475,32 @@ class StreamingPredictor:
         if not np.isfinite(shoulder).all():  # the model's own shoulder
             shoulder = self._wrist(sample, shoulder[None])[0][0] - arm
             if self._rest_shoulder is not None:
-                shoulder = self._hold_own(shoulder)
+                shoulder = self._hold_own(shoulder, arm)
         if lean is not None:
             shoulder = shoulder + lean
         return shoulder + np.float32(self.arm_scale) * arm
 
-    def _hold_own(self, shoulder: np.ndarray) -> np.ndarray:
-        """The own shoulder held through the reach: its mean over the rest before the reach (the
-        reach's first samples, onset "none"; while the arm is still, onset "detect")."""
+    def _hold_own(self, shoulder: np.ndarray, arm: np.ndarray) -> np.ndarray:
+        """The own shoulder held through the reach: its mean over the reach's first samples (onset
+        "none"), or while the arm is still and not held out to the board (onset "detect": a hold at
+        the board is no rest); the sample's own until there is a rest to hold."""
         rest = self._rest_shoulder
-        at_rest = (self._reach_samples() < rest.samples if self.config.onset == "none"
-                   else not self._detector.moving)
-        if at_rest or rest.mean_m is None:
+        if self.config.onset == "none":
+            at_rest = self._reach_samples() < rest.samples
+        else:
+            at_rest = not self._detector.moving and not self._at_board(shoulder, arm)
+        if at_rest:
             rest.add(shoulder)
-        return rest.mean_m
+        return shoulder if rest.mean_m is None else rest.mean_m
+
+    def _at_board(self, shoulder: np.ndarray, arm: np.ndarray) -> bool:
+        """Whether the board's lean would move this sample's wrist (the hand held out to it)."""
+        if self._board_lean is None:
+            return False
+        offset = np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
+        wrist = shoulder + offset + np.float32(self.arm_scale) * arm
+        return board_point(shoulder + offset, wrist, self.board, self._board_lean.config,
+                           self._arm_length_m()) is not None
 
     def _fixed_shoulder(self) -> np.ndarray | None:
         """(3,) m: the shoulder a reach keeps, which the trunk's lean moves: the given one, or the
@@ -497,17 +515,20 @@ class StreamingPredictor:
         calibration's estimate, wrist_estimate, is the shoulder plus the arm vector). The plane is
         the board's: the offset the sample's outputs get is added for it and taken off again."""
         shoulder = self._fixed_shoulder()
-        if wrist is None or shoulder is None or self._torso_lean_at_hand():
+        if wrist is None or shoulder is None or self._torso_lean_at_hand() or self._board_lean.weight() == 0.0:
             return wrist
         offset = np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
-        moved = self._board_lean.wrist(shoulder + offset, wrist + offset, self._arm_length_m())
-        return (moved - offset).astype(np.float32)
+        shifted = wrist + offset
+        moved = self._board_lean.wrist(shoulder + offset, shifted, self._arm_length_m())
+        return wrist if moved is shifted else (moved - offset).astype(np.float32)
 
     def _arm_length_m(self) -> float | None:
-        """m: the person's upper arm + forearm, for a model that knows it: their body where the model
-        reads one, else its training body's times the arm scale (None: a checkpoint without it)."""
+        """m: the person's upper arm + forearm as the model has it, times the arm scale: the body a
+        model with body inputs reads (given, else its reference body), else its training body's.
+        None for a checkpoint that records no training body: the board's lean then checks no
+        extension (a rest pose held out in front of the body may then be taken for a reach's end)."""
         if self.body_m is not None:
-            return float(self.body_m[1] + self.body_m[2])
+            return float(self.arm_scale * (self.body_m[1] + self.body_m[2]))
         metrics = self.wrist_model.metrics if isinstance(self.wrist_model.metrics, dict) else {}
         trained = metrics.get("training_body_m")
         return None if not trained else float(self.arm_scale * (trained[1] + trained[2]))

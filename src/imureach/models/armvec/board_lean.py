@@ -94,7 +94,8 @@ def board_point(shoulder_m: np.ndarray, wrist_m: np.ndarray, board: Board = Boar
 class BoardLean:
     """A stream's lean from the board: counts the samples at rest since the hand last moved and
     moves the wrist of a given shoulder onto the board's plane along the arm's line once the hand
-    has stopped; nothing before the reach's first motion (the rest before it)."""
+    has stopped; nothing before the hand's first motion since the last reset (onset "none": the
+    rest before the reach; with onset detection the gates alone keep a rest pose off the board)."""
 
     def __init__(self, board: Board = Board(), config: BoardLeanConfig = BoardLeanConfig()) -> None:
         self.board, self.config = board, config
