@@ -77,9 +77,9 @@ class PredictorConfig:
     # the model's own shoulder (none given) held through each reach at its mean over the reach's
     # first HOLD_SHOULDER_S (onset "none": the episode begins at rest) or, onset "detect", its running
     # mean while the arm is still away from the board, and then moved with the trunk's lean as a
-    # given one is: where the person
-    # stands does not change within a reach, and a model that has seen one body reads a body never
-    # seen worse while the arm moves (docs/models.md). False: the estimate of each sample
+    # given one is: where the person stands does not change within a reach, and a model that has
+    # seen one body reads a body never seen worse while the arm moves (docs/models.md). False: the
+    # estimate of each sample
     hold_shoulder: bool = False
     # the participant's (height, upper arm, forearm), m, for a wrist model with body inputs
     # (imureach.models.body); None: the model's reference body (its training mean). Refused for
@@ -539,8 +539,9 @@ class StreamingPredictor:
         return self._lean is not None and self._torso is not None and self._lean_start is not None
 
     def _trunk_lean(self) -> np.ndarray | None:
-        """(3,) m: the trunk's lean since the reach's start, for a given shoulder; None where there
-        is none to add (the model's own shoulder, no estimator, no torso reading or start)."""
+        """(3,) m: the trunk's lean since the reach's start, for a given (or held) shoulder; None where
+        there is none to add (the model's own shoulder of each sample, no estimator, no torso
+        reading or start)."""
         if not self._torso_lean_at_hand() or self._fixed_shoulder() is None:
             return None
         return self._lean.predict(self._torso, self._lean_start).astype(np.float32)
