@@ -45,6 +45,9 @@ def test_stream_errors_name_the_fix(target_copy: Path, capsys: pytest.CaptureFix
     assert main(["stream", "--source", "serial:/dev/null", "--model", str(target_copy), "--protocol", "legacy",
                  "--legacy-units", "rpm,g,uT"]) == 2
     assert "LegacyUnits.gyro: unknown unit 'rpm'" in capsys.readouterr().err
+    assert main(["stream", "--source", "replay:x", "--model", str(target_copy), "--hold-shoulder"]) == 2
+    assert ("holding the shoulder needs a wrist model that keeps the shoulder separate (kind armvec); drop "
+            "--hold-shoulder") in capsys.readouterr().err
 
 
 @pytest.mark.hostile("unwritable output")
