@@ -68,6 +68,7 @@ TORSO_CONDITIONS = ("own", "measured", "measured, held", "calibrated", "calibrat
                     "known", "known, no lean")
 # the goals, p1 / p2 / p3, %: with the shoulder prior (measures or not), and with the shoulder known
 # or calibrated
+WAIT_GOAL = 0.6  # the predictive robot's waiting at most this share of the reactive one's
 GOALS = {"own": (60, 55, 55), "measured": (60, 55, 55), "measured, held": (60, 55, 55), "calibrated": (90, 85, 85),
          "known": (90, 85, 85)}
 
@@ -140,11 +141,23 @@ def pooled(runs: list[dict]) -> list[dict]:
                 summary[person][robot] = {"n": n, "successes": wins, "success": wins / n if n else 0.0,
                                           "ci95": list(_wilson(wins, n)),
                                           "target_error_mm_median": float(np.median(errors)) if errors else None}
+            summary[person]["wait_ratio"] = _pooled_wait_ratio([r["summary"][person]["paired_wait"] for r in group])
         later = {p: {k: sum(r["later"][p][k] for r in group) for k in ("successes", "n")} for p in PARTICIPANTS}
         per_seed = {r["seed"]: {p: r["summary"][p]["predictive"]["success"] for p in PARTICIPANTS} for r in group}
         out.append({"condition": condition, "torso": torso, "summary": summary, "later": later, "per_seed": per_seed,
                     "seconds": sum(r["seconds"] for r in group)})
     return out
+
+
+def _pooled_wait_ratio(waits: list[dict]) -> float | None:
+    """The predictive robot's mean waiting over the reactive one's on the reaches where both
+    succeeded, over every seed's such reaches together (None: none)."""
+    n = sum(w["n"] for w in waits)
+    if not n:
+        return None
+    predictive = sum(w["predictive_mean_s"] * w["n"] for w in waits if w["n"])
+    reactive = sum(w["reactive_mean_s"] * w["n"] for w in waits if w["n"])
+    return predictive / reactive if reactive > 0 else None
 
 
 def _wilson(successes: int, n: int) -> tuple[float, float]:
@@ -168,7 +181,9 @@ def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
              "in every condition. Success within 60 mm, % [Wilson 95 % CI] over the seeds' reaches together; "
              "*per seed*: the predictive robot's success in each seed's session; *from 2nd*: the predictive robot's "
              "success from the second reach of each stance on; *end error*: the predictive robot's target error "
-             "at the reach's end, median (the seeds' medians' median), mm. Conditions: own = the model's shoulder "
+             "at the reach's end, median (the seeds' medians' median), mm; *wait ratio*: the predictive robot's "
+             "mean waiting after the motion's end over the reactive robot's, on the reaches where both succeed "
+             "(goal at most 0.6). Conditions: own = the model's shoulder "
              "estimate; measured = the person's measures; calibrated = measures + self-calibration from the "
              "hand-overs; known = measures' "
              "arm scale + each reach's true shoulder at its start; tracked = the same + the true shoulder at every "
@@ -180,8 +195,9 @@ def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
              "its mean over the rest before it (0.15 s) and moved by the lean. Studies: "
              + ", ".join(f"{r['condition']}{' (torso)' if r['torso'] else ''} {r['seconds']:.0f} s" for r in runs)
              + " (all seeds; 2 shared cores).", "",
-             "| wrist model | condition | participant | predictive | per seed | reactive | from 2nd | end error |",
-             "|---|---|---|---:|---:|---:|---:|---:|"]
+             "| wrist model | condition | participant | predictive | per seed | reactive | from 2nd | end error "
+             "| wait ratio |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for run in runs:
         for person in PARTICIPANTS:
             entry = run["summary"][person]
@@ -193,7 +209,7 @@ def report(runs: list[dict], reaches: int, seeds: list[int]) -> str:
             per_seed = " / ".join(f"{100 * by_person[person]:.1f}" for by_person in run["per_seed"].values())
             lines.append(f"| armvec{' + torso' if run['torso'] else ''} | {run['condition']} | {person} | "
                          f"{cells[0]} | {per_seed} | {cells[1]} | {_cell(rate, low, high)} | "
-                         f"{'-' if error is None else f'{error:.0f}'} |")
+                         f"{'-' if error is None else f'{error:.0f}'} | {_ratio(entry.get('wait_ratio'))} |")
     lines += ["", *findings(runs)]
     return "\n".join(lines) + "\n"
 
@@ -241,11 +257,19 @@ def findings(runs: list[dict]) -> list[str]:
     return lines
 
 
+def _ratio(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def _goal_line(run: dict, label: str, goals: tuple[int, ...]) -> str:
     met = [100 * _success(run, p) >= g for p, g in zip(PARTICIPANTS, goals)]
     shown = ", ".join(f"{p} {100 * _success(run, p):.1f} % (goal {g})" for p, g in zip(PARTICIPANTS, goals))
     missed = [p for p, m in zip(PARTICIPANTS, met) if not m]
-    return f"- Goal, {label}: {shown}: " + ("met." if not missed else f"not met for {', '.join(missed)}.")
+    waits = [run["summary"][p].get("wait_ratio") for p in PARTICIPANTS]
+    slow = [p for p, w in zip(PARTICIPANTS, waits) if w is None or w > WAIT_GOAL]
+    return (f"- Goal, {label}: {shown}: " + ("met" if not missed else f"not met for {', '.join(missed)}")
+            + f"; waiting predictive / reactive {' / '.join(_ratio(w) for w in waits)} (goal at most {WAIT_GOAL}): "
+            + ("met." if not slow else f"not met for {', '.join(slow)}."))
 
 
 def main() -> None:
@@ -253,7 +277,13 @@ def main() -> None:
     parser.add_argument("--reaches", type=int, default=200)
     parser.add_argument("--torso", action="store_true", help="also the armvec model reading the sternum band")
     parser.add_argument("--seeds", default="2000", help="study seeds, comma-separated (each a session per participant)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the section again from benchmarks/results/rendezvous-budget.json (the runs the "
+                             "last run kept), running nothing; its command is that run's")
     args = parser.parse_args()
+    if args.report_only:
+        _report_again()
+        return
     seeds = [int(seed) for seed in args.seeds.split(",")]
     with tempfile.TemporaryDirectory() as folder:
         with ProcessPoolExecutor(max_workers=2) as pool:
@@ -269,6 +299,17 @@ def main() -> None:
     command = (f"python benchmarks/bench_rendezvous_budget.py --reaches {args.reaches}" + (" --torso" * args.torso)
                + (f" --seeds {args.seeds}" if seeds != [2000] else ""))
     write_section(NAME, command, body, {"runs": runs, "seeds": seeds})
+
+
+def _report_again() -> None:
+    import json
+
+    record = json.loads((Path(__file__).resolve().parent / "results" / f"{NAME}.json").read_text())
+    runs, seeds = record["results"]["runs"], record["results"]["seeds"]
+    reaches = runs[0]["summary"]["p1"]["predictive"]["n"]
+    body = report(pooled(runs), reaches, seeds)
+    print(body)
+    write_section(NAME, record["command"], body, record["results"])
 
 
 if __name__ == "__main__":
