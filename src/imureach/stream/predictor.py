@@ -164,6 +164,7 @@ class StreamingPredictor:
         self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
         # where no torso band's lean is at hand: the board's, at the reach's end (None: none)
         self._board_lean = BoardLean(self.board) if config.trunk_lean and self.shoulder_m is not None else None
+        self._model_arm_m = _model_arm_m(self.wrist_model, self.body_m)  # the board's lean checks the arm's extension
         if config.hold_shoulder and self.shoulder_m is None:
             raise StreamError("holding the shoulder needs a wrist model that keeps the shoulder separate (kind "
                               "armvec); drop --hold-shoulder")
@@ -497,7 +498,7 @@ class StreamingPredictor:
         """Whether the board's lean would move this sample's wrist (the hand held out to it)."""
         if self._board_lean is None:
             return False
-        offset = np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
+        offset = self._output_offset()
         wrist = shoulder + offset + np.float32(self.arm_scale) * arm
         return board_point(shoulder + offset, wrist, self.board, self._board_lean.config,
                            self._arm_length_m()) is not None
@@ -517,21 +518,18 @@ class StreamingPredictor:
         shoulder = self._fixed_shoulder()
         if wrist is None or shoulder is None or self._torso_lean_at_hand() or self._board_lean.weight() == 0.0:
             return wrist
-        offset = np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
+        offset = self._output_offset()
         shifted = wrist + offset
         moved = self._board_lean.wrist(shoulder + offset, shifted, self._arm_length_m())
         return wrist if moved is shifted else (moved - offset).astype(np.float32)
 
+    def _output_offset(self) -> np.ndarray:
+        """(3,) float32 m: the offset the sample's outputs get (zero: none)."""
+        return np.zeros(3, np.float32) if self.offset_m is None else self.offset_m.astype(np.float32)
+
     def _arm_length_m(self) -> float | None:
-        """m: the person's upper arm + forearm as the model has it, times the arm scale: the body a
-        model with body inputs reads (given, else its reference body), else its training body's.
-        None for a checkpoint that records no training body: the board's lean then checks no
-        extension (a rest pose held out in front of the body may then be taken for a reach's end)."""
-        if self.body_m is not None:
-            return float(self.arm_scale * (self.body_m[1] + self.body_m[2]))
-        metrics = self.wrist_model.metrics if isinstance(self.wrist_model.metrics, dict) else {}
-        trained = metrics.get("training_body_m")
-        return None if not trained else float(self.arm_scale * (trained[1] + trained[2]))
+        """m: the person's upper arm + forearm as the model has it (_model_arm_m) times the arm scale."""
+        return None if self._model_arm_m is None else self.arm_scale * self._model_arm_m
 
     def _torso_lean_at_hand(self) -> bool:
         """Whether the current sample's lean comes from the torso band: an estimator, its reading and
@@ -612,6 +610,18 @@ def _shoulder(wrist: Checkpoint | None, given: tuple[float, float, float] | None
                               "(`imureach train wrist --kind armvec`)")
         return None
     return np.full(3, np.nan, np.float32) if given is None else np.asarray(given, dtype=np.float32)
+
+
+def _model_arm_m(wrist: Checkpoint | None, body_m: np.ndarray | None) -> float | None:
+    """m: the upper arm + forearm the wrist model has: the body a model with body inputs reads (given,
+    else its reference body), else its training body's. None for a checkpoint that records no
+    training body: the board's lean then checks no extension (a rest pose held out in front of the
+    body may then be taken for a reach's end)."""
+    if body_m is not None:
+        return float(body_m[1] + body_m[2])
+    metrics = wrist.metrics if wrist is not None and isinstance(wrist.metrics, dict) else {}
+    trained = metrics.get("training_body_m")
+    return float(trained[1] + trained[2]) if trained else None
 
 
 def _body(wrist: Checkpoint | None, given: tuple[float, float, float] | None) -> np.ndarray | None:
