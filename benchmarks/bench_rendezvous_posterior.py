@@ -5,10 +5,14 @@ Models trained on the default campaign of p1 (seed 0): the armvec wrist model an
 `imureach demo` trains them (quick profile), and the cell-posterior model (raw channels and the
 armvec estimates, RecurrentTrainConfig()) on that same wrist model. 200 reaches per participant,
 each participant's reaches one hand-over session in order. Conditions: the shoulder prior alone (the
-wrist model's own shoulder estimate); calibrated (the participant's measures and self-calibration
-from every hand-over: `rendezvous --measured-body --self-calibrate`); and each reach's true shoulder
-given (`--shoulder-known`, the reference). In every study the predictive robot (with the posterior
-model: the commit policy of imureach.robot.commit) and the reactive robot play the same reaches.
+wrist model's own shoulder estimate); with the participant's measures (arm scale, shoulder height), the
+own shoulder held through each reach (`rendezvous --measured-body --hold-shoulder`); calibrated (the
+measures and self-calibration from every hand-over: `--measured-body --self-calibrate`); and each
+reach's true shoulder given with the measures' arm scale (`--measured-body --shoulder-known`, standing
+in for a perfect calibration). In every study the predictive robot (with the posterior model: the
+commit policy of imureach.robot.commit) and the reactive robot play the same reaches. Each model's
+predictive robot runs with the stopped-hand rule (the default: once the stream says the motion is
+over, to the wrist estimates' mean since) and without it (`--no-stopped-hand`).
 
     python benchmarks/bench_rendezvous_posterior.py
 """
@@ -30,29 +34,34 @@ REACHES = 200
 PARTICIPANTS = ("p1", "p2", "p3")
 CONDITIONS = {
     "shoulder prior": {},
+    "measured, held": {"measured_body": True, "hold_shoulder": True},
     "calibrated": {"measured_body": True, "self_calibrate": True},
-    "shoulder known": {"shoulder": "known"},
+    "shoulder known": {"measured_body": True, "shoulder": "known"},
 }
+RULES = ("stop rule", "no stop rule")  # the commit policy's stopped_hand on (the default) and off
 # the issue's goals for the predictive robot, per condition: p1, then p2 and p3
-GOALS = {"shoulder prior": (0.60, 0.55), "calibrated": (0.90, 0.85), "shoulder known": (0.90, 0.85)}
+GOALS = {"shoulder prior": (0.60, 0.55), "measured, held": (0.60, 0.55), "calibrated": (0.90, 0.85),
+         "shoulder known": (0.90, 0.85)}
 WAIT_RATIO_GOAL = 0.6
 
 
-def _study(model: str, model_name: str, condition: str, folder: str) -> tuple[str, str, dict, list[dict], float]:
+def _study(model: str, run: str, condition: str, folder: str) -> tuple[str, str, dict, list[dict], float]:
+    """One study; ``run``: "MODEL, RULE"."""
     import torch
 
     from imureach.models.checkpoint import load_checkpoint
+    from imureach.robot.commit import CommitConfig
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
 
     torch.set_num_threads(1)
     started = time.perf_counter()
-    config = StudyConfig(reaches=REACHES, **CONDITIONS[condition])
-    out = Path(folder) / f"study-{model_name}-{condition.replace(' ', '-')}"
-    result = run_study(load_checkpoint(model), config, out, f"{model_name}, {condition}", show_trials=1,
-                       progress=False)
+    commit = CommitConfig(stopped_hand=run.endswith(f", {RULES[0]}"))
+    config = StudyConfig(reaches=REACHES, commit=commit, **CONDITIONS[condition])
+    out = Path(folder) / f"study-{run}-{condition}".replace(" ", "-").replace(",", "")
+    result = run_study(load_checkpoint(model), config, out, f"{run}, {condition}", show_trials=1, progress=False)
     trials = [t.to_dict() for t in result.trials]
-    return model_name, condition, result.summary, trials, time.perf_counter() - started
+    return run, condition, result.summary, trials, time.perf_counter() - started
 
 
 def _train(folder: Path) -> tuple[dict[str, str], dict[str, float]]:
@@ -94,10 +103,10 @@ def _wait(entry: dict) -> str:
             f"({paired['n']})")
 
 
-def _goal_lines(summaries: dict) -> list[str]:
+def _goal_lines(summaries: dict, runs: list[str]) -> list[str]:
     lines = []
     for condition, (p1_goal, others_goal) in GOALS.items():
-        for model in ("posterior", "LSTM-Pos"):
+        for model in runs:
             entry = summaries[(model, condition)]
             rates = {p: entry[p]["predictive"]["success"] for p in PARTICIPANTS}
             met = rates["p1"] >= p1_goal and all(rates[p] >= others_goal for p in ("p2", "p3"))
@@ -113,20 +122,40 @@ def _goal_lines(summaries: dict) -> list[str]:
 
 
 def _limits(summaries: dict) -> list[str]:
-    """What limits success, from the numbers: the target error at the reach's end per condition."""
+    """What limits success, from the numbers: where the robot's hand ends against the true wrist,
+    and the model's last target, per condition (the posterior model with the stop rule)."""
     lines = []
+    run = f"posterior, {RULES[0]}"
     for condition in CONDITIONS:
-        entry = summaries[("posterior", condition)]
+        entry = summaries[(run, condition)]
+        final = ", ".join(f"{p} {entry[p]['predictive']['final_mm_median']:.0f}" for p in PARTICIPANTS)
+        reactive = ", ".join(f"{p} {entry[p]['reactive']['final_mm_median']:.0f}" for p in PARTICIPANTS)
         errors = ", ".join(f"{p} {entry[p]['predictive']['target_error_mm_median']:.0f}" for p in PARTICIPANTS)
-        lines.append(f"- {condition}: the posterior model's last target is {errors} mm from the true final wrist "
-                     "(median), against the 60 mm success radius.")
+        lines.append(f"- {condition}: the robot's hand ends {final} mm from the true wrist (median; the reactive "
+                     f"robot's {reactive}), against the 60 mm success radius; the model's last target {errors} mm.")
     return lines
 
 
+def _rule_gains(summaries: dict) -> list[str]:
+    """The stopped-hand rule's change in predictive success, points, per model and condition."""
+    lines = []
+    for model in MODELS:
+        for condition in CONDITIONS:
+            on, off = summaries[(f"{model}, {RULES[0]}", condition)], summaries[(f"{model}, {RULES[1]}", condition)]
+            gains = ", ".join(f"{p} {100 * (on[p]['predictive']['success'] - off[p]['predictive']['success']):+.1f}"
+                              for p in PARTICIPANTS)
+            lines.append(f"- {model}, {condition}: {gains}.")
+    return lines
+
+
+MODELS = ("posterior", "LSTM-Pos")
+
+
 def main() -> None:
+    names = [f"{m}, {r}" for m in MODELS for r in RULES]
     with tempfile.TemporaryDirectory() as folder:
         models, trained = _train(Path(folder))
-        jobs = [(models[m], m, c, folder) for m in models for c in CONDITIONS]
+        jobs = [(models[name.split(", ")[0]], name, c, folder) for name in names for c in CONDITIONS]
         with ProcessPoolExecutor(max_workers=2) as pool:
             runs = list(pool.map(_study, *zip(*jobs)))
     summaries = {(m, c): summary for m, c, summary, _, _ in runs}
@@ -144,9 +173,11 @@ def main() -> None:
             f"{k} {v:.0f} s" for k, v in seconds.items()) + " (2 shared cores, two studies at a time). With the "
         "posterior model the predictive robot drives to the point of least expected distance and commits to a "
         "cell once it holds 80 % (share of reaches ending committed: " + ", ".join(
-            f"{k} {100 * v:.0f} %" for k, v in committed.items() if k.startswith("posterior")) + ").",
+            f"{k} {100 * v:.0f} %" for k, v in committed.items() if k.startswith("posterior")) + "); with the stop "
+        "rule, once the stream says the motion is over (flag stopped), it drives to the wrist estimates' mean "
+        "since, with either model.",
         "",
-        "| target model | condition | participant | predictive | reactive | wait pred. / react. = ratio (n) | "
+        "| target model, robot | condition | participant | predictive | reactive | wait pred. / react. = ratio (n) | "
         "target error at the end, mm, median |",
         "|---|---|---|---:|---:|---:|---:|",
     ]
@@ -157,8 +188,9 @@ def main() -> None:
             lines.append(f"| {model} | {condition} | {p}{' (trained)' if p == 'p1' else ' (unseen)'} | "
                          f"{_cell(entry, 'predictive')} | {_cell(entry, 'reactive')} | {_wait(entry)} | "
                          f"{'-' if error is None else f'{error:.0f}'} |")
-    lines += ["", "Goals (computed from the table):", *_goal_lines(summaries), "", "What limits it:",
-              *_limits(summaries)]
+    lines += ["", "Goals (computed from the table):", *_goal_lines(summaries, names), "", "What limits it:",
+              *_limits(summaries), "", "The stop rule's change in predictive success (points, on against off):",
+              *_rule_gains(summaries)]
     figures = {"reaches": REACHES, "trained_s": trained, "seconds": seconds, "committed_share": committed,
                "summaries": {f"{m}, {c}": s for (m, c), s in summaries.items()}}
     write_section(NAME, "python benchmarks/bench_rendezvous_posterior.py", "\n".join(lines), figures)

@@ -128,3 +128,62 @@ def test_the_commands_refuse_bad_thresholds_in_one_line(tmp_path, capsys) -> Non
         assert main([*command, "--commit-p", "0.4", "--release-p", "0.5"]) == 2
         assert capsys.readouterr().err == ("imureach: error: commit_p and release_p must satisfy 0 < release_p < "
                                            "commit_p <= 1, got commit_p=0.4, release_p=0.5\n")
+
+
+def test_once_the_hand_has_stopped_the_goal_is_the_mean_of_its_wrist_estimates_until_the_next_reach() -> None:
+    policy = CommitPolicy()
+    wrists = np.array([[0.05, -0.05, 0.02], [0.07, -0.04, 0.00], [0.06, -0.06, 0.01]])
+    assert policy.goal(None) is None  # nothing predicted, the hand moving: nowhere yet
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.9, 0.05, 0.05), wrists[0]), MEANS[0])  # moving: the cell
+    for k in range(3):
+        np.testing.assert_allclose(policy.goal(POINT, spread(0.9, 0.05, 0.05), wrists[k], stopped=True),
+                                   wrists[:k + 1].mean(axis=0))
+        assert policy.at_stop
+    # the flag gone (a tremor, the hand-over's end) or no target at all: the stopped hand's place stays
+    np.testing.assert_allclose(policy.goal(POINT, spread(0.1, 0.85, 0.05), wrists[0]), wrists.mean(axis=0))
+    np.testing.assert_allclose(policy.goal(None, None, None), wrists.mean(axis=0))
+    policy.reset()
+    assert not policy.at_stop and policy.committed is None
+    np.testing.assert_array_equal(policy.goal(POINT, None, wrists[0]), POINT)  # a new reach: the target again
+    np.testing.assert_array_equal(policy.goal(None, None, wrists[0], stopped=True), wrists[0])  # no target needed
+
+
+def test_without_the_stopped_hand_rule_or_a_wrist_estimate_the_flag_changes_nothing() -> None:
+    off = CommitPolicy(CommitConfig(stopped_hand=False))
+    np.testing.assert_array_equal(off.goal(POINT, None, np.ones(3), stopped=True), POINT)
+    assert not off.at_stop
+    on = CommitPolicy()
+    np.testing.assert_array_equal(on.goal(POINT, None, None, stopped=True), POINT)  # a plain LSTM has no wrist
+    assert not on.at_stop
+    with pytest.raises(InputError, match=r"^stopped_hand must be True or False, got 1$"):
+        CommitConfig(stopped_hand=1)
+
+
+def test_the_live_robot_drives_to_the_stopped_hand_and_reads_its_wrist_only_when_sane(robot: LiveRobot) -> None:
+    stopped = {**GOOD, "flags": ["stopped"], "wrist_m": [0.12, -0.06, 0.05]}
+    fed(robot, [_parts({**GOOD, "wrist_m": [0.3, -0.1, 0.2]})])  # moving: its wrist is not read
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    assert not robot.accepted["at_stop"]
+    fed(robot, [_parts(stopped), _parts({**stopped, "wrist_m": [0.14, -0.04, 0.03]})])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array([0.13, -0.05, 0.04])))
+    assert robot.accepted["at_stop"]
+    fed(robot, [_parts({**stopped, "flags": ["onset"]})])  # a new reach: its target again
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    assert not robot.accepted["at_stop"]
+    for wrist in ([1e9, 0.0, 0.0], [0.1, "0.2", 0.0], None, [float("nan")] * 3):  # not a sane place: not read
+        fed(robot, [_parts({**stopped, "wrist_m": wrist})])
+        np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+        assert not robot.accepted["at_stop"]
+    fed(robot, [_parts({**stopped, "target_m": None})])  # a wrist model alone: the stopped hand is enough
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(stopped["wrist_m"])))
+    assert robot.counters["malformed"] == 0
+
+
+def test_both_commands_take_the_stopped_hand_rule_off_on_request() -> None:
+    from imureach.cli import build_parser
+    from imureach.cli.robot import _commit_config
+
+    parser = build_parser()
+    for command in (["robot"], ["rendezvous"]):
+        assert _commit_config(parser.parse_args(command)).stopped_hand is True
+        assert _commit_config(parser.parse_args([*command, "--no-stopped-hand"])).stopped_hand is False

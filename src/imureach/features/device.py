@@ -103,6 +103,17 @@ def quiet_mask(imu: np.ndarray) -> np.ndarray:
     return quiet
 
 
+_GYRO_INDEX = [IMU_CHANNELS.index(f"{band}_gyro_{axis}") for band in BANDS for axis in "xyz"]
+
+
+def quiet_sample(values: np.ndarray) -> bool:
+    """One sample's (18,) IMU values at rest, as ``quiet_mask`` judges it: from plain floats, for
+    the 60 Hz path (about 3 us against 16 with ``quiet_mask`` on one sample)."""
+    gyro = [float(values[i]) for i in _GYRO_INDEX]
+    limit = QUIET_RAD_S**2
+    return all(sum(v * v for v in gyro[3 * b:3 * b + 3]) < limit for b in range(len(BANDS)))
+
+
 def fit_device(imu: np.ndarray) -> DeviceCalibration:
     """Fit both bands' errors from (..., 18) raw IMU_CHANNELS readings (any number of episodes)."""
     samples = np.asarray(imu, dtype=np.float64).reshape(-1, len(IMU_CHANNELS))

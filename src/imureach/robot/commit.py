@@ -8,6 +8,13 @@ expected distance) or another cell reaches ``commit_p``. The hysteresis keeps th
 flickering between a cell and the point while the probability hovers near the threshold.
 A prediction without a distribution (another model kind, or a version-1 stream) is driven to
 as before: its ``target_m``.
+
+Once the stream says the reach's motion is over (flag ``stopped``: both bands at rest since the
+hand moved, imureach.stream.onset.StopDetector), the reach has ended where the hand is: the robot
+drives to the mean of the wrist estimates since, whatever the target model predicted. A target is a
+prediction made from the motion; the wrist estimate reads the pose the hand now holds, and its
+mean over the rest averages its noise, as the reactive robot's goal does. The goal stays there
+until the next reach (``reset``), also once the flag is gone (a tremor, the hand-over's end).
 """
 
 from __future__ import annotations
@@ -26,8 +33,11 @@ MAX_CELLS = 64  # a message's distribution lists at most this many cells (the st
 class CommitConfig:
     commit_p: float = 0.8  # a cell this probable: drive to it
     release_p: float = 0.5  # a committed cell less probable than this: back to the point of least expected distance
+    stopped_hand: bool = True  # the motion over (flag "stopped"): drive to the wrist estimates' mean since
 
     def __post_init__(self) -> None:
+        if not isinstance(self.stopped_hand, bool):
+            raise InputError(f"stopped_hand must be True or False, got {self.stopped_hand!r}")
         if not (isinstance(self.commit_p, (int, float)) and isinstance(self.release_p, (int, float))
                 and 0.0 < self.release_p < self.commit_p <= 1.0):
             raise InputError(f"commit_p and release_p must satisfy 0 < release_p < commit_p <= 1, got commit_p="
@@ -50,12 +60,27 @@ class CommitPolicy:
         self.reset()
 
     def reset(self) -> None:
-        """A new reach: nothing committed."""
+        """A new reach: nothing committed, the hand not stopped."""
         self.committed: str | None = None
+        self._stop_sum_m = np.zeros(3)
+        self._stop_count = 0
 
-    def goal(self, target_m: np.ndarray, distribution: Distribution | None) -> np.ndarray:
-        """(3,) m: where to drive, given the prediction's point ``target_m`` and its distribution."""
-        if distribution is None:
+    @property
+    def at_stop(self) -> bool:
+        """Whether the goal is the stopped hand's (the wrist estimates' mean since the motion ended)."""
+        return self._stop_count > 0
+
+    def goal(self, target_m: np.ndarray | None, distribution: Distribution | None = None,
+             wrist_m: np.ndarray | None = None, stopped: bool = False) -> np.ndarray | None:
+        """(3,) m: where to drive, given the prediction's point ``target_m`` (None: none yet), its
+        distribution, its wrist estimate and whether the stream said the motion is over (flag
+        ``stopped``); None: nowhere yet."""
+        if self.config.stopped_hand and stopped and wrist_m is not None:
+            self._stop_sum_m += np.asarray(wrist_m, np.float64)
+            self._stop_count += 1
+        if self.at_stop:
+            return self._stop_sum_m / self._stop_count
+        if target_m is None or distribution is None:
             return target_m
         probs = dict(zip(distribution.cells, distribution.probs))
         if self.committed is not None and probs.get(self.committed, 0.0) < self.config.release_p:

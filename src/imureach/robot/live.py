@@ -46,15 +46,17 @@ class LiveConfig:
 
 def state_record(state: RobotState, accepted: dict, counters: Counter) -> dict:
     """One log line: the robot's state, the target it took (``target_m``, null after an onset
-    or before any: a committed cell's mean, or the prediction's target), the cell it committed
-    to (``committed``, null while none) and the newest prediction's reach: numbers and a cell name
-    only, whatever was received."""
+    or before any: the stopped hand's place, a committed cell's mean, or the prediction's target),
+    the cell it committed to (``committed``, null while none), whether it drives to the stopped
+    hand (``at_stop``) and the newest prediction's reach: numbers and a cell name only, whatever
+    was received."""
     def rounded(values) -> list[float] | None:
         return None if values is None else [round(float(v), 6) for v in values]
 
     return {"time_s": round(state.time_s, 6), "q": rounded(state.q), "dq": rounded(state.dq),
             "ddq": rounded(state.ddq), "tcp_m": rounded(state.tcp_m), "goal_m": rounded(state.goal_m),
             "target_m": rounded(accepted.get("target_m")), "committed": accepted.get("committed"),
+            "at_stop": bool(accepted.get("at_stop")),
             "reach": accepted.get("reach"), "predictions": counters["predictions"]}
 
 
@@ -80,7 +82,8 @@ class LiveRobot:
         self.config = config
         self.stop = stop or Event()
         self.counters: Counter[str] = Counter()
-        self.accepted: dict = {"target_m": None, "reach": None, "committed": None}  # what the log reports
+        # what the log reports
+        self.accepted: dict = {"target_m": None, "reach": None, "committed": None, "at_stop": False}
         self.policy = CommitPolicy(config.commit)
         self._held_cycles = 0  # cycles at the rendezvous point, still
         self._contacted = False  # this reach's contact was published
@@ -152,17 +155,18 @@ class LiveRobot:
             if "onset" in (message.get("flags") or ()):
                 target = None
                 self.accepted["target_m"] = self.accepted["committed"] = None
+                self.accepted["at_stop"] = False
                 self._held_cycles, self._contacted = 0, False
                 self.policy.reset()
                 self.planner.go_home()
                 self.counters["onsets"] += 1
             raw = message.get("target_m")
-            xyz = point(raw)  # three finite numbers, whatever the size of what came
-            position = None if xyz is None else sane_position(xyz)
-            if position is not None:
-                target = self._aim(position, message)
-            elif raw is not None:
+            position = _sane_point(raw)
+            if position is None and raw is not None:
                 self.counters["targets_ignored"] += 1
+            aim = self._aim(position, message)
+            if aim is not None:
+                target = aim
         # undecodable, or a prediction whose fields have the wrong types: skipped by the listener
         self.counters["malformed"] += self.listener.undecodable - skipped
         if target is None:
@@ -172,14 +176,20 @@ class LiveRobot:
         else:
             self.counters["targets_refused"] += 1
 
-    def _aim(self, position: np.ndarray, message: dict) -> np.ndarray:
-        """Where to drive for a prediction with a usable ``target_m``: the commit policy's goal
-        when its distribution is readable (a committed cell's mean, if sane), else the target."""
-        distribution = from_message(message)
-        if distribution is None and message.get("target_distribution") is not None:
+    def _aim(self, position: np.ndarray | None, message: dict) -> np.ndarray | None:
+        """Where to drive for a prediction: the commit policy's goal, from its usable ``target_m``
+        (``position``; None: none), its distribution where readable and, once the message says the
+        motion is over (flag ``stopped``), its sane ``wrist_m``; a goal that is not sane falls
+        back to the target. None: nowhere yet."""
+        distribution = None if position is None else from_message(message)
+        if distribution is None and position is not None and message.get("target_distribution") is not None:
             self.counters["distributions_ignored"] += 1
-        goal = sane_position(self.policy.goal(position, distribution))
+        stopped = "stopped" in (message.get("flags") or ())
+        wrist = _sane_point(message.get("wrist_m")) if stopped else None
+        goal = self.policy.goal(position, distribution, wrist, stopped)
+        goal = None if goal is None else sane_position(goal)
         self.accepted["committed"] = self.policy.committed if goal is not None else None
+        self.accepted["at_stop"] = self.policy.at_stop and goal is not None
         return position if goal is None else goal
 
     def _emit(self, record: dict) -> None:
@@ -196,3 +206,9 @@ class LiveRobot:
             self._log.close()
         if self._pub is not None:
             self._pub.close()
+
+
+def _sane_point(value) -> np.ndarray | None:
+    """Three finite numbers (whatever the size of what came) inside the robot's workspace, else None."""
+    xyz = point(value)
+    return None if xyz is None else sane_position(xyz)

@@ -2,8 +2,9 @@
 
 Each simulated reach plays, sample by sample, through the streaming predictor into the
 planner. The predictive robot starts at the first target prediction and retargets on every new
-one (with a model that gives a distribution over the cells, to the commit policy's goal:
-imureach.robot.commit, as the live robot does); the reactive robot (same arm, same planner) gets
+one (with a model that gives a distribution over the cells, to the commit policy's goal), and
+once the stream says the motion is over, to the wrist estimates' mean since (imureach.robot.commit,
+as the live robot does); the reactive robot (same arm, same planner) gets
 a goal only once the hand has stopped: the mean of the streaming wrist estimates since the
 motion ended. A trial succeeds when the robot's hand comes within ``success_mm`` of the true
 wrist (motion capture) at some time in the window ``window_s`` after the person's motion ends;
@@ -176,9 +177,12 @@ def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: 
             predictor.set_shoulder(shoulder_m[k])
         sternum = None if torso is None else torso[k]
         prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k, torso=sternum))
+        aim = policy.goal(prediction.target_m, from_prediction(prediction.distribution), prediction.wrist_m,
+                          "stopped" in prediction.flags)
+        if aim is not None:
+            aims[k] = aim
         if prediction.target_m is not None:
             targets[k] = prediction.target_m
-            aims[k] = policy.goal(prediction.target_m, from_prediction(prediction.distribution))
             committed[k] = policy.committed
         if prediction.wrist_m is not None:
             wrists[k] = prediction.wrist_m

@@ -81,3 +81,44 @@ class OnsetDetector:
             return None
         self.moving, self._still = True, 0
         return self._above - 1
+
+
+@dataclass(frozen=True)
+class StopConfig:
+    # both bands at rest (imureach.features.device.quiet_sample) this many samples in a row after the
+    # hand has moved: the reach's motion is over (0.05 s at 60 Hz; the board's lean counts the same rest)
+    still_samples: int = 3
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.still_samples, int) or self.still_samples < 1:
+            raise InputError(f"stop: still_samples must be a whole number of at least 1, got {self.still_samples!r}")
+
+
+class StopDetector:
+    """The reach's end as the stream sees it: ``stopped`` from the first rest of both bands
+    (``still_samples`` in a row) after the hand has moved since the reach began (``reset``) until
+    the hand moves again; then not again in this reach: the way back to rest, or a hold that a
+    tremor breaks, is not the reach's end."""
+
+    def __init__(self, config: StopConfig = StopConfig()) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        """A new reach: its rest first."""
+        self.moved = False  # the hand has moved since the reach began
+        self.stopped = False
+        self._still = 0
+        self._over = False  # stopped, then moved again: this reach's end is past
+
+    def update(self, quiet: bool) -> bool:
+        """One sample, whether both bands were at rest; returns ``stopped``."""
+        if self._over:
+            return False
+        if not quiet:
+            self._over, self.stopped = self.stopped, False
+            self.moved, self._still = True, 0
+            return False
+        self._still += 1
+        self.stopped = self.moved and self._still >= self.config.still_samples
+        return self.stopped

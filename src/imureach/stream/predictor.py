@@ -23,6 +23,7 @@ import numpy as np
 from imureach.data.board import Board
 from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
+from imureach.features.device import quiet_sample
 from imureach.features.mount import Mount, MountTracker
 from imureach.models.armvec.board_lean import BoardLean, RestShoulder, board_point
 from imureach.models.armvec.torso import reads_torso, with_torso
@@ -32,7 +33,7 @@ from imureach.models.inference import mount_device
 from imureach.models.registry import WRIST, model_kind
 from imureach.models.stepper import Stepper
 from imureach.models.target import assemble_inputs
-from imureach.stream.onset import OnsetConfig, OnsetDetector
+from imureach.stream.onset import OnsetConfig, OnsetDetector, StopConfig, StopDetector
 from imureach.stream.runtime import make_runtime
 from imureach.stream.sample import ImuSample
 from imureach.stream.threads import check_threads
@@ -57,6 +58,7 @@ class PredictorConfig:
     # first sample after reset() (replayed episodes, or an external trigger calling reset())
     onset: str = "detect"
     onset_detector: OnsetConfig = field(default_factory=OnsetConfig)
+    stop_detector: StopConfig = field(default_factory=StopConfig)  # when a reach's motion is over (flag "stopped")
     pre_onset_s: float = 0.3  # the training episodes start 0.1-0.5 s before the motion does
     max_fill_samples: int = 3  # gaps up to this are bridged by interpolation; longer ones end the reach
     # the models learnt from 2 s episodes: later in a reach the target is held at its last value
@@ -115,8 +117,9 @@ class Prediction:
     reach: int  # reaches started since the last reset; -1 before the first
     reach_samples: int  # samples of the current reach so far, this one included (0 outside one)
     compute_s: float  # model time for this sample
-    # "onset", "moving", "gap", "filled", "held", "nonfinite", "no_torso" (a wrist model that reads the
-    # torso band had none for this sample: its two-band path)
+    # "onset", "moving", "stopped" (the reach's motion is over: both bands at rest since it ended,
+    # imureach.stream.onset.StopDetector), "gap", "filled", "held", "nonfinite", "no_torso" (a wrist
+    # model that reads the torso band had none for this sample: its two-band path)
     flags: frozenset[str] = frozenset()
     # with a target, from a model that gives one (kind "posterior"): where the reach may end
     distribution: "CellDistribution | None" = None
@@ -184,6 +187,7 @@ class StreamingPredictor:
         self.window = self._stepper.first if self._stepper else 1  # samples of a reach before its first target
         self._cells = tuple(self.board.cell_names())  # a distribution's cells, in the model's order
         self._detector = OnsetDetector(config.onset_detector, self.sample_rate_hz)
+        self._stop = StopDetector(config.stop_detector)
         self.reset()
 
     @property
@@ -318,6 +322,7 @@ class StreamingPredictor:
         self._held_extras: tuple[np.ndarray, ...] = ()  # the distribution with the held target
         self._last_extras: tuple[np.ndarray, ...] = ()
         self._detector.reset()
+        self._stop.reset()
         if self._board_lean is not None:
             self._board_lean.reset()
         if self._rest_shoulder is not None:
@@ -341,6 +346,8 @@ class StreamingPredictor:
             self._held = self._last_target = None
         if self._detector.moving:
             flags.add("moving")
+        if self._stop.stopped:
+            flags.add("stopped")
         target = self._predict_target()
         if self._held is not None:
             flags.add("held")
@@ -404,6 +411,7 @@ class StreamingPredictor:
             return True
         self._history_start = self._count
         self._lean_start = None  # the reach (onset none) or the rest (detect) begins again after the gap
+        self._stop.reset()  # nor whether the reach ended in it
         if self._board_lean is not None:
             self._board_lean.reset()  # whether the hand stayed still through the gap is not known
         if self._rest_shoulder is not None:
@@ -429,8 +437,9 @@ class StreamingPredictor:
         if self._mount is not None:
             self._observe_mount(values)
         wrist = self._wrist_of(values) if self._wrist is not None else None
+        quiet = quiet_sample(values)
         if self._board_lean is not None:
-            self._board_lean.observe(values)
+            self._board_lean.observe_quiet(quiet)
             wrist = self._with_board_lean(wrist)
         if self._stepper is not None:
             raw = values[self._raw_index] if self._raw_index is not None else None
@@ -444,6 +453,9 @@ class StreamingPredictor:
                 self._reach_start = max(self._history_start, self._count - ago - self._pre_samples)
                 if self._stepper is not None:
                     self._stepper.start(self._count + 1 - self._reach_start)  # this sample included
+                self._stop.reset()
+        if self._reach_start is not None:
+            self._stop.update(quiet)
         self._count += 1
         self._last_values = values
         return wrist, onset

@@ -20,11 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from imureach.data.board import Board
-from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import InputError
-from imureach.features.device import BANDS, QUIET_RAD_S
-
-_GYRO_INDEX = [IMU_CHANNELS.index(f"{band}_gyro_{axis}") for band in BANDS for axis in "xyz"]
+from imureach.features.device import quiet_sample
 
 
 @dataclass(frozen=True)
@@ -107,10 +104,11 @@ class BoardLean:
         self.moved = False  # whether the hand has moved since the reset
 
     def observe(self, values: np.ndarray) -> None:
-        """One sample's (18,) IMU values: at rest or not (imureach.features.device.quiet_mask, for
-        one sample on the 60 Hz path: the gyroscopes' squared norms from plain floats)."""
-        gyro = [float(values[i]) for i in _GYRO_INDEX]
-        quiet = all(sum(v * v for v in gyro[3 * b:3 * b + 3]) < QUIET_RAD_S**2 for b in range(len(BANDS)))
+        """One sample's (18,) IMU values: at rest or not (imureach.features.device.quiet_sample)."""
+        self.observe_quiet(quiet_sample(values))
+
+    def observe_quiet(self, quiet: bool) -> None:
+        """One sample, whether both bands were at rest (a stream that has judged it already)."""
         self.moved = self.moved or not quiet
         self.still = self.still + 1 if quiet else 0
 
