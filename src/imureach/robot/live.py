@@ -188,6 +188,8 @@ class LiveRobot:
         wrist = _sane_point(message.get("wrist_m")) if stopped else None
         goal = self.policy.goal(position, distribution, wrist, stopped)
         goal = None if goal is None else sane_position(goal)
+        if goal is None and position is None:
+            return None  # nowhere to drive yet: what the robot took stays as it was
         self.accepted["committed"] = self.policy.committed if goal is not None else None
         self.accepted["at_stop"] = self.policy.at_stop and goal is not None
         return position if goal is None else goal
