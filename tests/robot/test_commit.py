@@ -144,22 +144,48 @@ def test_once_the_hand_has_stopped_the_goal_is_the_mean_of_its_wrist_estimates_u
     np.testing.assert_allclose(policy.goal(None, None, None), wrists.mean(axis=0))
     policy.reset()
     assert not policy.at_stop and policy.committed is None
-    np.testing.assert_array_equal(policy.goal(POINT, None, wrists[0]), POINT)  # a new reach: the target again
-    np.testing.assert_array_equal(policy.goal(None, None, wrists[0], stopped=True), wrists[0])  # no target needed
+    np.testing.assert_array_equal(policy.goal(POINT, spread(0.5, 0.3, 0.2), wrists[0]), POINT)  # a new reach
 
 
-def test_without_the_stopped_hand_rule_or_a_wrist_estimate_the_flag_changes_nothing() -> None:
-    off = CommitPolicy(CommitConfig(stopped_hand=False))
-    np.testing.assert_array_equal(off.goal(POINT, None, np.ones(3), stopped=True), POINT)
+def test_by_default_only_a_distribution_gives_way_to_the_stopped_hand() -> None:
+    wrist = np.array([0.05, -0.05, 0.02])
+    point_target = CommitPolicy()  # LSTM-Pos's target reads the wrist estimates itself: kept
+    np.testing.assert_array_equal(point_target.goal(POINT, None, wrist, stopped=True), POINT)
+    assert not point_target.at_stop
+    always = CommitPolicy(CommitConfig(stopped_hand="always"))
+    np.testing.assert_array_equal(always.goal(POINT, None, wrist, stopped=True), wrist)
+    always.reset()
+    np.testing.assert_array_equal(always.goal(None, None, wrist, stopped=True), wrist)  # no target needed
+    off = CommitPolicy(CommitConfig(stopped_hand="off"))
+    np.testing.assert_array_equal(off.goal(POINT, spread(0.5, 0.3, 0.2), wrist, stopped=True), POINT)
     assert not off.at_stop
-    on = CommitPolicy()
-    np.testing.assert_array_equal(on.goal(POINT, None, None, stopped=True), POINT)  # a plain LSTM has no wrist
-    assert not on.at_stop
-    with pytest.raises(InputError, match=r"^stopped_hand must be True or False, got 1$"):
-        CommitConfig(stopped_hand=1)
+    no_wrist = CommitPolicy(CommitConfig(stopped_hand="always"))  # a plain LSTM has no wrist model
+    np.testing.assert_array_equal(no_wrist.goal(POINT, None, None, stopped=True), POINT)
+    assert not no_wrist.at_stop
+    with pytest.raises(InputError, match=r"^stopped_hand must be one of distribution, always, off, got True$"):
+        CommitConfig(stopped_hand=True)
 
 
-def test_the_live_robot_drives_to_the_stopped_hand_and_reads_its_wrist_only_when_sane(robot: LiveRobot) -> None:
+def test_the_live_robot_drives_to_the_stopped_hand_and_reads_its_wrist_only_when_sane() -> None:
+    robot = LiveRobot(RendezvousPlanner(Panda()), LiveConfig(sub=f"tcp://127.0.0.1:{free_port()}",
+                                                             commit=CommitConfig(stopped_hand="always")))
+    try:
+        _drive_to_the_stopped_hand(robot)
+    finally:
+        robot.close()
+
+
+def test_by_default_the_live_robot_gives_a_distribution_way_to_the_stopped_hand(robot: LiveRobot) -> None:
+    v2 = {**GOOD, "schema": "imureach.prediction/2", "target_distribution": GOOD_DISTRIBUTION, "flags": ["stopped"],
+          "wrist_m": [0.12, -0.06, 0.05]}
+    fed(robot, [_parts({**v2, "target_distribution": None})])  # a point target: kept
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
+    fed(robot, [_parts(v2)])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(v2["wrist_m"])))
+    assert robot.accepted["at_stop"]
+
+
+def _drive_to_the_stopped_hand(robot: LiveRobot) -> None:
     stopped = {**GOOD, "flags": ["stopped"], "wrist_m": [0.12, -0.06, 0.05]}
     fed(robot, [_parts({**GOOD, "wrist_m": [0.3, -0.1, 0.2]})])  # moving: its wrist is not read
     np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
@@ -185,5 +211,6 @@ def test_both_commands_take_the_stopped_hand_rule_off_on_request() -> None:
 
     parser = build_parser()
     for command in (["robot"], ["rendezvous"]):
-        assert _commit_config(parser.parse_args(command)).stopped_hand is True
-        assert _commit_config(parser.parse_args([*command, "--no-stopped-hand"])).stopped_hand is False
+        assert _commit_config(parser.parse_args(command)).stopped_hand == "distribution"
+        for mode in ("always", "off"):
+            assert _commit_config(parser.parse_args([*command, "--stopped-hand", mode])).stopped_hand == mode

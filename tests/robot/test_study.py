@@ -161,8 +161,9 @@ def test_a_study_asked_to_draw_no_trials_writes_its_results_and_no_trial_figure(
 
 
 def test_the_predictive_robot_aims_at_the_stopped_hand_from_the_streams_stop(tiny_target, reaches) -> None:
-    """Through the real predictor: before the stream's "stopped" the goals are the targets; from it,
-    the running mean of the streamed wrist estimates since; with the rule off, the targets all through."""
+    """Through the real predictor, the rule on for a point target: before the stream's "stopped" the
+    goals are the targets; from it, the running mean of the streamed wrist estimates since; by default
+    (a point target keeps its own) and with the rule off, the targets all through."""
     from imureach.robot.commit import CommitConfig
     from imureach.robot.study import stream_predictions
     from imureach.stream.predictor import PredictorConfig, StreamingPredictor
@@ -170,7 +171,7 @@ def test_the_predictive_robot_aims_at_the_stopped_hand_from_the_streams_stop(tin
 
     predictor = StreamingPredictor(tiny_target, PredictorConfig(onset="none"))
     imu = reaches.imu[0]
-    streamed = stream_predictions(predictor, imu, RATE_HZ)
+    streamed = stream_predictions(predictor, imu, RATE_HZ, CommitConfig(stopped_hand="always"))
     predictor.reset()
     flags = ["stopped" in predictor.step(ImuSample(values=v, received_s=k / RATE_HZ)).flags for k, v in enumerate(imu)]
     stop = flags.index(True)
@@ -178,6 +179,7 @@ def test_the_predictive_robot_aims_at_the_stopped_hand_from_the_streams_stop(tin
     np.testing.assert_array_equal(streamed.aims[:stop], streamed.targets[:stop])
     for k in range(stop, len(imu)):
         np.testing.assert_allclose(streamed.aims[k], streamed.wrists[stop:k + 1].mean(axis=0), atol=1e-6)
-    plain = stream_predictions(predictor, imu, RATE_HZ, CommitConfig(stopped_hand=False))
-    np.testing.assert_array_equal(plain.aims, plain.targets)
-    np.testing.assert_array_equal(plain.targets, streamed.targets)
+    for config in (CommitConfig(), CommitConfig(stopped_hand="off")):
+        plain = stream_predictions(predictor, imu, RATE_HZ, config)
+        np.testing.assert_array_equal(plain.aims, plain.targets)
+        np.testing.assert_array_equal(plain.targets, streamed.targets)

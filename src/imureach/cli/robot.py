@@ -29,15 +29,16 @@ def _commit_options(p: argparse.ArgumentParser) -> None:
                         "(default 0.8); below it drive to the point of least expected distance")
     p.add_argument("--release-p", type=float, default=0.5,
                    help="a committed cell less probable than this is let go (default 0.5)")
-    p.add_argument("--no-stopped-hand", action="store_true",
-                   help="keep driving to the target once the stream says the motion is over (flag stopped); by "
-                        "default the robot then drives to the mean of the wrist estimates since")
+    p.add_argument("--stopped-hand", default="distribution", choices=("distribution", "always", "off"),
+                   help="once the stream says the motion is over (flag stopped), drive to the mean of the wrist "
+                        "estimates since: for a prediction with a distribution over the cells (default), for any "
+                        "(always), or never (off)")
 
 
 def _commit_config(args: argparse.Namespace):
     from imureach.robot.commit import CommitConfig
 
-    return CommitConfig(commit_p=args.commit_p, release_p=args.release_p, stopped_hand=not args.no_stopped_hand)
+    return CommitConfig(commit_p=args.commit_p, release_p=args.release_p, stopped_hand=args.stopped_hand)
 
 
 def _shoulder(args: argparse.Namespace) -> str:

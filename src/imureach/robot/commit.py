@@ -11,10 +11,13 @@ as before: its ``target_m``.
 
 Once the stream says the reach's motion is over (flag ``stopped``: both bands at rest since the
 hand moved, imureach.stream.onset.StopDetector), the reach has ended where the hand is: the robot
-drives to the mean of the wrist estimates since, whatever the target model predicted. A target is a
-prediction made from the motion; the wrist estimate reads the pose the hand now holds, and its
-mean over the rest averages its noise, as the reactive robot's goal does. The goal stays there
-until the next reach (``reset``), also once the flag is gone (a tremor, the hand-over's end).
+drives to the mean of the wrist estimates since. A distribution's point of least expected distance
+is no hand's place, while the wrist estimate reads the pose the hand now holds, and its mean over
+the rest averages its noise, as the reactive robot's goal does. The goal stays there until the next
+reach (``reset``), also once the flag is gone (a tremor, the hand-over's end). By default only for
+a prediction with a distribution (``stopped_hand``): a point target model such as LSTM-Pos reads the
+wrist estimates itself at the reach's end, with what it learnt of them, and the rule did not help
+it (docs/benchmarks.md, rendezvous-posterior).
 """
 
 from __future__ import annotations
@@ -27,17 +30,20 @@ from imureach.errors import InputError
 from imureach.stream.listen import MAX_TEXT, point, real
 
 MAX_CELLS = 64  # a message's distribution lists at most this many cells (the stream sends 8)
+STOPPED_HAND = ("distribution", "always", "off")  # CommitConfig.stopped_hand
 
 
 @dataclass(frozen=True)
 class CommitConfig:
     commit_p: float = 0.8  # a cell this probable: drive to it
     release_p: float = 0.5  # a committed cell less probable than this: back to the point of least expected distance
-    stopped_hand: bool = True  # the motion over (flag "stopped"): drive to the wrist estimates' mean since
+    # the motion over (flag "stopped"), drive to the wrist estimates' mean since: "distribution", for a
+    # prediction that carries one; "always", also for a point target (or none); "off"
+    stopped_hand: str = "distribution"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.stopped_hand, bool):
-            raise InputError(f"stopped_hand must be True or False, got {self.stopped_hand!r}")
+        if self.stopped_hand not in STOPPED_HAND:
+            raise InputError(f"stopped_hand must be one of {', '.join(STOPPED_HAND)}, got {self.stopped_hand!r}")
         if not (isinstance(self.commit_p, (int, float)) and isinstance(self.release_p, (int, float))
                 and 0.0 < self.release_p < self.commit_p <= 1.0):
             raise InputError(f"commit_p and release_p must satisfy 0 < release_p < commit_p <= 1, got commit_p="
@@ -75,7 +81,9 @@ class CommitPolicy:
         """(3,) m: where to drive, given the prediction's point ``target_m`` (None: none yet), its
         distribution, its wrist estimate and whether the stream said the motion is over (flag
         ``stopped``); None: nowhere yet."""
-        if self.config.stopped_hand and stopped and wrist_m is not None:
+        mode = self.config.stopped_hand
+        applies = mode == "always" or (mode == "distribution" and distribution is not None)
+        if stopped and wrist_m is not None and applies:
             self._stop_sum_m += np.asarray(wrist_m, np.float64)
             self._stop_count += 1
         if self.at_stop:
