@@ -16,7 +16,7 @@ from imureach.robot.panda import Panda
 from imureach.robot.planner import RendezvousPlanner
 from imureach.stream.wire import PREDICTION_TOPIC
 from tests.robot.test_live_fuzz import fed
-from tests.stream.hostile import GOOD
+from tests.stream.hostile import GOOD, MEGABYTE_TARGET, deep_list
 from tests.stream.test_listen_fuzz import free_port
 
 POINT = np.array([0.0, -0.04, 0.0])
@@ -196,7 +196,9 @@ def _drive_to_the_stopped_hand(robot: LiveRobot) -> None:
     fed(robot, [_parts({**stopped, "flags": ["onset"]})])  # a new reach: its target again
     np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
     assert not robot.accepted["at_stop"]
-    for wrist in ([1e9, 0.0, 0.0], [0.1, "0.2", 0.0], None, [float("nan")] * 3):  # not a sane place: not read
+    hostile = ([1e9, 0.0, 0.0], [0.1, "0.2", 0.0], None, [float("nan")] * 3, [10**400, 0, 0], deep_list(100),
+               MEGABYTE_TARGET, {"x": 0.1}, [True, 0.0, 0.0])
+    for wrist in hostile:  # not a sane place: not read
         fed(robot, [_parts({**stopped, "wrist_m": wrist})])
         np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(GOOD["target_m"])))
         assert not robot.accepted["at_stop"]
@@ -214,3 +216,40 @@ def test_both_commands_take_the_stopped_hand_rule_off_on_request() -> None:
         assert _commit_config(parser.parse_args(command)).stopped_hand == "distribution"
         for mode in ("always", "off"):
             assert _commit_config(parser.parse_args([*command, "--stopped-hand", mode])).stopped_hand == mode
+
+
+def test_a_reach_whose_onset_the_robot_did_not_see_starts_afresh() -> None:
+    """A stream without onsets (``--onset none``: a reset per episode, its reach time back to 0) or an
+    onset message lost: the stopped hand of the reach before does not hold the robot."""
+    always = LiveRobot(RendezvousPlanner(Panda()), LiveConfig(sub=f"tcp://127.0.0.1:{free_port()}",
+                                                              commit=CommitConfig(stopped_hand="always")))
+    try:
+        stopped = {**GOOD, "flags": ["stopped"], "wrist_m": [0.12, -0.06, 0.05], "reach_s": 1.5}
+        fed(always, [_parts(stopped)])
+        assert always.accepted["at_stop"]
+        fed(always, [_parts({**GOOD, "reach_s": 0.0})])  # the next episode: its time starts again
+        np.testing.assert_allclose(always.planner.goal_m, always.planner.rendezvous_point(np.array(GOOD["target_m"])))
+        assert not always.accepted["at_stop"] and always.counters["unflagged_reaches"] == 1
+        fed(always, [_parts({**stopped, "reach": 1})])  # a new reach number, its onset lost: afresh too
+        fed(always, [_parts({**stopped, "reach": 1, "wrist_m": [0.14, -0.04, 0.03]})])
+        mean = np.array([0.13, -0.05, 0.04])  # this reach's two wrists alone
+        np.testing.assert_allclose(always.planner.goal_m, always.planner.rendezvous_point(mean))
+        assert always.counters["unflagged_reaches"] == 2 and always.counters["onsets"] == 0
+    finally:
+        always.close()
+
+
+def test_the_log_reports_the_cell_and_the_stop_only_with_the_goal_the_planner_took(robot: LiveRobot) -> None:
+    v2 = {**GOOD, "schema": "imureach.prediction/2", "target_distribution": GOOD_DISTRIBUTION}
+    stopped = {**v2, "flags": ["stopped"], "wrist_m": [0.12, -0.06, 0.05]}
+    fed(robot, [_parts(v2)])
+    assert robot.accepted["committed"] == "E3" and not robot.accepted["at_stop"]
+    accept = robot.planner.set_target
+    robot.planner.set_target = lambda target: False  # the planner refuses the stopped hand's place
+    fed(robot, [_parts(stopped)])
+    assert robot.accepted["committed"] == "E3" and not robot.accepted["at_stop"]  # still what it took
+    assert robot.counters["targets_refused"] == 1
+    robot.planner.set_target = accept
+    fed(robot, [_parts(stopped)])
+    assert robot.accepted["committed"] is None and robot.accepted["at_stop"]  # the hand's place, no cell's
+    np.testing.assert_allclose(robot.accepted["target_m"], [0.12, -0.06, 0.05])

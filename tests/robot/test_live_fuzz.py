@@ -83,6 +83,7 @@ def test_a_rejected_target_is_not_logged(robot: LiveRobot) -> None:
     fed(robot, [[PREDICTION_TOPIC, json.dumps(GOOD).encode()]])
     took = json.loads(log_lines(robot.config.log)[-1])
     assert took["target_m"] == GOOD["target_m"] and took["reach"] == 0
+    fed(robot, [[PREDICTION_TOPIC, json.dumps({**GOOD, "reach": 1}).encode()]])  # the next reach, its onset unseen
     for target in (MEGABYTE_TARGET, "far away", [1e999, 0, 0], [10**400, 0, 0], [5.0, 0, 0]):
         fed(robot, [[PREDICTION_TOPIC, json.dumps({**GOOD, "target_m": target, "reach": 1}).encode()]])
         state = json.loads(log_lines(robot.config.log)[-1])
@@ -99,7 +100,7 @@ def test_a_megabyte_target_leaves_the_log_lines_small_over_loopback(panda: Panda
     publisher.bind(address)
     robot = LiveRobot(RendezvousPlanner(panda), LiveConfig(sub=address, log=tmp_path / "robot.jsonl"))
     good = json.dumps(GOOD).encode()
-    huge = json.dumps({**GOOD, "target_m": MEGABYTE_TARGET, "reach": 1}).encode()
+    huge = json.dumps({**GOOD, "target_m": MEGABYTE_TARGET}).encode()
 
     def publish() -> None:
         time.sleep(0.3)  # the subscription is in place

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint
 from imureach.sim.reaches import Reaches, study_reaches
@@ -29,13 +30,14 @@ def _flags(predictor: StreamingPredictor, imu: np.ndarray, lost: dict[int, int] 
 
 
 def test_the_detector_stops_once_after_the_motion_and_not_again_in_that_reach() -> None:
-    detector = StopDetector(StopConfig(still_samples=2))
+    detector = StopDetector(StopConfig(still_s=2 / 60), 60.0)
     quiet = [1, 1, 1, 0, 0, 1, 1, 1, 0, 1, 1, 1]  # rest, the motion, the end's rest, moving again, rest
     assert [detector.update(bool(q)) for q in quiet] == [False] * 6 + [True, True] + [False] * 4
     detector.reset()
     assert [detector.update(bool(q)) for q in (0, 1, 1)] == [False, False, True]
-    with pytest.raises(InputError, match=r"^stop: still_samples must be a whole number of at least 1, got 0$"):
-        StopConfig(still_samples=0)
+    with pytest.raises(InputError, match=r"^stop: still_s must be a positive number of seconds, got 0$"):
+        StopConfig(still_s=0)
+    assert StopDetector(StopConfig(), 60.0).still_samples == 3 and StopDetector(StopConfig(), 100.0).still_samples == 5
 
 
 def test_the_stopped_flag_comes_at_the_true_motion_end(tiny_wrist: Checkpoint, reaches: Reaches) -> None:
@@ -77,3 +79,19 @@ def test_a_new_reach_a_reset_or_a_broken_history_starts_the_stop_again(tiny_wris
     first_end = rest + end
     assert all(s > onsets[0] for s in stops) and abs(stops[0] - first_end) <= 15
     assert any(s > onsets[1] for s in stops)
+
+
+def test_no_stop_before_the_first_onset_and_none_from_filled_samples(tiny_wrist: Checkpoint, reaches: Reaches) -> None:
+    joined = StreamingPredictor(tiny_wrist, PredictorConfig())  # joined mid-reach: no onset, so no reach to end
+    assert not any(_flags(joined, reaches.imu[0, 40:]))
+    # the wrist turning at 0.2 rad/s (11.5 deg/s, not at rest), 3 samples lost, then at rest: the
+    # filled samples (0.15, 0.1, 0.05 rad/s) would pass for a rest, but the stop counts real ones only
+    gyro = [IMU_CHANNELS.index(f"wrist_gyro_{axis}") for axis in "xyz"]
+    rest = reaches.imu[0, 0].copy()
+    rest[gyro] = 0.0
+    turning = rest.copy()
+    turning[gyro[0]] = 0.2
+    replay = StreamingPredictor(tiny_wrist, REPLAY)
+    assert not any(_flags(replay, np.stack([rest] * 5 + [turning] * 10)))
+    after = _flags(replay, np.stack([rest] * 6), {0: 3})
+    assert after == [False, False, True, True, True, True]

@@ -80,12 +80,14 @@ class CommitPolicy:
              wrist_m: np.ndarray | None = None, stopped: bool = False) -> np.ndarray | None:
         """(3,) m: where to drive, given the prediction's point ``target_m`` (None: none yet), its
         distribution, its wrist estimate and whether the stream said the motion is over (flag
-        ``stopped``); None: nowhere yet."""
+        ``stopped``); None: nowhere yet. Call it once per prediction, in order: it keeps the
+        reach's state (the cell committed to, the stopped hand's running mean)."""
         mode = self.config.stopped_hand
         applies = mode == "always" or (mode == "distribution" and distribution is not None)
         if stopped and wrist_m is not None and applies:
             self._stop_sum_m += np.asarray(wrist_m, np.float64)
             self._stop_count += 1
+            self.committed = None  # the goal is the hand's place, no cell's
         if self.at_stop:
             return self._stop_sum_m / self._stop_count
         if target_m is None or distribution is None:

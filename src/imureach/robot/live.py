@@ -2,7 +2,8 @@
 
 Each control cycle (60 Hz by default) takes every message that arrived since the last one,
 keeps the newest target prediction, retargets, advances the trajectory one cycle and logs the
-robot's state. A motion onset sends the robot back home to wait for the new reach's prediction.
+robot's state. A new reach (a motion onset; where its message was lost or the stream marks none, a
+new reach number or a reach time that went back) sends the robot back home to wait for its prediction.
 A prediction that carries a distribution over the cells (imureach.prediction/2 from a cell-posterior
 model) is acted on by the commit policy (imureach.robot.commit); any other drives to its target.
 No message, however built, stops the loop: one that cannot be used is skipped and counted, and
@@ -25,7 +26,7 @@ from imureach.robot.commit import CommitConfig, CommitPolicy, from_message
 from imureach.robot.planner import TOWARDS_ROBOT, PlannerConfig, RobotState
 from imureach.robot.workspace import sane_position
 from imureach.stream.contact import contact_message
-from imureach.stream.listen import Listener, point
+from imureach.stream.listen import Listener, point, real
 from imureach.stream.wire import CONTACT_TOPIC, DEFAULT_ADDRESS, STATE_TOPIC, Publisher
 
 
@@ -86,6 +87,8 @@ class LiveRobot:
         self.accepted: dict = {"target_m": None, "reach": None, "committed": None, "at_stop": False}
         self.policy = CommitPolicy(config.commit)
         self._held_cycles = 0  # cycles at the rendezvous point, still
+        self._last_reach: int | None = None  # the newest prediction's reach number and time in it, s
+        self._last_reach_s: float | None = None
         self._contacted = False  # this reach's contact was published
         self.listener = Listener(config.sub)
         self._log = self._pub = None
@@ -139,9 +142,10 @@ class LiveRobot:
             self._contacted = True
 
     def _take_messages(self) -> None:
-        """Drain the socket; retarget on the newest prediction that carries a well-formed target
-        (a malformed one, counted, does not hide a good one earlier in the batch)."""
-        target = None
+        """Drain the socket; retarget on the newest prediction that gives somewhere to drive (a
+        malformed one, counted, does not hide a good one earlier in the batch). What the log
+        reports as taken changes only when the planner accepts it."""
+        aim = None  # (goal, committed cell, at the stopped hand) of the newest usable prediction
         skipped = self.listener.undecodable
         for message in self.listener.messages(timeout_s=0):
             topic = message.get("topic")
@@ -152,35 +156,55 @@ class LiveRobot:
             if self.view is not None:
                 self.view.log_prediction(message)
             self.accepted["reach"] = message.get("reach")  # an int or None: checked by the listener
-            if "onset" in (message.get("flags") or ()):
-                target = None
-                self.accepted["target_m"] = self.accepted["committed"] = None
-                self.accepted["at_stop"] = False
-                self._held_cycles, self._contacted = 0, False
-                self.policy.reset()
-                self.planner.go_home()
-                self.counters["onsets"] += 1
+            if self._new_reach(message):
+                aim = None
+                self._start_reach()
             raw = message.get("target_m")
             position = _sane_point(raw)
             if position is None and raw is not None:
                 self.counters["targets_ignored"] += 1
-            aim = self._aim(position, message)
-            if aim is not None:
-                target = aim
+            aim = self._aim(position, message) or aim
         # undecodable, or a prediction whose fields have the wrong types: skipped by the listener
         self.counters["malformed"] += self.listener.undecodable - skipped
-        if target is None:
+        if aim is None:
             return
+        target, committed, at_stop = aim
         if self.planner.set_target(target):
-            self.accepted["target_m"] = target
+            self.accepted.update(target_m=target, committed=committed, at_stop=at_stop)
         else:
             self.counters["targets_refused"] += 1
 
-    def _aim(self, position: np.ndarray | None, message: dict) -> np.ndarray | None:
-        """Where to drive for a prediction: the commit policy's goal, from its usable ``target_m``
-        (``position``; None: none), its distribution where readable and, once the message says the
-        motion is over (flag ``stopped``), its sane ``wrist_m``; a goal that is not sane falls
-        back to the target. None: nowhere yet."""
+    def _new_reach(self, message: dict) -> bool:
+        """Whether the message starts a reach: flagged ``onset``, or, where that message was lost or
+        the stream marks no onsets (``--onset none``, a reset per episode), a new reach number or a
+        reach time that went back (counted in ``unflagged_reaches``)."""
+        reach, reach_s = message.get("reach"), real(message.get("reach_s"))
+        last_reach, last_s = self._last_reach, self._last_reach_s
+        self._last_reach = reach if reach is not None else last_reach
+        self._last_reach_s = reach_s if reach_s is not None else last_s
+        if "onset" in (message.get("flags") or ()):
+            self.counters["onsets"] += 1
+            return True
+        changed = reach is not None and last_reach is not None and reach != last_reach
+        went_back = reach_s is not None and last_s is not None and reach_s < last_s
+        if changed or went_back:
+            self.counters["unflagged_reaches"] += 1
+        return changed or went_back
+
+    def _start_reach(self) -> None:
+        """A new reach: nothing taken or committed, the robot home to wait for its prediction."""
+        self.accepted["target_m"] = self.accepted["committed"] = None
+        self.accepted["at_stop"] = False
+        self._held_cycles, self._contacted = 0, False
+        self.policy.reset()
+        self.planner.go_home()
+
+    def _aim(self, position: np.ndarray | None, message: dict) -> tuple[np.ndarray, str | None, bool] | None:
+        """Where to drive for a prediction, with the cell committed to and whether it is the stopped
+        hand: the commit policy's goal, from its usable ``target_m`` (``position``; None: none), its
+        distribution where readable and, once the message says the motion is over (flag
+        ``stopped``), its sane ``wrist_m``; a goal that is not sane falls back to the target.
+        None: nowhere yet."""
         distribution = None if position is None else from_message(message)
         if distribution is None and position is not None and message.get("target_distribution") is not None:
             self.counters["distributions_ignored"] += 1
@@ -188,11 +212,9 @@ class LiveRobot:
         wrist = _sane_point(message.get("wrist_m")) if stopped else None
         goal = self.policy.goal(position, distribution, wrist, stopped)
         goal = None if goal is None else sane_position(goal)
-        if goal is None and position is None:
-            return None  # nowhere to drive yet: what the robot took stays as it was
-        self.accepted["committed"] = self.policy.committed if goal is not None else None
-        self.accepted["at_stop"] = self.policy.at_stop and goal is not None
-        return position if goal is None else goal
+        if goal is None:
+            return None if position is None else (position, None, False)
+        return goal, self.policy.committed, self.policy.at_stop
 
     def _emit(self, record: dict) -> None:
         if self.view is not None:

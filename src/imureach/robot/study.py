@@ -5,8 +5,9 @@ planner. The predictive robot starts at the first target prediction and retarget
 one (with a model that gives a distribution over the cells, to the commit policy's goal, and once
 the stream says the motion is over, to the wrist estimates' mean since: imureach.robot.commit, as
 the live robot does); the reactive robot (same arm, same planner) gets a goal only once the hand
-has stopped: the mean of the streaming wrist estimates since the simulator's true motion end. A trial succeeds when the robot's hand comes within ``success_mm`` of the true
-wrist (motion capture) at some time in the window ``window_s`` after the person's motion ends;
+has stopped: the mean of the streaming wrist estimates since the simulator's true motion end. A
+trial succeeds when the robot's hand comes within ``success_mm`` of the true wrist (motion
+capture) at some time in the window ``window_s`` after the person's motion ends;
 the waiting time is the time from the motion's end until then (0 if the robot is already there).
 """
 

@@ -85,23 +85,24 @@ class OnsetDetector:
 
 @dataclass(frozen=True)
 class StopConfig:
-    # both bands at rest (imureach.features.device.quiet_sample) this many samples in a row after the
-    # hand has moved: the reach's motion is over (0.05 s at 60 Hz; the board's lean counts the same rest)
-    still_samples: int = 3
+    # both bands at rest (imureach.features.device.quiet_sample) this long after the hand has moved:
+    # the reach's motion is over (3 samples at 60 Hz, the rest the board's lean counts from too)
+    still_s: float = 0.05
 
     def __post_init__(self) -> None:
-        if not isinstance(self.still_samples, int) or self.still_samples < 1:
-            raise InputError(f"stop: still_samples must be a whole number of at least 1, got {self.still_samples!r}")
+        if not (isinstance(self.still_s, (int, float)) and self.still_s > 0):
+            raise InputError(f"stop: still_s must be a positive number of seconds, got {self.still_s!r}")
 
 
 class StopDetector:
     """The reach's end as the stream sees it: ``stopped`` from the first rest of both bands
-    (``still_samples`` in a row) after the hand has moved since the reach began (``reset``) until
-    the hand moves again; then not again in this reach: the way back to rest, or a hold that a
-    tremor breaks, is not the reach's end."""
+    (``still_s`` of samples in a row, at least one) after the hand has moved since the reach began
+    (``reset``) until the hand moves again; then not again in this reach: the way back to rest, or a
+    hold that a tremor breaks, is not the reach's end."""
 
-    def __init__(self, config: StopConfig = StopConfig()) -> None:
+    def __init__(self, config: StopConfig, sample_rate_hz: float) -> None:
         self.config = config
+        self.still_samples = max(1, round(config.still_s * sample_rate_hz))
         self.reset()
 
     def reset(self) -> None:
@@ -109,16 +110,16 @@ class StopDetector:
         self.moved = False  # the hand has moved since the reach began
         self.stopped = False
         self._still = 0
-        self._over = False  # stopped, then moved again: this reach's end is past
+        self._ended = False  # stopped, then moved again: this reach's end is past
 
     def update(self, quiet: bool) -> bool:
         """One sample, whether both bands were at rest; returns ``stopped``."""
-        if self._over:
+        if self._ended:
             return False
         if not quiet:
-            self._over, self.stopped = self.stopped, False
+            self._ended, self.stopped = self.stopped, False
             self.moved, self._still = True, 0
             return False
         self._still += 1
-        self.stopped = self.moved and self._still >= self.config.still_samples
+        self.stopped = self.moved and self._still >= self.still_samples
         return self.stopped

@@ -187,7 +187,7 @@ class StreamingPredictor:
         self.window = self._stepper.first if self._stepper else 1  # samples of a reach before its first target
         self._cells = tuple(self.board.cell_names())  # a distribution's cells, in the model's order
         self._detector = OnsetDetector(config.onset_detector, self.sample_rate_hz)
-        self._stop = StopDetector(config.stop_detector)
+        self._stop_detector = StopDetector(config.stop_detector, self.sample_rate_hz)
         self.reset()
 
     @property
@@ -322,7 +322,7 @@ class StreamingPredictor:
         self._held_extras: tuple[np.ndarray, ...] = ()  # the distribution with the held target
         self._last_extras: tuple[np.ndarray, ...] = ()
         self._detector.reset()
-        self._stop.reset()
+        self._stop_detector.reset()
         if self._board_lean is not None:
             self._board_lean.reset()
         if self._rest_shoulder is not None:
@@ -346,7 +346,7 @@ class StreamingPredictor:
             self._held = self._last_target = None
         if self._detector.moving:
             flags.add("moving")
-        if self._stop.stopped:
+        if self._stop_detector.stopped:
             flags.add("stopped")
         target = self._predict_target()
         if self._held is not None:
@@ -407,11 +407,11 @@ class StreamingPredictor:
         """Interpolate short gaps (True); after a longer one the history is no longer contiguous."""
         if self._last_values is not None and lost <= self.config.max_fill_samples:
             for k in range(1, lost + 1):
-                self._take(self._last_values + (values - self._last_values) * (k / (lost + 1)))
+                self._take(self._last_values + (values - self._last_values) * (k / (lost + 1)), filled=True)
             return True
         self._history_start = self._count
         self._lean_start = None  # the reach (onset none) or the rest (detect) begins again after the gap
-        self._stop.reset()  # nor whether the reach ended in it
+        self._stop_detector.reset()  # nor whether the reach ended in it
         if self._board_lean is not None:
             self._board_lean.reset()  # whether the hand stayed still through the gap is not known
         if self._rest_shoulder is not None:
@@ -431,8 +431,10 @@ class StreamingPredictor:
             if self._reach_start is not None:
                 self._stepper.start(0)
 
-    def _take(self, values: np.ndarray) -> tuple[np.ndarray | None, bool]:
-        """Push one sample into the history; returns its wrist estimate and whether it confirmed an onset."""
+    def _take(self, values: np.ndarray, filled: bool = False) -> tuple[np.ndarray | None, bool]:
+        """Push one sample into the history; returns its wrist estimate and whether it confirmed an
+        onset. A ``filled`` one (interpolated over a gap) is no evidence of where the reach ended:
+        the stop is judged from the samples that came."""
         values = np.asarray(values, dtype=np.float32)
         if self._mount is not None:
             self._observe_mount(values)
@@ -453,9 +455,9 @@ class StreamingPredictor:
                 self._reach_start = max(self._history_start, self._count - ago - self._pre_samples)
                 if self._stepper is not None:
                     self._stepper.start(self._count + 1 - self._reach_start)  # this sample included
-                self._stop.reset()
-        if self._reach_start is not None:
-            self._stop.update(quiet)
+                self._stop_detector.reset()
+        if self._reach_start is not None and not filled:
+            self._stop_detector.update(quiet)
         self._count += 1
         self._last_values = values
         return wrist, onset
