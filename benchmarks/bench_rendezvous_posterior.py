@@ -53,6 +53,7 @@ TORSO = "torso band, "  # the conditions with the sternum band worn
 GOALS = {"shoulder prior": (0.60, 0.55), "measured, held": (0.60, 0.55), "calibrated": (0.90, 0.85),
          "shoulder known": (0.90, 0.85)}
 WAIT_RATIO_GOAL = 0.6
+AFTER_HANDOVERS = 10  # issue 16: success after this many hand-overs of the session
 
 
 def _study(model: str, run: str, condition: str, folder: str) -> tuple[str, str, dict, list[dict], float]:
@@ -163,6 +164,47 @@ def _rule_gains(summaries: dict) -> list[str]:
     return lines
 
 
+def _later(trials: list[dict]) -> dict:
+    """Per participant, the predictive robot's successes and reaches from the second reach of each
+    stance on (a hand-over in that stance seen before) and after the session's first 10 reaches."""
+    out = {}
+    for p in PARTICIPANTS:
+        mine = [t for t in trials if t["robot"] == "predictive" and t["participant"] == p]
+        second = [t["success"] for t in mine if t["in_stance"] >= 1]
+        after = [t["success"] for t in mine if t["reach"] >= AFTER_HANDOVERS]
+        out[p] = {"from_second": [sum(second), len(second)], "after_10": [sum(after), len(after)]}
+    return out
+
+
+def _rate(wins_n: list[int]) -> str:
+    from imureach.robot.report import wilson
+
+    wins, n = wins_n
+    if not n:
+        return "-"
+    low, high = wilson(wins, n)
+    return f"{100 * wins / n:.1f} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
+def _calibration_goals(later: dict) -> list[str]:
+    """Issue 16's goals where the robot calibrates from its hand-overs: at least 90 % from the second
+    hand-over of a stance for everyone, and p2 and p3 within 5 points of p1 after 10 hand-overs."""
+    lines = []
+    for (run, condition), entry in later.items():
+        if not condition.endswith("calibrated"):
+            continue
+        second = {p: entry[p]["from_second"][0] / max(entry[p]["from_second"][1], 1) for p in PARTICIPANTS}
+        after = {p: entry[p]["after_10"][0] / max(entry[p]["after_10"][1], 1) for p in PARTICIPANTS}
+        high = all(v >= 0.9 for v in second.values())
+        close = all(after[p] >= after["p1"] - 0.05 for p in ("p2", "p3"))
+        lines.append(f"- {run}, {condition}: at least 90 % from the second hand-over of a stance: "
+                     f"{'met' if high else 'not met'} (" + ", ".join(f"{p} {100 * v:.1f} %" for p, v in second.items())
+                     + f"); p2 and p3 within 5 points of p1 after {AFTER_HANDOVERS} hand-overs: "
+                     f"{'met' if close else 'not met'} (" + ", ".join(f"{p} {100 * v:.1f} %" for p, v in after.items())
+                     + ").")
+    return lines
+
+
 def _jobs(models: dict[str, str], torso_models: dict[str, str] | None, folder: str) -> list[tuple]:
     """Every study: two bands, each model with each rule; with the band, each model with its default."""
     jobs = [(models[m], f"{m}, {r}", c, folder) for m in MODELS for r in RULES for c in CONDITIONS]
@@ -174,6 +216,7 @@ def _jobs(models: dict[str, str], torso_models: dict[str, str] | None, folder: s
 def _report(runs: list[tuple], trained: dict[str, float], command: str) -> None:
     summaries = {(m, c): summary for m, c, summary, _, _ in runs}
     seconds = {f"{m}, {c}": s for m, c, _, _, s in runs}
+    later = {(m, c): _later(trials) for m, c, _, trials, _ in runs}
     committed = {}
     for m, c, _, trials, _ in runs:
         predictive = [t for t in trials if t["robot"] == "predictive"]
@@ -195,21 +238,25 @@ def _report(runs: list[tuple], trained: dict[str, float], command: str) -> None:
         "the study.",
         "",
         "| target model, robot | condition | participant | predictive | reactive | wait pred. / react. = ratio (n) | "
-        "target error at the end, mm, median |",
-        "|---|---|---|---:|---:|---:|---:|",
+        f"target error at the end, mm, median | from the 2nd in a stance | after {AFTER_HANDOVERS} reaches |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for (model, condition), summary in summaries.items():
         for p in PARTICIPANTS:
             entry = summary[p]
             error = entry["predictive"]["target_error_mm_median"]
+            rest = later[(model, condition)][p]
             lines.append(f"| {model} | {condition} | {p}{' (trained)' if p == 'p1' else ' (unseen)'} | "
                          f"{_cell(entry, 'predictive')} | {_cell(entry, 'reactive')} | {_wait(entry)} | "
-                         f"{'-' if error is None else f'{error:.0f}'} |")
-    lines += ["", "Goals (computed from the table):", *_goal_lines(summaries), "", "What limits it:",
+                         f"{'-' if error is None else f'{error:.0f}'} | {_rate(rest['from_second'])} | "
+                         f"{_rate(rest['after_10'])} |")
+    lines += ["", "Goals (computed from the table):", *_goal_lines(summaries), *_calibration_goals(later), "",
+              "What limits it:",
               *_limits(summaries), "", "The stop rule's change in predictive success (points, on against off):",
               *_rule_gains(summaries)]
     figures = {"reaches": REACHES, "trained_s": trained, "seconds": seconds, "committed_share": committed,
-               "summaries": {f"{m}, {c}": s for (m, c), s in summaries.items()}}
+               "summaries": {f"{m}, {c}": s for (m, c), s in summaries.items()},
+               "later": {f"{m}, {c}": v for (m, c), v in later.items()}}
     write_section(NAME, command, "\n".join(lines), figures)
 
 
