@@ -147,6 +147,30 @@ def test_once_the_hand_has_stopped_the_goal_is_the_mean_of_its_wrist_estimates_u
     np.testing.assert_array_equal(policy.goal(POINT, spread(0.5, 0.3, 0.2), wrists[0]), POINT)  # a new reach
 
 
+def test_a_later_stop_in_the_same_reach_moves_the_goal_to_the_hand_there() -> None:
+    """The stream flags a second stop only where the hand paused on its way and then rested nearer the
+    board (imureach.stream.onset.StopDetector): the goal is the hand's place there."""
+    policy = CommitPolicy(CommitConfig(stopped_hand="always"))
+    pause, end = np.array([0.0, -0.25, 0.1]), np.array([0.05, -0.05, 0.12])
+    for _ in range(3):
+        np.testing.assert_allclose(policy.goal(POINT, None, pause, stopped=True), pause)
+    np.testing.assert_allclose(policy.goal(POINT, None, pause + 0.1), pause)  # on again: the pause's place meanwhile
+    np.testing.assert_allclose(policy.goal(POINT, None, end, stopped=True), end)  # the pause's wrists left out
+    np.testing.assert_allclose(policy.goal(POINT, None, end + [0.0, 0.0, 0.02], stopped=True), end + [0.0, 0.0, 0.01])
+    assert policy.at_stop
+
+
+def test_the_live_robot_follows_a_later_stop_of_the_same_reach(robot: LiveRobot) -> None:
+    v2 = {**GOOD, "schema": "imureach.prediction/2", "target_distribution": GOOD_DISTRIBUTION}
+    pause = {**v2, "flags": ["stopped"], "wrist_m": [0.1, -0.25, 0.05]}
+    end = {**pause, "wrist_m": [0.12, -0.06, 0.05]}
+    fed(robot, [_parts(pause), _parts(pause), _parts({**v2, "flags": ["moving"]})])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(pause["wrist_m"])))
+    fed(robot, [_parts(end)])
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(end["wrist_m"])))
+    assert robot.accepted["at_stop"]
+
+
 def test_by_default_only_a_distribution_gives_way_to_the_stopped_hand() -> None:
     wrist = np.array([0.05, -0.05, 0.02])
     point_target = CommitPolicy()  # LSTM-Pos's target reads the wrist estimates itself: kept

@@ -95,3 +95,63 @@ def test_no_stop_before_the_first_onset_and_none_from_filled_samples(tiny_wrist:
     assert not any(_flags(replay, np.stack([rest] * 5 + [turning] * 10)))
     after = _flags(replay, np.stack([rest] * 6), {0: 3})
     assert after == [False, False, True, True, True, True]
+
+
+def test_a_later_rest_nearer_the_board_ends_the_reach_again_and_nothing_else_does() -> None:
+    def run(steps, onward_m=0.05) -> tuple[list[bool], int]:
+        detector = StopDetector(StopConfig(still_s=2 / 60, onward_m=onward_m), 60.0)
+        flags = [detector.update(bool(quiet), toward) for quiet, toward in steps]
+        return flags, detector.stops
+
+    # (quiet, the wrist along the board's normal, m): rest, the motion, a pause at -0.30, on again
+    start = [(1, -0.5)] * 2 + [(0, -0.4)] + [(1, -0.30)] * 3 + [(0, -0.27)]
+    flags, stops = run(start + [(1, -0.24)] * 3)  # the end's rest 0.06 m nearer the board: the reach ends there
+    assert flags == [False] * 4 + [True, True] + [False] * 2 + [True, True] and stops == 2
+    for later in (-0.5, -0.30, -0.31, -0.26, None):  # back to rest, a hold broken, 0.04 nearer, no estimate
+        flags, stops = run(start + [(1, later)] * 3)
+        assert flags == [False] * 4 + [True, True] + [False] * 4 and stops == 1, later
+    flags, stops = run(start + [(1, -0.24)] * 3, onward_m=None)  # the first rest ends the reach, as before
+    assert not any(flags[6:]) and stops == 1
+    flags, _ = run(start[:4] + [(1, float("nan"))] + start[5:] + [(1, -0.24)] * 3)  # the stop's place unknown
+    assert not any(flags[6:])
+    with pytest.raises(InputError, match=r"^stop: onward_m must be a positive distance in metres or None, got 0$"):
+        StopConfig(onward_m=0)
+
+
+def _true_wrist_flags(predictor: StreamingPredictor, imu: np.ndarray, wrist: np.ndarray) -> list[bool]:
+    """The stream's flags for ``imu``, the wrist model's estimate replaced by ``wrist``."""
+    stub = wrist.astype(np.float32)
+    predictor._wrist_of = lambda values: stub[predictor._count]
+    predictor.reset()
+    return _flags(predictor, imu)
+
+
+def _runs(flags: list[bool]) -> list[int]:
+    """The first sample of each run of flagged samples."""
+    return [k for k, f in enumerate(flags) if f and (k == 0 or not flags[k - 1])]
+
+
+def test_a_pause_on_the_way_is_not_where_the_reach_ends(tiny_wrist: Checkpoint, reaches: Reaches) -> None:
+    from imureach.robot.commit import CommitConfig, CommitPolicy
+
+    gyro = [k for k, name in enumerate(IMU_CHANNELS) if "_gyro_" in name]
+    predictor = StreamingPredictor(tiny_wrist, REPLAY)
+    for e in range(4):
+        imu, wrist = reaches.imu[e], reaches.wrist[e]
+        end = int(np.ceil(reaches.motion_end_s[e] * reaches.sample_rate_hz))
+        # the hand holds still for 0.25 s where it has come half of its way towards the board
+        half = int(np.argmax(wrist[:, 1] >= (wrist[0, 1] + wrist[end, 1]) / 2))
+        pause = np.repeat(imu[half:half + 1], 15, axis=0)
+        pause[:, gyro] = 0.0
+        paused_imu = np.concatenate([imu[:half], pause, imu[half:]])
+        paused_wrist = np.concatenate([wrist[:half], np.repeat(wrist[half:half + 1], 15, axis=0), wrist[half:]])
+        flags = _true_wrist_flags(predictor, paused_imu, paused_wrist)
+        runs = _runs(flags)
+        assert len(runs) == 2 and half < runs[0] < half + 15 and runs[1] > half + 15, (e, runs)
+        policy = CommitPolicy(CommitConfig(stopped_hand="always"))
+        goals = [policy.goal(None, None, w, f) for w, f in zip(paused_wrist, flags)]
+        assert np.linalg.norm(goals[half + 14] - wrist[half]) < 1e-6  # at the pause: the paused hand
+        assert np.linalg.norm(goals[-1] - wrist[-1]) < 0.01  # at the end: the hand at the board
+        # the way back to rest after the hand-over (the reach backwards): no stop at the rest
+        back = _true_wrist_flags(predictor, np.concatenate([imu, imu[::-1]]), np.concatenate([wrist, wrist[::-1]]))
+        assert len(_runs(back)) == 1 and _runs(back)[0] < len(imu)

@@ -14,7 +14,9 @@ hand moved, imureach.stream.onset.StopDetector), the reach has ended where the h
 drives to the mean of the wrist estimates since. A distribution's point of least expected distance
 is no hand's place, while the wrist estimate reads the pose the hand now holds, and its mean over
 the rest averages its noise, as the reactive robot's goal does. The goal stays there until the next
-reach (``reset``), also once the flag is gone (a tremor, the hand-over's end). By default only for
+reach (``reset``), also once the flag is gone (a tremor, the hand-over's end), unless the stream
+flags a later stop in the same reach (the hand paused on its way, then went on nearer the board):
+the goal is then the mean since that one. By default only for
 a prediction with a distribution (``stopped_hand``): a point target model such as LSTM-Pos reads the
 wrist estimates itself at the reach's end, with what it learnt of them, and the rule did not help
 it (docs/benchmarks.md, rendezvous-posterior).
@@ -70,6 +72,7 @@ class CommitPolicy:
         self.committed: str | None = None
         self._stop_sum_m = np.zeros(3)
         self._stop_count = 0
+        self._was_stopped = False  # the last prediction's flag: a stop after a gap is a later one
 
     @property
     def at_stop(self) -> bool:
@@ -84,6 +87,9 @@ class CommitPolicy:
         reach's state (the cell committed to, the stopped hand's running mean)."""
         mode = self.config.stopped_hand
         applies = mode == "always" or (mode == "distribution" and distribution is not None)
+        if stopped and not self._was_stopped:  # a later stop: the hand paused, went on, and ends here
+            self._stop_sum_m, self._stop_count = np.zeros(3), 0
+        self._was_stopped = stopped
         if stopped and wrist_m is not None and applies:
             self._stop_sum_m += np.asarray(wrist_m, np.float64)
             self._stop_count += 1

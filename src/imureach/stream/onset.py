@@ -88,17 +88,28 @@ class StopConfig:
     # both bands at rest (imureach.features.device.quiet_sample) this long after the hand has moved:
     # the reach's motion is over (3 samples at 60 Hz, the rest the board's lean counts from too)
     still_s: float = 0.05
+    # a later rest of the same reach this much nearer the board than the stop (m, along the board's
+    # normal): the hand only paused on its way, and the reach ends there instead (None: the first
+    # rest ends it). The way back to rest goes away from the board; a hold that a tremor breaks
+    # rests where it was; and the hand cannot go far past the board's plane: none of them is "nearer".
+    onward_m: float | None = 0.05
 
     def __post_init__(self) -> None:
         if not (isinstance(self.still_s, (int, float)) and self.still_s > 0):
             raise InputError(f"stop: still_s must be a positive number of seconds, got {self.still_s!r}")
+        if self.onward_m is not None and not (isinstance(self.onward_m, (int, float)) and self.onward_m > 0):
+            raise InputError(f"stop: onward_m must be a positive distance in metres or None, got {self.onward_m!r}")
 
 
 class StopDetector:
     """The reach's end as the stream sees it: ``stopped`` from the first rest of both bands
     (``still_s`` of samples in a row, at least one) after the hand has moved since the reach began
-    (``reset``) until the hand moves again; then not again in this reach: the way back to rest, or a
-    hold that a tremor breaks, is not the reach's end."""
+    (``reset``) until the hand moves again. Then only a rest at least ``onward_m`` nearer the board
+    than the last stop (a pause on the way, then the reach's true end) stops it again: the way back
+    to rest, or a hold that a tremor breaks, is not the reach's end.
+
+    ``toward_board_m`` is the sample's wrist estimate along the board's normal (the board frame's y,
+    m: larger is nearer the board), None where there is none (then no rest can go on from a stop)."""
 
     def __init__(self, config: StopConfig, sample_rate_hz: float) -> None:
         self.config = config
@@ -109,17 +120,53 @@ class StopDetector:
         """A new reach: its rest first."""
         self.moved = False  # the hand has moved since the reach began
         self.stopped = False
+        self.stops = 0  # this reach's stops: a second one is a pause's end's
         self._still = 0
-        self._ended = False  # stopped, then moved again: this reach's end is past
+        self._ended = False  # stopped, then moved again: a stop is past
+        self._stop_toward = _Mean()  # the last stop's wrist along the board's normal
+        self._rest_toward = _Mean()  # the current rest's, since its first sample
 
-    def update(self, quiet: bool) -> bool:
+    def update(self, quiet: bool, toward_board_m: float | None = None) -> bool:
         """One sample, whether both bands were at rest; returns ``stopped``."""
-        if self._ended:
-            return False
         if not quiet:
-            self._ended, self.stopped = self.stopped, False
-            self.moved, self._still = True, 0
+            self._ended = self._ended or self.stopped
+            self.stopped, self.moved, self._still = False, True, 0
+            self._rest_toward = _Mean()
             return False
         self._still += 1
-        self.stopped = self.moved and self._still >= self.still_samples
+        self._rest_toward.add(toward_board_m)
+        if not self.stopped and self.moved and self._still >= self.still_samples and self._may_stop():
+            self.stopped, self.stops = True, self.stops + 1
+            self._stop_toward = _Mean()
+            self._stop_toward.take(self._rest_toward)
+        elif self.stopped:
+            self._stop_toward.add(toward_board_m)
         return self.stopped
+
+    def _may_stop(self) -> bool:
+        """The first rest after the motion; after a stop, a rest nearer the board by ``onward_m``."""
+        if not self._ended:
+            return True
+        onward, before, now = self.config.onward_m, self._stop_toward.value, self._rest_toward.value
+        return onward is not None and before is not None and now is not None and now - before >= onward
+
+
+class _Mean:
+    """A running mean of finite numbers; None while it has none (or any was missing)."""
+
+    def __init__(self) -> None:
+        self.total, self.count, self.missing = 0.0, 0, False
+
+    def add(self, value: float | None) -> None:
+        if value is None or not np.isfinite(value):
+            self.missing = True
+            return
+        self.total, self.count = self.total + float(value), self.count + 1
+
+    def take(self, other: "_Mean") -> None:
+        """Become a copy of ``other``."""
+        self.total, self.count, self.missing = other.total, other.count, other.missing
+
+    @property
+    def value(self) -> float | None:
+        return None if self.missing or self.count == 0 else self.total / self.count

@@ -456,8 +456,8 @@ class StreamingPredictor:
                 if self._stepper is not None:
                     self._stepper.start(self._count + 1 - self._reach_start)  # this sample included
                 self._stop_detector.reset()
-        if self._reach_start is not None and not filled:
-            self._stop_detector.update(quiet)
+        if self._reach_start is not None and not filled:  # the wrist along the board's normal: a pause's end or not
+            self._stop_detector.update(quiet, None if wrist is None else float(wrist[1]))
         self._count += 1
         self._last_values = values
         return wrist, onset
