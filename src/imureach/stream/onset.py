@@ -6,6 +6,7 @@ threshold applies to the rotation rate itself: robust to offsets of several deg/
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -47,8 +48,9 @@ class OnsetDetector:
         self.reset()
 
     def reset(self) -> None:
-        self._offset_rad_s: np.ndarray | None = None
-        self._recent: deque[np.ndarray] = deque(maxlen=self._window)
+        # plain floats, rad/s: one sample's work on the 60 Hz path is a few microseconds
+        self._offset_rad_s: tuple[float, ...] | None = None
+        self._recent: deque[tuple[float, ...]] = deque(maxlen=self._window)
         self._above = 0
         self._still = 0
         self.moving = False
@@ -56,24 +58,27 @@ class OnsetDetector:
     def _still_now(self) -> bool:
         if len(self._recent) < self._window:
             return False
-        recent = np.array(self._recent)
-        return float(np.ptp(recent, axis=0).max()) < self.config.still_spread_rad_s
+        spread = max(max(axis) - min(axis) for axis in zip(*self._recent))
+        return spread < self.config.still_spread_rad_s
+
+    def _recent_mean(self) -> tuple[float, ...]:
+        return tuple(math.fsum(axis) / len(self._recent) for axis in zip(*self._recent))
 
     def update(self, values: np.ndarray) -> int | None:
-        gyro = values[WRIST_GYRO].astype(np.float64)
+        gyro = tuple(float(values[i]) for i in WRIST_GYRO)
         self._recent.append(gyro)
         still = self._still_now()
         if self.moving:
             self._still = self._still + 1 if still else 0
             if self._still >= self._rest_samples:
                 self.moving, self._above = False, 0
-                self._offset_rad_s = np.mean(self._recent, axis=0)
+                self._offset_rad_s = self._recent_mean()
             return None
         if still:
-            self._offset_rad_s = np.mean(self._recent, axis=0)
+            self._offset_rad_s = self._recent_mean()
         if self._offset_rad_s is None:
             return None  # no rest seen yet: nothing to measure a motion against
-        if float(np.linalg.norm(gyro - self._offset_rad_s)) <= self.config.threshold_rad_s:
+        if math.dist(gyro, self._offset_rad_s) <= self.config.threshold_rad_s:
             self._above = 0
             return None
         self._above += 1
