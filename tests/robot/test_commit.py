@@ -148,24 +148,35 @@ def test_once_the_hand_has_stopped_the_goal_is_the_mean_of_its_wrist_estimates_u
 
 
 def test_a_later_stop_in_the_same_reach_moves_the_goal_to_the_hand_there() -> None:
-    """The stream flags a second stop only where the hand paused on its way and then rested nearer the
-    board (imureach.stream.onset.StopDetector): the goal is the hand's place there."""
-    policy = CommitPolicy(CommitConfig(stopped_hand="always"))
+    """The stream counts a reach's stops (imureach.stream.onset.StopDetector: a later one where the
+    hand paused on its way and rested again nearer the board): the goal is the hand's place at the
+    latest, also where the messages between were lost, and only once that stop gives a wrist."""
     pause, end = np.array([0.0, -0.25, 0.1]), np.array([0.05, -0.05, 0.12])
+    policy = CommitPolicy(CommitConfig(stopped_hand="always"))
     for _ in range(3):
-        np.testing.assert_allclose(policy.goal(POINT, None, pause, stopped=True), pause)
+        np.testing.assert_allclose(policy.goal(POINT, None, pause, True, 1), pause)
     np.testing.assert_allclose(policy.goal(POINT, None, pause + 0.1), pause)  # on again: the pause's place meanwhile
-    np.testing.assert_allclose(policy.goal(POINT, None, end, stopped=True), end)  # the pause's wrists left out
-    np.testing.assert_allclose(policy.goal(POINT, None, end + [0.0, 0.0, 0.02], stopped=True), end + [0.0, 0.0, 0.01])
+    np.testing.assert_allclose(policy.goal(POINT, None, None, True, 2), pause)  # the new stop, no wrist yet: kept
+    np.testing.assert_allclose(policy.goal(POINT, None, end, True, 2), end)  # the pause's wrists left out
+    np.testing.assert_allclose(policy.goal(POINT, None, end + [0.0, 0.0, 0.02], True, 2), end + [0.0, 0.0, 0.01])
     assert policy.at_stop
+    lost = CommitPolicy(CommitConfig(stopped_hand="always"))  # the moving messages between lost
+    lost.goal(POINT, None, pause, True, 1)
+    np.testing.assert_allclose(lost.goal(POINT, None, end, True, 2), end)
+    older = CommitPolicy(CommitConfig(stopped_hand="always"))  # a version-2 stream, no count: one mean
+    older.goal(POINT, None, pause, True)
+    np.testing.assert_allclose(older.goal(POINT, None, end, True), (pause + end) / 2)
 
 
 def test_the_live_robot_follows_a_later_stop_of_the_same_reach(robot: LiveRobot) -> None:
-    v2 = {**GOOD, "schema": "imureach.prediction/2", "target_distribution": GOOD_DISTRIBUTION}
-    pause = {**v2, "flags": ["stopped"], "wrist_m": [0.1, -0.25, 0.05]}
-    end = {**pause, "wrist_m": [0.12, -0.06, 0.05]}
-    fed(robot, [_parts(pause), _parts(pause), _parts({**v2, "flags": ["moving"]})])
+    v3 = {**GOOD, "schema": "imureach.prediction/3", "target_distribution": GOOD_DISTRIBUTION}
+    pause = {**v3, "flags": ["stopped"], "wrist_m": [0.1, -0.25, 0.05], "stops": 1}
+    end = {**pause, "wrist_m": [0.12, -0.06, 0.05], "stops": 2}
+    fed(robot, [_parts(pause), _parts(pause)])  # the moving messages between lost
     np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(pause["wrist_m"])))
+    fed(robot, [_parts({**end, "wrist_m": "far"}), _parts({**end, "stops": True})])  # no wrist; a damaged count
+    np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(pause["wrist_m"])))
+    assert robot.counters["malformed"] == 1
     fed(robot, [_parts(end)])
     np.testing.assert_allclose(robot.planner.goal_m, robot.planner.rendezvous_point(np.array(end["wrist_m"])))
     assert robot.accepted["at_stop"]

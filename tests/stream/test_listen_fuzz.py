@@ -91,7 +91,8 @@ def test_describe_reads_only_well_typed_fields(listener: Listener) -> None:
     assert listener.describe({**GOOD, "reach_s": 0.5}) == "reach 0  0.50 s  target C3 (+0.150, -0.050, +0.100) m"
     assert listener.describe({**GOOD, "flags": ["onset"]}) == "reach 0: motion onset"
     for field, wrong in (("reach_s", float("inf")), ("reach_s", "0.5"), ("flags", "onset"), ("reach", 1.5),
-                         ("reach", 10**400), ("target_cell", ["C3"]), ("flags", [b"onset"])):
+                         ("reach", 10**400), ("target_cell", ["C3"]), ("flags", [b"onset"]), ("stops", True),
+                         ("stops", -1), ("stops", 1.0), ("stops", 10**400), ("stops", "2")):
         assert listener.describe({**GOOD, field: wrong}) is None, field
     for target in ([float("nan"), 0, 0], [10**400, 0, 0], [0.1] * 250_000, "C3", [[0.1, 0.2, 0.3]]):
         assert listener.describe({**GOOD, "target_m": target}) is None

@@ -44,10 +44,10 @@ def fixed_clocks(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_a_message_has_these_bytes_on_the_wire(fixed_clocks) -> None:
     message = to_message(prediction(), 60.0, 1 / 60, SMALL_CELLS)
     assert encode_json(message) == (
-        b'{"schema":"imureach.prediction/2","seq":7,"device_time_s":0.125,"received_s":12.0,"published_s":12.5,'
+        b'{"schema":"imureach.prediction/3","seq":7,"device_time_s":0.125,"received_s":12.0,"published_s":12.5,'
         b'"unix_time_s":1700000000.0,"wrist_m":[0.1,-0.2,0.05],"target_m":[0.12,-0.05,0.12],"target_cell":"F5",'
-        b'"reach":2,"reach_s":0.5,"compute_ms":0.4321,"flags":["moving","stale"],"target_distribution":null,'
-        b'"target_sd_m":null}')
+        b'"reach":2,"reach_s":0.5,"compute_ms":0.4321,"flags":["moving","stale"],"stops":0,'
+        b'"target_distribution":null,"target_sd_m":null}')
 
 
 def test_the_documented_fields_are_the_message_s_in_order(fixed_clocks) -> None:

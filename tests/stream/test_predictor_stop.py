@@ -1,8 +1,13 @@
 """The stream says when a reach's motion is over (flag "stopped"): the first rest of both bands after
-the hand has moved, against the simulator's true motion end; once per reach, reset by a new reach
-(onset), a reset or a gap that breaks the history."""
+the hand has moved towards the board, against the simulator's true motion end; again only at a later
+rest nearer the board (a pause on the way), never on the way back; reset by a new reach (onset), a
+reset or a gap that breaks the history. The rest's logic on its own (``onward_m`` None) reads the
+tiny wrist model; where the hand's place along the board's normal counts, the stream's wrist is the
+simulator's true one."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -12,10 +17,11 @@ from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint
 from imureach.sim.reaches import Reaches, study_reaches
 from imureach.stream.onset import StopConfig, StopDetector
-from imureach.stream.predictor import PredictorConfig, StreamingPredictor
+from imureach.stream.predictor import Prediction, PredictorConfig, StreamingPredictor
 from imureach.stream.sample import ImuSample
 
 REPLAY = PredictorConfig(onset="none")
+ANYWHERE = StopConfig(onward_m=None, return_m=None)  # the first rest after the motion ends each reach
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +50,7 @@ def test_the_stopped_flag_comes_at_the_true_motion_end(tiny_wrist: Checkpoint, r
     predictor = StreamingPredictor(tiny_wrist, REPLAY)
     lags = []
     for e in range(len(reaches)):
-        predictor.reset()
-        flagged = np.flatnonzero(_flags(predictor, reaches.imu[e]))
+        flagged = np.flatnonzero(_stopped(_true_wrist_stream(predictor, reaches.imu[e], reaches.wrist[e])))
         assert flagged.size and (np.diff(flagged) == 1).all()  # one run of samples: once per reach
         lags.append(flagged[0] / reaches.sample_rate_hz - reaches.motion_end_s[e])
     lags = np.array(lags)
@@ -58,7 +63,7 @@ def test_a_new_reach_a_reset_or_a_broken_history_starts_the_stop_again(tiny_wris
                                                                        reaches: Reaches) -> None:
     imu = reaches.imu[0]
     end = int(np.ceil(reaches.motion_end_s[0] * reaches.sample_rate_hz))
-    replay = StreamingPredictor(tiny_wrist, REPLAY)
+    replay = StreamingPredictor(tiny_wrist, dataclasses.replace(REPLAY, stop_detector=ANYWHERE))
     assert any(_flags(replay, imu))
     replay.reset()
     assert any(_flags(replay, imu))  # a reset: the next reach stops again
@@ -71,7 +76,7 @@ def test_a_new_reach_a_reset_or_a_broken_history_starts_the_stop_again(tiny_wris
     pieces = []
     for e in (0, 1):
         pieces += [np.repeat(reaches.imu[e, :1], rest, axis=0), reaches.imu[e]]
-    live = StreamingPredictor(tiny_wrist, PredictorConfig())  # onset detection: each reach its own stop
+    live = StreamingPredictor(tiny_wrist, PredictorConfig(stop_detector=ANYWHERE))  # onset detection: each its own
     predictions = [live.step(ImuSample(values=v, received_s=k / 60)) for k, v in enumerate(np.concatenate(pieces))]
     onsets = [k for k, p in enumerate(predictions) if "onset" in p.flags]
     stops = [k for k, p in enumerate(predictions) if "stopped" in p.flags]
@@ -82,7 +87,7 @@ def test_a_new_reach_a_reset_or_a_broken_history_starts_the_stop_again(tiny_wris
 
 
 def test_no_stop_before_the_first_onset_and_none_from_filled_samples(tiny_wrist: Checkpoint, reaches: Reaches) -> None:
-    joined = StreamingPredictor(tiny_wrist, PredictorConfig())  # joined mid-reach: no onset, so no reach to end
+    joined = StreamingPredictor(tiny_wrist, PredictorConfig(stop_detector=ANYWHERE))  # joined mid-reach: no onset
     assert not any(_flags(joined, reaches.imu[0, 40:]))
     # the wrist turning at 0.2 rad/s (11.5 deg/s, not at rest), 3 samples lost, then at rest: the
     # filled samples (0.15, 0.1, 0.05 rad/s) would pass for a rest, but the stop counts real ones only
@@ -91,39 +96,64 @@ def test_no_stop_before_the_first_onset_and_none_from_filled_samples(tiny_wrist:
     rest[gyro] = 0.0
     turning = rest.copy()
     turning[gyro[0]] = 0.2
-    replay = StreamingPredictor(tiny_wrist, REPLAY)
+    replay = StreamingPredictor(tiny_wrist, dataclasses.replace(REPLAY, stop_detector=ANYWHERE))
     assert not any(_flags(replay, np.stack([rest] * 5 + [turning] * 10)))
     after = _flags(replay, np.stack([rest] * 6), {0: 3})
     assert after == [False, False, True, True, True, True]
 
 
-def test_a_later_rest_nearer_the_board_ends_the_reach_again_and_nothing_else_does() -> None:
-    def run(steps, onward_m=0.05) -> tuple[list[bool], int]:
-        detector = StopDetector(StopConfig(still_s=2 / 60, onward_m=onward_m), 60.0)
-        flags = [detector.update(bool(quiet), toward) for quiet, toward in steps]
-        return flags, detector.stops
+def _stop_run(steps, onward_m=0.05) -> tuple[list[bool], int]:
+    detector = StopDetector(StopConfig(still_s=2 / 60, onward_m=onward_m), 60.0)
+    flags = [detector.update(bool(quiet), toward) for quiet, toward in steps]
+    return flags, detector.stops
 
-    # (quiet, the wrist along the board's normal, m): rest, the motion, a pause at -0.30, on again
-    start = [(1, -0.5)] * 2 + [(0, -0.4)] + [(1, -0.30)] * 3 + [(0, -0.27)]
-    flags, stops = run(start + [(1, -0.24)] * 3)  # the end's rest 0.06 m nearer the board: the reach ends there
+
+NAN = float("nan")
+# (quiet, the wrist along the board's normal, m): rest, the motion, a pause at -0.30, on again
+PAUSED = [(1, -0.5)] * 2 + [(0, -0.4)] + [(1, -0.30)] * 3 + [(0, -0.27)]
+
+
+def test_a_later_rest_nearer_the_board_ends_the_reach_again_and_nothing_else_does() -> None:
+    flags, stops = _stop_run(PAUSED + [(1, -0.24)] * 3)  # the end's rest 0.06 m nearer the board: the reach ends there
     assert flags == [False] * 4 + [True, True] + [False] * 2 + [True, True] and stops == 2
-    for later in (-0.5, -0.30, -0.31, -0.26, None):  # back to rest, a hold broken, 0.04 nearer, no estimate
-        flags, stops = run(start + [(1, later)] * 3)
+    for later in (-0.5, -0.30, -0.31, -0.26, None, NAN):  # back to rest, a hold broken, 0.04 nearer, no estimate
+        flags, stops = _stop_run(PAUSED + [(1, later)] * 3)
         assert flags == [False] * 4 + [True, True] + [False] * 4 and stops == 1, later
-    flags, stops = run(start + [(1, -0.24)] * 3, onward_m=None)  # the first rest ends the reach, as before
+    flags, stops = _stop_run(PAUSED + [(1, -0.24)] * 3, onward_m=None)  # the first rest ends the reach, as before
     assert not any(flags[6:]) and stops == 1
-    flags, _ = run(start[:4] + [(1, float("nan"))] + start[5:] + [(1, -0.24)] * 3)  # the stop's place unknown
-    assert not any(flags[6:])
+    # each later rest against the last stop, not the first: -0.30, -0.24, then -0.22 is no end
+    flags, stops = _stop_run(PAUSED + [(1, -0.24)] * 3 + [(0, -0.23)] + [(1, -0.22)] * 3)
+    assert not any(flags[-3:]) and stops == 2
+    # a rest is judged on its first samples: one of them not a number, or a drift after them, is no end
+    flags, stops = _stop_run(PAUSED + [(1, -0.24), (1, NAN), (1, -0.24)])
+    assert not any(flags[6:]) and stops == 1
+    flags, stops = _stop_run(PAUSED + [(1, -0.28), (1, -0.29)] + [(1, -0.2)] * 5)
+    assert not any(flags[6:]) and stops == 1
     with pytest.raises(InputError, match=r"^stop: onward_m must be a positive distance in metres or None, got 0$"):
         StopConfig(onward_m=0)
 
 
-def _true_wrist_flags(predictor: StreamingPredictor, imu: np.ndarray, wrist: np.ndarray) -> list[bool]:
-    """The stream's flags for ``imu``, the wrist model's estimate replaced by ``wrist``."""
+def test_a_reach_back_from_the_last_one_s_end_has_none() -> None:
+    detector = StopDetector(StopConfig(still_s=2 / 60), 60.0)
+    detector.reset(returning=True)
+    assert not any(detector.update(bool(q), -0.3) for q, _ in PAUSED + [(1, -0.1)] * 3) and detector.stops == 0
+    detector.reset()
+    assert any(detector.update(bool(q), y) for q, y in PAUSED) and detector.stops == 1
+    with pytest.raises(InputError, match=r"^stop: return_m must be a positive distance in metres or None, got -0.1$"):
+        StopConfig(return_m=-0.1)
+
+
+def _true_wrist_stream(predictor: StreamingPredictor, imu: np.ndarray, wrist: np.ndarray) -> list[Prediction]:
+    """The stream's predictions for ``imu`` from a reset, the wrist model's estimate replaced by
+    ``wrist`` (m, board frame, per sample)."""
     stub = wrist.astype(np.float32)
     predictor._wrist_of = lambda values: stub[predictor._count]
     predictor.reset()
-    return _flags(predictor, imu)
+    return [predictor.step(ImuSample(values=v, received_s=k / 60)) for k, v in enumerate(imu)]
+
+
+def _stopped(predictions: list[Prediction]) -> list[bool]:
+    return ["stopped" in p.flags for p in predictions]
 
 
 def _runs(flags: list[bool]) -> list[int]:
@@ -145,13 +175,57 @@ def test_a_pause_on_the_way_is_not_where_the_reach_ends(tiny_wrist: Checkpoint, 
         pause[:, gyro] = 0.0
         paused_imu = np.concatenate([imu[:half], pause, imu[half:]])
         paused_wrist = np.concatenate([wrist[:half], np.repeat(wrist[half:half + 1], 15, axis=0), wrist[half:]])
-        flags = _true_wrist_flags(predictor, paused_imu, paused_wrist)
-        runs = _runs(flags)
+        predictions = _true_wrist_stream(predictor, paused_imu, paused_wrist)
+        runs = _runs(_stopped(predictions))
         assert len(runs) == 2 and half < runs[0] < half + 15 and runs[1] > half + 15, (e, runs)
+        assert [p.stops for p in predictions][runs[0]:runs[1] + 1:runs[1] - runs[0]] == [1, 2]
         policy = CommitPolicy(CommitConfig(stopped_hand="always"))
-        goals = [policy.goal(None, None, w, f) for w, f in zip(paused_wrist, flags)]
+        goals = [policy.goal(None, None, p.wrist_m, "stopped" in p.flags, p.stops) for p in predictions]
         assert np.linalg.norm(goals[half + 14] - wrist[half]) < 1e-6  # at the pause: the paused hand
         assert np.linalg.norm(goals[-1] - wrist[-1]) < 0.01  # at the end: the hand at the board
         # the way back to rest after the hand-over (the reach backwards): no stop at the rest
-        back = _true_wrist_flags(predictor, np.concatenate([imu, imu[::-1]]), np.concatenate([wrist, wrist[::-1]]))
+        back = _stopped(_true_wrist_stream(predictor, np.concatenate([imu, imu[::-1]]),
+                                           np.concatenate([wrist, wrist[::-1]])))
         assert len(_runs(back)) == 1 and _runs(back)[0] < len(imu)
+
+
+def test_the_way_back_after_a_long_hold_is_a_reach_without_an_end(tiny_wrist: Checkpoint, reaches: Reaches) -> None:
+    """A hold at the board of 0.4 s or more re-arms the onset detector, so the way back is a reach of
+    its own: it begins where the reach before it stopped, and its rest by the body is no reach's end
+    (without the rule it was, and a robot on the stopped hand drove to it); the next reach, from the
+    rest, ends as any."""
+    rest = 60
+    pieces_imu, pieces_wrist = [], []
+    for e, back in ((1, True), (2, False)):  # a reach, its way back; then the next reach
+        imu, wrist = reaches.imu[e], reaches.wrist[e]
+        assert reaches.sample_rate_hz * (2.0 - reaches.motion_end_s[e]) > 0.4 * 60  # the episode holds long enough
+        pieces_imu += [np.repeat(imu[:1], rest, axis=0), imu] + ([imu[::-1]] if back else [])
+        pieces_wrist += [np.repeat(wrist[:1], rest, axis=0), wrist] + ([wrist[::-1]] if back else [])
+    stream_imu, stream_wrist = np.concatenate(pieces_imu), np.concatenate(pieces_wrist)
+    for config, flagged_back in ((PredictorConfig(), False), (PredictorConfig(stop_detector=ANYWHERE), True)):
+        predictions = _true_wrist_stream(StreamingPredictor(tiny_wrist, config), stream_imu, stream_wrist)
+        assert [p.reach for p in predictions][-1] == 2  # the way back: a reach of its own
+        stopped_in = {p.reach for p in predictions if "stopped" in p.flags}
+        assert stopped_in == ({0, 1, 2} if flagged_back else {0, 2}), config.stop_detector
+
+
+def test_a_hold_broken_by_a_tremor_while_the_board_s_lean_ramps_in_is_not_a_later_end(
+        tiny_armvec: Checkpoint, reaches: Reaches) -> None:
+    """The board's lean moves a given shoulder's wrist onto the board's plane while the hand rests,
+    by the trunk's lean and a given shoulder's error (here the true arm vector from the reach's start
+    shoulder, 8 cm too far from the board): the rest
+    is judged on the wrist before it, so a tremor and the same hold again are no second end."""
+    gyro = IMU_CHANNELS.index("wrist_gyro_x")
+    predictor = StreamingPredictor(tiny_armvec, dataclasses.replace(REPLAY, shoulder_m=(0.0, -0.5, 0.4)))
+    lifted = 0
+    for e in range(len(reaches)):
+        end = int(np.ceil(reaches.motion_end_s[e] * reaches.sample_rate_hz)) + 6
+        start = (reaches.shoulder[e, 0] - [0.0, 0.08, 0.0]).astype(np.float32)  # 8 cm too far from the board
+        predictor.set_shoulder(start)
+        imu, wrist = reaches.imu[e].copy(), start + reaches.wrist[e] - reaches.shoulder[e]
+        imu[end, gyro] = 0.5  # a tremor 0.1 s into the hold
+        predictions = _true_wrist_stream(predictor, imu, wrist)
+        assert len(_runs(_stopped(predictions))) <= 1 and predictions[-1].stops <= 1, e
+        if predictions[-1].wrist_m[1] - predictions[end - 3].wrist_m[1] > 0.05:
+            lifted += 1  # the lean moved this hold's wrist nearer the board than at its stop by more than onward_m
+    assert lifted >= 3

@@ -1,5 +1,5 @@
 """The cell-posterior model from the command line: trained, evaluated with its cells and regions,
-and streamed: every message carries its distribution (imureach.prediction/2), whose point is the
+and streamed: every message carries its distribution (imureach.prediction/2 on), whose point is the
 message's target."""
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ def test_train_evaluate_and_stream_a_posterior_model(small_dataset_dir: Path, sa
     assert main(["stream", "--source", f"replay:{small_dataset_dir}", "--model", str(out), "--onset", "none",
                  "--sink", f"jsonl:{sink}", "--count", "240"]) == 0
     messages = [json.loads(line) for line in sink.read_text().splitlines()]
-    predictions = [m for m in messages if m["schema"] == "imureach.prediction/2" and m["target_m"] is not None]
+    predictions = [m for m in messages if m["schema"] == "imureach.prediction/3" and m["target_m"] is not None]
     assert len(predictions) == 240
     board = read_dataset(small_dataset_dir).meta.board.cell_names()
     for message in predictions[::40]:

@@ -16,7 +16,8 @@ is no hand's place, while the wrist estimate reads the pose the hand now holds, 
 the rest averages its noise, as the reactive robot's goal does. The goal stays there until the next
 reach (``reset``), also once the flag is gone (a tremor, the hand-over's end), unless the stream
 flags a later stop in the same reach (the hand paused on its way, then went on nearer the board):
-the goal is then the mean since that one. By default only for
+the goal is then the mean since that one (the message's ``stops`` counts them, so that a lost
+message between does not merge the two). By default only for
 a prediction with a distribution (``stopped_hand``): a point target model such as LSTM-Pos reads the
 wrist estimates itself at the reach's end, with what it learnt of them, and the rule did not help
 it (docs/benchmarks.md, rendezvous-posterior).
@@ -72,7 +73,7 @@ class CommitPolicy:
         self.committed: str | None = None
         self._stop_sum_m = np.zeros(3)
         self._stop_count = 0
-        self._was_stopped = False  # the last prediction's flag: a stop after a gap is a later one
+        self._stop_of: int | None = None  # the stream's count of the stop the mean is of
 
     @property
     def at_stop(self) -> bool:
@@ -80,17 +81,17 @@ class CommitPolicy:
         return self._stop_count > 0
 
     def goal(self, target_m: np.ndarray | None, distribution: Distribution | None = None,
-             wrist_m: np.ndarray | None = None, stopped: bool = False) -> np.ndarray | None:
+             wrist_m: np.ndarray | None = None, stopped: bool = False, stops: int | None = None) -> np.ndarray | None:
         """(3,) m: where to drive, given the prediction's point ``target_m`` (None: none yet), its
-        distribution, its wrist estimate and whether the stream said the motion is over (flag
-        ``stopped``); None: nowhere yet. Call it once per prediction, in order: it keeps the
-        reach's state (the cell committed to, the stopped hand's running mean)."""
+        distribution, its wrist estimate, whether the stream said the motion is over (flag
+        ``stopped``) and its count of the reach's stops (``stops``; None: a stream that gives none);
+        None: nowhere yet. Call it once per prediction, in order (messages may be missing between):
+        it keeps the reach's state (the cell committed to, the stopped hand's running mean)."""
         mode = self.config.stopped_hand
         applies = mode == "always" or (mode == "distribution" and distribution is not None)
-        if stopped and not self._was_stopped:  # a later stop: the hand paused, went on, and ends here
-            self._stop_sum_m, self._stop_count = np.zeros(3), 0
-        self._was_stopped = stopped
         if stopped and wrist_m is not None and applies:
+            if stops is not None and stops != self._stop_of:  # a later stop: the hand paused, went on, ends here
+                self._stop_sum_m, self._stop_count, self._stop_of = np.zeros(3), 0, stops
             self._stop_sum_m += np.asarray(wrist_m, np.float64)
             self._stop_count += 1
             self.committed = None  # the goal is the hand's place, no cell's

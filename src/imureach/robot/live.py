@@ -4,7 +4,7 @@ Each control cycle (60 Hz by default) takes every message that arrived since the
 keeps the newest target prediction, retargets, advances the trajectory one cycle and logs the
 robot's state. A new reach (a motion onset; where its message was lost or the stream marks none, a
 new reach number or a reach time that went back) sends the robot back home to wait for its prediction.
-A prediction that carries a distribution over the cells (imureach.prediction/2 from a cell-posterior
+A prediction that carries a distribution over the cells (imureach.prediction/2 on, from a cell-posterior
 model) is acted on by the commit policy (imureach.robot.commit); any other drives to its target.
 No message, however built, stops the loop: one that cannot be used is skipped and counted, and
 the log holds only what the robot took (the target it accepted), so each line stays small.
@@ -210,7 +210,7 @@ class LiveRobot:
             self.counters["distributions_ignored"] += 1
         stopped = "stopped" in (message.get("flags") or ())
         wrist = _sane_point(message.get("wrist_m")) if stopped else None
-        goal = self.policy.goal(position, distribution, wrist, stopped)
+        goal = self.policy.goal(position, distribution, wrist, stopped, message.get("stops"))
         goal = None if goal is None else sane_position(goal)
         if goal is None:
             return None if position is None else (position, None, False)

@@ -178,7 +178,7 @@ def stream_predictions(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: 
         sternum = None if torso is None else torso[k]
         prediction = predictor.step(ImuSample(values=values, received_s=k / rate_hz, seq=k, torso=sternum))
         aim = policy.goal(prediction.target_m, from_prediction(prediction.distribution), prediction.wrist_m,
-                          "stopped" in prediction.flags)
+                          "stopped" in prediction.flags, prediction.stops)
         if aim is not None:
             aims[k] = aim
         if prediction.target_m is not None:

@@ -40,7 +40,7 @@ def point(value) -> list[float] | None:
 
 
 def prediction_problem(message: dict) -> str | None:
-    """Why a prediction's fields cannot be read ("flags", "reach", "reach_s", "target_cell", "topic"),
+    """Why a prediction's fields cannot be read ("flags", "reach", "reach_s", "target_cell", "stops", "topic"),
     or None. A missing or null field is allowed (older publishers); ``target_m`` is judged by its
     reader, as a prediction may carry an unusable target and still be one."""
     if "topic" in message:
@@ -58,6 +58,9 @@ def prediction_problem(message: dict) -> str | None:
     cell = message.get("target_cell")
     if cell is not None and (not isinstance(cell, str) or len(cell) > MAX_TEXT):
         return "target_cell"
+    stops = message.get("stops")
+    if stops is not None and (isinstance(stops, bool) or not isinstance(stops, int) or not 0 <= stops <= MAX_REACH):
+        return "stops"
     return None
 
 

@@ -11,8 +11,9 @@ from imureach.data.board import Board
 from imureach.stream.predictor import CellDistribution, Prediction
 
 # Version 2 adds ``target_distribution`` and ``target_sd_m`` (null from a model without a
-# distribution); every field of version 1 is kept with its meaning, so a reader of version 1 reads it.
-SCHEMA = "imureach.prediction/2"
+# distribution), version 3 ``stops``; every field of an earlier version is kept with its meaning, so
+# a reader of version 1 or 2 reads it.
+SCHEMA = "imureach.prediction/3"
 MAX_COMPONENTS = 8  # a distribution's most probable cells that travel
 MIN_COMPONENT_P = 0.005  # a less probable cell is left out (its mass is 1 - the sum of "p")
 
@@ -43,6 +44,7 @@ def to_message(prediction: Prediction, sample_rate_hz: float, stale_after_s: flo
         "reach_s": max(prediction.reach_samples - 1, 0) / sample_rate_hz,
         "compute_ms": round(prediction.compute_s * 1000.0, 4),
         "flags": sorted(flags),
+        "stops": prediction.stops,
         "target_distribution": None if distribution is None else distribution_fields(distribution),
         "target_sd_m": None if distribution is None else _xyz(overall_sd_m(distribution)),
     }

@@ -58,7 +58,11 @@ class OnsetDetector:
     def _still_now(self) -> bool:
         if len(self._recent) < self._window:
             return False
-        spread = max(max(axis) - min(axis) for axis in zip(*self._recent))
+        spread = 0.0
+        for axis in zip(*self._recent):
+            if not math.isfinite(sum(axis)):
+                return False  # a reading that is no number: not still
+            spread = max(spread, max(axis) - min(axis))
         return spread < self.config.still_spread_rad_s
 
     def _recent_mean(self) -> tuple[float, ...]:
@@ -93,84 +97,90 @@ class StopConfig:
     # both bands at rest (imureach.features.device.quiet_sample) this long after the hand has moved:
     # the reach's motion is over (3 samples at 60 Hz, the rest the board's lean counts from too)
     still_s: float = 0.05
-    # a later rest of the same reach this much nearer the board than the stop (m, along the board's
-    # normal): the hand only paused on its way, and the reach ends there instead (None: the first
-    # rest ends it). The way back to rest goes away from the board; a hold that a tremor breaks
-    # rests where it was; and the hand cannot go far past the board's plane: none of them is "nearer".
+    # a later rest of the same reach this much nearer the board than the last stop (m, along its
+    # normal): the hand paused on its way and went on, and the reach ends there (None: the first
+    # rest ends the reach). The way back to rest goes away from the board, a hold that a tremor
+    # breaks rests where it was, and the hand cannot go far past the board's plane.
     onward_m: float | None = 0.05
+    # a reach that begins this near (m) where the reach before it stopped is the way back from it (a
+    # hold at the board of 0.4 s re-arms the onset detector): none of its rests is a reach's end.
+    # At its onset the hand has moved for a few samples, a few centimetres; a reach from a rest pose
+    # starts farther from the last target, unless that target was right before the rest pose
+    # (then no stop is flagged: the robot drives on the target as without the rule)
+    return_m: float | None = 0.10
 
     def __post_init__(self) -> None:
         if not (isinstance(self.still_s, (int, float)) and self.still_s > 0):
             raise InputError(f"stop: still_s must be a positive number of seconds, got {self.still_s!r}")
-        if self.onward_m is not None and not (isinstance(self.onward_m, (int, float)) and self.onward_m > 0):
-            raise InputError(f"stop: onward_m must be a positive distance in metres or None, got {self.onward_m!r}")
+        for name in ("onward_m", "return_m"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and value > 0):
+                raise InputError(f"stop: {name} must be a positive distance in metres or None, got {value!r}")
 
 
 class StopDetector:
     """The reach's end as the stream sees it: ``stopped`` from the first rest of both bands
     (``still_s`` of samples in a row, at least one) after the hand has moved since the reach began
-    (``reset``) until the hand moves again. Then only a rest at least ``onward_m`` nearer the board
-    than the last stop (a pause on the way, then the reach's true end) stops it again: the way back
-    to rest, or a hold that a tremor breaks, is not the reach's end.
+    (``reset``), until the hand moves again; ``stops`` counts them in the reach. A later rest stops
+    it again only where the hand has come ``onward_m`` nearer the board than at the last stop (a
+    pause on the way, then the reach's end), judged once, on the rest's first ``still_s``; none
+    does in a reach reset as ``returning`` (the way back from the last reach's end).
 
     ``toward_board_m`` is the sample's wrist estimate along the board's normal (the board frame's y,
-    m: larger is nearer the board), None where there is none (then no rest can go on from a stop)."""
+    m: larger is nearer the board), before anything that moves it while the hand rests (the board's
+    lean); None where there is none: then no later rest stops it again."""
 
     def __init__(self, config: StopConfig, sample_rate_hz: float) -> None:
         self.config = config
         self.still_samples = max(1, round(config.still_s * sample_rate_hz))
         self.reset()
 
-    def reset(self) -> None:
-        """A new reach: its rest first."""
+    def reset(self, returning: bool = False) -> None:
+        """A new reach: its rest first; ``returning``: the way back from the last one's end."""
         self.moved = False  # the hand has moved since the reach began
         self.stopped = False
-        self.stops = 0  # this reach's stops: a second one is a pause's end's
+        self.stops = 0
+        self.returning = returning
         self._still = 0
-        self._ended = False  # stopped, then moved again: a stop is past
-        self._stop_toward = _Mean()  # the last stop's wrist along the board's normal
-        self._rest_toward = _Mean()  # the current rest's, since its first sample
+        self._last_stop: float | None = None  # the wrist along the normal at the last stop's rest
+        self._rest = _Mean()  # the current rest's first still_samples
 
     def update(self, quiet: bool, toward_board_m: float | None = None) -> bool:
         """One sample, whether both bands were at rest; returns ``stopped``."""
         if not quiet:
-            self._ended = self._ended or self.stopped
             self.stopped, self.moved, self._still = False, True, 0
-            self._rest_toward = _Mean()
+            self._rest = _Mean()
             return False
         self._still += 1
-        self._rest_toward.add(toward_board_m)
-        if not self.stopped and self.moved and self._still >= self.still_samples and self._may_stop():
+        if self._still <= self.still_samples:
+            self._rest.add(toward_board_m)
+        if self.moved and self._still == self.still_samples and self._ends_here():
             self.stopped, self.stops = True, self.stops + 1
-            self._stop_toward = _Mean()
-            self._stop_toward.take(self._rest_toward)
-        elif self.stopped:
-            self._stop_toward.add(toward_board_m)
+            self._last_stop = self._rest.value
         return self.stopped
 
-    def _may_stop(self) -> bool:
-        """The first rest after the motion; after a stop, a rest nearer the board by ``onward_m``."""
-        if not self._ended:
+    def _ends_here(self) -> bool:
+        """Whether this rest, its first still_samples seen, is where the reach ends (for now)."""
+        if self.returning:
+            return False
+        if self.stops == 0:
             return True
-        onward, before, now = self.config.onward_m, self._stop_toward.value, self._rest_toward.value
-        return onward is not None and before is not None and now is not None and now - before >= onward
+        onward, here = self.config.onward_m, self._rest.value
+        return (onward is not None and self._last_stop is not None and here is not None
+                and here - self._last_stop >= onward)
 
 
 class _Mean:
-    """A running mean of finite numbers; None while it has none (or any was missing)."""
+    """A running mean of finite numbers; None while it has none, or once any was missing."""
 
     def __init__(self) -> None:
         self.total, self.count, self.missing = 0.0, 0, False
 
     def add(self, value: float | None) -> None:
-        if value is None or not np.isfinite(value):
+        if value is None or not math.isfinite(value):
             self.missing = True
             return
         self.total, self.count = self.total + float(value), self.count + 1
-
-    def take(self, other: "_Mean") -> None:
-        """Become a copy of ``other``."""
-        self.total, self.count, self.missing = other.total, other.count, other.missing
 
     @property
     def value(self) -> float | None:

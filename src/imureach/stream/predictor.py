@@ -123,6 +123,7 @@ class Prediction:
     flags: frozenset[str] = frozenset()
     # with a target, from a model that gives one (kind "posterior"): where the reach may end
     distribution: "CellDistribution | None" = None
+    stops: int = 0  # the reach's stops so far (StopDetector): a later one ends a pause on the way
 
 
 @dataclass(frozen=True, slots=True)
@@ -323,6 +324,7 @@ class StreamingPredictor:
         self._last_extras: tuple[np.ndarray, ...] = ()
         self._detector.reset()
         self._stop_detector.reset()
+        self._last_stop_m: np.ndarray | None = None  # (3,) m, the hand's place at the last reach's stop
         if self._board_lean is not None:
             self._board_lean.reset()
         if self._rest_shoulder is not None:
@@ -364,6 +366,7 @@ class StreamingPredictor:
             received_s=sample.received_s, seq=sample.seq, device_time_s=sample.device_time_s,
             wrist_m=wrist, target_m=target, reach=self._reach, reach_samples=self._reach_samples(),
             compute_s=time.perf_counter() - started, flags=frozenset(flags), distribution=distribution,
+            stops=self._stop_detector.stops,
         )
 
     def _take_torso(self, torso: np.ndarray | None) -> bool:
@@ -439,6 +442,7 @@ class StreamingPredictor:
         if self._mount is not None:
             self._observe_mount(values)
         wrist = self._wrist_of(values) if self._wrist is not None else None
+        unleaned = wrist  # the stop reads the hand's place before the board's lean moves it at rest
         quiet = quiet_sample(values)
         if self._board_lean is not None:
             self._board_lean.observe_quiet(quiet)
@@ -455,12 +459,24 @@ class StreamingPredictor:
                 self._reach_start = max(self._history_start, self._count - ago - self._pre_samples)
                 if self._stepper is not None:
                     self._stepper.start(self._count + 1 - self._reach_start)  # this sample included
-                self._stop_detector.reset()
-        if self._reach_start is not None and not filled:  # the wrist along the board's normal: a pause's end or not
-            self._stop_detector.update(quiet, None if wrist is None else float(wrist[1]))
+                self._stop_detector.reset(returning=self._returning(unleaned))
+        if self._reach_start is not None and not filled:
+            self._stop_detector.update(quiet, None if unleaned is None else float(unleaned[1]))
+            if self._stop_detector.stopped and unleaned is not None and np.isfinite(unleaned).all():
+                self._last_stop_m = unleaned
         self._count += 1
         self._last_values = values
         return wrist, onset
+
+    def _returning(self, wrist: np.ndarray | None) -> bool:
+        """Whether a reach that begins with the hand at ``wrist`` (m) is the way back from the last
+        reach's end: it begins within StopConfig.return_m of where that one stopped (only the reach
+        right after a stop can be)."""
+        last, self._last_stop_m = self._last_stop_m, None
+        limit = self.config.stop_detector.return_m
+        if limit is None or last is None or wrist is None:
+            return False
+        return bool(np.linalg.norm(wrist - last) < limit)  # NaN: no
 
     def _observe_mount(self, values: np.ndarray) -> None:
         """The sample joins the mount's fit (after any refit still due)."""
