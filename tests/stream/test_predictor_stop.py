@@ -21,7 +21,7 @@ from imureach.stream.predictor import Prediction, PredictorConfig, StreamingPred
 from imureach.stream.sample import ImuSample
 
 REPLAY = PredictorConfig(onset="none")
-ANYWHERE = StopConfig(onward_m=None, return_m=None)  # the first rest after the motion ends each reach
+ANYWHERE = StopConfig(onward_m=None, away_m=None, return_m=None)  # the first rest after the motion ends each reach
 
 
 @pytest.fixture(scope="module")
@@ -133,14 +133,24 @@ def test_a_later_rest_nearer_the_board_ends_the_reach_again_and_nothing_else_doe
         StopConfig(onward_m=0)
 
 
-def test_a_reach_back_from_the_last_one_s_end_has_none() -> None:
+def test_a_reach_away_from_the_board_or_back_from_the_last_end_has_none_unless_it_went_on() -> None:
+    def first_rest(travel: float, returning: bool = False, **config) -> int:
+        detector = StopDetector(StopConfig(still_s=2 / 60, **config), 60.0)
+        detector.reset(returning=returning)
+        for quiet, y in [(1, -0.3)] * 2 + [(0, -0.3 + travel / 2)] + [(1, -0.3 + travel)] * 3:
+            detector.update(bool(quiet), y)
+        return detector.stops
+
+    # the way back to a rest pose by the body; a reach to the board estimated without the lean
+    assert first_rest(-0.12) == 0 and first_rest(-0.04) == 1 and first_rest(-0.12, away_m=None) == 1
+    # begun where the last reach stopped: the way back to a rest pose near the board, unless it went on
+    assert first_rest(0.03, returning=True) == 0 and first_rest(0.06, returning=True) == 1
+    assert first_rest(0.06, returning=True, onward_m=None) == 0
     detector = StopDetector(StopConfig(still_s=2 / 60), 60.0)
-    detector.reset(returning=True)
-    assert not any(detector.update(bool(q), -0.3) for q, _ in PAUSED + [(1, -0.1)] * 3) and detector.stops == 0
-    detector.reset()
-    assert any(detector.update(bool(q), y) for q, y in PAUSED) and detector.stops == 1
-    with pytest.raises(InputError, match=r"^stop: return_m must be a positive distance in metres or None, got -0.1$"):
-        StopConfig(return_m=-0.1)
+    detector.reset(returning=True)  # where the hand is not known: no end in a way back, as without a wrist
+    assert not any(detector.update(bool(q), None) for q, _ in PAUSED) and detector.stops == 0
+    with pytest.raises(InputError, match=r"^stop: away_m must be a positive distance in metres or None, got -0.1$"):
+        StopConfig(away_m=-0.1)
 
 
 def _true_wrist_stream(predictor: StreamingPredictor, imu: np.ndarray, wrist: np.ndarray) -> list[Prediction]:
@@ -202,11 +212,55 @@ def test_the_way_back_after_a_long_hold_is_a_reach_without_an_end(tiny_wrist: Ch
         pieces_imu += [np.repeat(imu[:1], rest, axis=0), imu] + ([imu[::-1]] if back else [])
         pieces_wrist += [np.repeat(wrist[:1], rest, axis=0), wrist] + ([wrist[::-1]] if back else [])
     stream_imu, stream_wrist = np.concatenate(pieces_imu), np.concatenate(pieces_wrist)
-    for config, flagged_back in ((PredictorConfig(), False), (PredictorConfig(stop_detector=ANYWHERE), True)):
-        predictions = _true_wrist_stream(StreamingPredictor(tiny_wrist, config), stream_imu, stream_wrist)
+    assert reaches.wrist[1, 0, 1] - reaches.wrist[1, -1, 1] < -0.1  # the way back's rest lies far from the board
+    for stop, flagged_back in ((StopConfig(), False), (StopConfig(return_m=None), False),
+                               (StopConfig(away_m=None), False), (ANYWHERE, True)):
+        predictor = StreamingPredictor(tiny_wrist, PredictorConfig(stop_detector=stop))
+        predictions = _true_wrist_stream(predictor, stream_imu, stream_wrist)
         assert [p.reach for p in predictions][-1] == 2  # the way back: a reach of its own
         stopped_in = {p.reach for p in predictions if "stopped" in p.flags}
-        assert stopped_in == ({0, 1, 2} if flagged_back else {0, 2}), config.stop_detector
+        assert stopped_in == ({0, 1, 2} if flagged_back else {0, 2}), stop
+    # a short hold and the way back in the same reach, a rest, then a reach from a rest pose near the
+    # board (3 cm of travel towards it): it begins far from where the last reach stopped, so it is no
+    # way back, and it ends as any
+    imu, wrist = reaches.imu[1], reaches.wrist[1]
+    end = int(np.ceil(reaches.motion_end_s[1] * reaches.sample_rate_hz)) + 10
+    there = np.concatenate([imu[:end], imu[:end][::-1], np.repeat(imu[:1], rest, axis=0)])
+    there_wrist = np.concatenate([wrist[:end], wrist[:end][::-1], np.repeat(wrist[:1], rest, axis=0)])
+    near = reaches.wrist[2].copy()
+    near[:, 1] = -0.075 + 0.03 * (near[:, 1] - near[0, 1]) / (near[-1, 1] - near[0, 1])
+    assert np.linalg.norm(near[0] - wrist[end - 1]) > 0.15
+    predictions = _true_wrist_stream(StreamingPredictor(tiny_wrist, PredictorConfig()),
+                                     np.concatenate([np.repeat(imu[:1], rest, axis=0), there, reaches.imu[2]]),
+                                     np.concatenate([np.repeat(wrist[:1], rest, axis=0), there_wrist, near]))
+    assert [p.reach for p in predictions][-1] == 1
+    assert {p.reach for p in predictions if "stopped" in p.flags} == {0, 1}
+
+
+def test_a_way_back_the_stream_joined_at_the_board_has_no_end_and_a_long_pause_on_the_way_keeps_it(
+        tiny_wrist: Checkpoint, reaches: Reaches) -> None:
+    """A stream restarted with the hand held out at the board (a reconnect): the way back's rest lies
+    far from the board. A pause on the way long enough to re-arm the onset detector: the rest of
+    the way is a reach that begins where the pause stopped, and it ends at the board."""
+    imu, wrist = reaches.imu[1], reaches.wrist[1]
+    end = int(np.ceil(reaches.motion_end_s[1] * reaches.sample_rate_hz))
+    hold = np.repeat(imu[-1:], 60, axis=0)
+    joined = np.concatenate([hold, imu[::-1], np.repeat(imu[:1], 60, axis=0)])
+    joined_wrist = np.concatenate([np.repeat(wrist[-1:], 60, axis=0), wrist[::-1], np.repeat(wrist[:1], 60, axis=0)])
+    for stop, flagged in ((StopConfig(), False), (ANYWHERE, True)):
+        predictions = _true_wrist_stream(StreamingPredictor(tiny_wrist, PredictorConfig(stop_detector=stop)),
+                                         joined, joined_wrist)
+        assert any(p.reach == 0 for p in predictions) and any("stopped" in p.flags for p in predictions) == flagged
+    gyro = [k for k, name in enumerate(IMU_CHANNELS) if "_gyro_" in name]
+    half = int(np.argmax(wrist[:, 1] >= (wrist[0, 1] + wrist[end, 1]) / 2))
+    pause = np.repeat(imu[half:half + 1], 50, axis=0)  # 0.83 s
+    pause[:, gyro] = 0.0
+    paused = np.concatenate([np.repeat(imu[:1], 60, axis=0), imu[:half], pause, imu[half:]])
+    paused_wrist = np.concatenate([np.repeat(wrist[:1], 60, axis=0), wrist[:half],
+                                   np.repeat(wrist[half:half + 1], 50, axis=0), wrist[half:]])
+    predictions = _true_wrist_stream(StreamingPredictor(tiny_wrist, PredictorConfig()), paused, paused_wrist)
+    assert [p.reach for p in predictions][-1] == 1  # the pause re-armed the onset detector
+    assert {p.reach for p in predictions if "stopped" in p.flags} == {0, 1}
 
 
 def test_a_hold_broken_by_a_tremor_while_the_board_s_lean_ramps_in_is_not_a_later_end(

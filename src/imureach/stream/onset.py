@@ -102,17 +102,22 @@ class StopConfig:
     # rest ends the reach). The way back to rest goes away from the board, a hold that a tremor
     # breaks rests where it was, and the hand cannot go far past the board's plane.
     onward_m: float | None = 0.05
-    # a reach that begins this near (m) where the reach before it stopped is the way back from it (a
-    # hold at the board of 0.4 s re-arms the onset detector): none of its rests is a reach's end.
-    # At its onset the hand has moved for a few samples, a few centimetres; a reach from a rest pose
-    # starts farther from the last target, unless that target was right before the rest pose
-    # (then no stop is flagged: the robot drives on the target as without the rule)
+    # a reach whose first rest is this much farther from the board (m, along its normal) than where it
+    # began went back, to a rest pose by the body: none of its rests is a reach's end. A reach to the
+    # board ends nearer it: on the study's reaches from 2 cm (a rest pose may hold the wrist 8 cm
+    # from the board), and from -4 cm for a wrist estimated without the trunk's lean, which carries
+    # the hand forward; a way back by the body goes tens of centimetres away
+    away_m: float | None = 0.10
+    # a reach that begins this near (m) where the reach before it stopped is the way back from it too
+    # (a hold at the board of about half a second re-arms the onset detector), unless its first rest
+    # is onward_m nearer the board than its start (the hand paused on its way that long): a way back
+    # to a rest pose near the board. At its onset the hand has moved a few samples, a few centimetres
     return_m: float | None = 0.10
 
     def __post_init__(self) -> None:
         if not (isinstance(self.still_s, (int, float)) and self.still_s > 0):
             raise InputError(f"stop: still_s must be a positive number of seconds, got {self.still_s!r}")
-        for name in ("onward_m", "return_m"):
+        for name in ("onward_m", "away_m", "return_m"):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, (int, float)) and value > 0):
                 raise InputError(f"stop: {name} must be a positive distance in metres or None, got {value!r}")
@@ -121,14 +126,17 @@ class StopConfig:
 class StopDetector:
     """The reach's end as the stream sees it: ``stopped`` from the first rest of both bands
     (``still_s`` of samples in a row, at least one) after the hand has moved since the reach began
-    (``reset``), until the hand moves again; ``stops`` counts them in the reach. A later rest stops
-    it again only where the hand has come ``onward_m`` nearer the board than at the last stop (a
-    pause on the way, then the reach's end), judged once, on the rest's first ``still_s``; none
-    does in a reach reset as ``returning`` (the way back from the last reach's end).
+    (``reset``), until the hand moves again; ``stops`` counts them in the reach. Each rest is judged
+    once, on its first ``still_s``: the first ends the reach unless it lies ``away_m`` farther from
+    the board than where the reach began (the way back), or, in a reach reset as ``returning`` (it
+    began where the last one stopped), unless it lies ``onward_m`` nearer the board than that; a
+    later rest ends it again only ``onward_m`` nearer the board than the last stop (a pause on the
+    way, then the reach's end).
 
     ``toward_board_m`` is the sample's wrist estimate along the board's normal (the board frame's y,
     m: larger is nearer the board), before anything that moves it while the hand rests (the board's
-    lean); None where there is none: then no later rest stops it again."""
+    lean); None where there is none: then the first rest ends a reach (none a returning one), and
+    no later rest does."""
 
     def __init__(self, config: StopConfig, sample_rate_hz: float) -> None:
         self.config = config
@@ -141,12 +149,17 @@ class StopDetector:
         self.stopped = False
         self.stops = 0
         self.returning = returning
+        self._started = False
+        self._start: float | None = None  # the wrist along the normal at the reach's first sample
         self._still = 0
         self._last_stop: float | None = None  # the wrist along the normal at the last stop's rest
         self._rest = _Mean()  # the current rest's first still_samples
 
     def update(self, quiet: bool, toward_board_m: float | None = None) -> bool:
         """One sample, whether both bands were at rest; returns ``stopped``."""
+        if not self._started:
+            self._started = True
+            self._start = toward_board_m if toward_board_m is not None and math.isfinite(toward_board_m) else None
         if not quiet:
             self.stopped, self.moved, self._still = False, True, 0
             self._rest = _Mean()
@@ -161,13 +174,16 @@ class StopDetector:
 
     def _ends_here(self) -> bool:
         """Whether this rest, its first still_samples seen, is where the reach ends (for now)."""
-        if self.returning:
-            return False
-        if self.stops == 0:
-            return True
         onward, here = self.config.onward_m, self._rest.value
-        return (onward is not None and self._last_stop is not None and here is not None
-                and here - self._last_stop >= onward)
+        if self.stops:
+            return onward is not None and self._last_stop is not None and here is not None \
+                and here - self._last_stop >= onward
+        if here is None or self._start is None:
+            return not self.returning
+        travel = here - self._start
+        if self.config.away_m is not None and travel <= -self.config.away_m:
+            return False  # the way back
+        return not self.returning or (onward is not None and travel >= onward)
 
 
 class _Mean:
