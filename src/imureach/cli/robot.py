@@ -29,6 +29,7 @@ def _commit_options(p: argparse.ArgumentParser) -> None:
                         "(default 0.8); below it drive to the point of least expected distance")
     p.add_argument("--release-p", type=float, default=0.5,
                    help="a committed cell less probable than this is let go (default 0.5)")
+    # imureach.robot.commit.STOPPED_HAND, written out: parsing the command line loads no numpy
     p.add_argument("--stopped-hand", default="distribution", choices=("distribution", "always", "off"),
                    help="once the stream says the motion is over (flag stopped), drive to the mean of the wrist "
                         "estimates since: for a prediction with a distribution over the cells (default), for any "

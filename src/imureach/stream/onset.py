@@ -149,17 +149,16 @@ class StopDetector:
         self.stopped = False
         self.stops = 0
         self.returning = returning
-        self._started = False
-        self._start: float | None = None  # the wrist along the normal at the reach's first sample
+        self._start: _Mean | None = None  # the wrist along the normal at the reach's first sample
         self._still = 0
         self._last_stop: float | None = None  # the wrist along the normal at the last stop's rest
         self._rest = _Mean()  # the current rest's first still_samples
 
     def update(self, quiet: bool, toward_board_m: float | None = None) -> bool:
         """One sample, whether both bands were at rest; returns ``stopped``."""
-        if not self._started:
-            self._started = True
-            self._start = toward_board_m if toward_board_m is not None and math.isfinite(toward_board_m) else None
+        if self._start is None:
+            self._start = _Mean()
+            self._start.add(toward_board_m)
         if not quiet:
             self.stopped, self.moved, self._still = False, True, 0
             self._rest = _Mean()
@@ -178,9 +177,10 @@ class StopDetector:
         if self.stops:
             return onward is not None and self._last_stop is not None and here is not None \
                 and here - self._last_stop >= onward
-        if here is None or self._start is None:
+        start = self._start.value
+        if here is None or start is None:
             return not self.returning
-        travel = here - self._start
+        travel = here - start
         if self.config.away_m is not None and travel <= -self.config.away_m:
             return False  # the way back
         return not self.returning or (onward is not None and travel >= onward)
