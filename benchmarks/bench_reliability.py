@@ -30,7 +30,8 @@ def run_hostile_tests() -> tuple[dict[str, dict[str, int]], int]:
         out = Path(scratch) / "reliability.json"
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE), os.environ.get("PYTHONPATH")])),
                "IMUREACH_RELIABILITY_OUT": str(out)}
-        pytest = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"]
+        # one process (-n 0): the plugin counts the outcomes where the tests run
+        pytest = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", "0"]
         run = subprocess.run([*pytest, "-p", "reliability_plugin", "-m", "hostile"], cwd=HERE.parent, env=env)
         return json.loads(out.read_text()), run.returncode
 

@@ -17,6 +17,12 @@ pytest_plugins = ["tests.trained_models"]
 SMALL_PROTOCOL = ProtocolConfig(train_per_cell=2, test_per_cell=1, train_sessions=2, test_sessions=1)
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The long end-to-end runs (``slow``) first: spread over workers (pytest-xdist), none of them
+    is left to run alone at the end of the suite."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: the rest keep their order
+
+
 def small_config(seed: int = 7, **changes) -> SimulatorConfig:
     """84 train + 42 test episodes: every cell, a few sessions, default physics."""
     return dataclasses.replace(SimulatorConfig(seed=seed, protocol=SMALL_PROTOCOL), **changes)

@@ -54,6 +54,7 @@ def _stop(process: subprocess.Popen) -> None:
         process.wait()
 
 
+@pytest.mark.slow
 def test_device_predictor_and_robot_run_as_three_processes(saved_target_dir: Path, tmp_path: Path) -> None:
     address = f"tcp://127.0.0.1:{_free_port()}"
     link, truth, log = tmp_path / "device", tmp_path / "truth.jsonl", tmp_path / "robot.jsonl"
