@@ -14,6 +14,7 @@ import pytest
 from imureach.cli import main
 from imureach.config import from_dict
 from imureach.data.dataset import read_dataset
+from imureach.models.checkpoint import load_checkpoint
 from imureach.sim.config import SimulatorConfig
 
 TINY = ["--train-per-cell", "1", "--test-per-cell", "1", "--train-sessions", "2", "--test-sessions", "1"]
@@ -111,6 +112,21 @@ def test_demo_runs_every_stage(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     for name in ("coverage", "episode_0", "episode_1", "episode_2"):
         assert_real_png(tmp_path / "figures" / f"{name}.png")
     assert np.isfinite(dataset.frames(("wrist_x",))).all()
+    # the cell-posterior model on the wrist model chosen on the held-out session: evaluated beside the
+    # others (its distribution scored), and the robot on it, without and with calibration
+    chosen = json.loads((tmp_path / "models" / "chosen.json").read_text())
+    posterior = load_checkpoint(tmp_path / "models" / chosen["posterior"])
+    assert posterior.kind == "posterior" and posterior.wrist.kind == {"wrist": "wrist", "armvec": "armvec"}[
+        chosen["wrist_kind"]]
+    evaluated = {r["name"]: r for r in json.loads((tmp_path / "evaluation" / "results.json").read_text())}
+    name = next(n for n in evaluated if n.startswith("posterior[raw+positions:all] on "))
+    assert 0.0 <= evaluated[name]["posterior"]["regions"]["pooled"][1] <= 1.0 and name in out
+    studies = {folder: json.loads((tmp_path / folder / "results.json").read_text())
+               for folder in ("rendezvous", "rendezvous-posterior", "rendezvous-posterior-calibrated")}
+    assert studies["rendezvous"]["model"] == str(tmp_path / "models" / chosen["target"])
+    assert studies["rendezvous-posterior"]["model"] == str(tmp_path / "models" / chosen["posterior"])
+    assert [s["config"]["self_calibrate"] for s in studies.values()] == [False, False, True]
+    assert all(len(s["trials"]) == 2 * 2 * 3 for s in studies.values())  # 2 reaches, 2 robots, 3 participants
 
 
 def test_the_demo_with_the_torso_band_simulates_the_same_campaign_with_it(tmp_path: Path) -> None:

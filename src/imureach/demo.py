@@ -35,6 +35,8 @@ from imureach.viz.motion import plot_error_over_motion
 # the demo stops each training 2 epochs after its best held-out epoch: on the default campaign the
 # quick profile's models peak at epoch 3-7 of 8, and the 8 epochs would not fit the demo in 3 minutes
 DEMO_PATIENCE = 2
+POSTERIOR = "posterior"  # the cell-posterior model's folder in models/, on the chosen wrist model
+MODELS = ("wrist", "armvec", "lstm_pos", "lstm_pos_armvec", POSTERIOR)  # the folders the demo trains
 
 
 @dataclasses.dataclass
@@ -95,11 +97,29 @@ def _train(ctx: DemoContext) -> None:
     ctx.chosen = min(held_out, key=held_out.get)
     print("    wrist error on the held-out training session: "
           + ", ".join(f"{kind} {mm:.1f} mm" for kind, mm in held_out.items())
-          + f"; streaming and the robot use LSTM-Pos on {ctx.chosen}")
+          + f"; streaming uses LSTM-Pos on {ctx.chosen}, the robot it and the cell-posterior model on {ctx.chosen}")
+    posterior = _train_posterior(ctx, dataset, wrists[ctx.chosen], profile)
+    print(f"    the cell-posterior model on {ctx.chosen}: {posterior.parameter_count} parameters; validation error "
+          f"{posterior.metrics['val_mm']:.1f} mm (every step from the reach's start)")
     write_json(ctx.out / "models" / "chosen.json", {"wrist_kind": ctx.chosen, "target": target_folder(ctx.chosen),
-                                                    "held_out_wrist_mm": held_out})
-    ctx.results.append("models: " + ", ".join(str(ctx.out / "models" / name)
-                                              for name in ("wrist", "lstm_pos", "armvec", "lstm_pos_armvec")))
+                                                    "posterior": POSTERIOR, "held_out_wrist_mm": held_out})
+    ctx.results.append("models: " + ", ".join(str(ctx.out / "models" / name) for name in MODELS))
+
+
+def _train_posterior(ctx: DemoContext, dataset: Dataset, wrist: Checkpoint, profile) -> Checkpoint:
+    """The stateful target model that gives a distribution over the board's cells (from the raw
+    channels and the wrist estimates, one step per sample from the reach's start), on ``wrist``: the
+    model the robot acts on without waiting for a window."""
+    from imureach.models.checkpoint import save_checkpoint
+    from imureach.models.posterior.config import PosteriorModelConfig
+    from imureach.train.recurrent import train_recurrent
+
+    # every epoch of the profile's: its held-out error still falls at the last, with dips of 2-3
+    # epochs on the way (115 mm at epoch 8, 117 and 116 after it, 108 at 19 on the default campaign)
+    every_epoch = dataclasses.replace(profile.recurrent, patience=0)
+    checkpoint = train_recurrent(dataset, wrist, PosteriorModelConfig(input="raw+positions"), every_epoch)
+    save_checkpoint(checkpoint, ctx.out / "models" / POSTERIOR)
+    return checkpoint
 
 
 def held_out_wrist_mm(wrist: Checkpoint, dataset: Dataset) -> float:
@@ -113,7 +133,7 @@ def held_out_wrist_mm(wrist: Checkpoint, dataset: Dataset) -> float:
 
 def _evaluate(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    names = ("wrist", "armvec", "lstm_pos", "lstm_pos_armvec")
+    names = MODELS
     models = {name: load_checkpoint(ctx.out / "models" / name) for name in names}
     results = [evaluate_checkpoint(model, dataset, name=_label(name, model)) for name, model in models.items()]
     results += evaluate_baselines(dataset, models[ctx.chosen])
@@ -213,25 +233,34 @@ def reach_truth(truths: list[dict], seq: int) -> dict | None:
 
 
 def _rendezvous(ctx: DemoContext) -> None:
-    """A short rendezvous study: each reach through the streaming predictor into the planner."""
-    reaches = ctx.reaches
+    """Short rendezvous studies on the same reaches, each reach through the streaming predictor into
+    the planner: the robot on LSTM-Pos (the paper's), then on the cell posterior (it moves on the
+    distribution from the reach's first samples and to the stopped hand), then that one with each
+    person's measures and self-calibration from the hand-overs (docs/calibration.md)."""
     from imureach.robot.rendezvous import run_study
     from imureach.robot.study import StudyConfig
 
-    model = ctx.out / "models" / target_folder(ctx.chosen)
-    checkpoint = load_checkpoint(model)
-    result = run_study(checkpoint, StudyConfig(reaches=reaches, torso=ctx.torso), ctx.out / "rendezvous", str(model),
-                       progress=False, view=_study_view(ctx.view))
-    print("\n".join("    " + line for line in result.table))
-    # the same reaches with each person's measures and self-calibration from the hand-overs (docs/calibration.md)
-    calibrated = run_study(checkpoint, StudyConfig(reaches=reaches, measured_body=True, self_calibrate=True,
-                                                   torso=ctx.torso),
-                           ctx.out / "rendezvous-calibrated", str(model), show_trials=1, progress=False)
-    print("    with each person's measures and self-calibration from the hand-overs:")
-    print("\n".join("    " + line for line in calibrated.table[1:]))
-    ctx.results += ["rendezvous (success within 60 mm, 95 % CI):", *result.table[1:],
-                    "rendezvous, calibrated (measures + hand-overs):", *calibrated.table[2:],
-                    f"rendezvous figures: {result.files[2]}, {result.files[1]}"]
+    studies = (("lstm_pos", target_folder(ctx.chosen), {}), ("posterior", POSTERIOR, {}),
+               ("posterior-calibrated", POSTERIOR, {"measured_body": True, "self_calibrate": True}))
+    titles = {"lstm_pos": f"LSTM-Pos on {ctx.chosen} (the paper's model):",
+              "posterior": f"the cell-posterior model on {ctx.chosen} (acts on the distribution):",
+              "posterior-calibrated": "the cell-posterior model with each person's measures and self-calibration "
+                                      "from the hand-overs:"}
+    files = []
+    for number, (name, folder, condition) in enumerate(studies):
+        model = ctx.out / "models" / folder
+        config = StudyConfig(reaches=ctx.reaches, torso=ctx.torso, **condition)
+        first = number == 0
+        folder_out = ctx.out / ("rendezvous" if first else f"rendezvous-{name}")  # the paper's robot's as before
+        result = run_study(load_checkpoint(model), config, folder_out, str(model),
+                           show_trials=3 if first else 1, progress=False, view=_study_view(ctx.view) if first else None)
+        if first:
+            print("    " + result.table[0])  # what success means, once
+        print(f"    {titles[name]}")
+        print("\n".join("    " + line for line in result.table[1:]))
+        ctx.results += [f"rendezvous, {titles[name].removesuffix(':')}", *result.table[1 if first else 2:]]
+        files += result.files[1:3]
+    ctx.results.append(f"rendezvous figures: {', '.join(str(f) for f in files)}")
 
 
 def _open_view(path: Path | None):
@@ -247,11 +276,12 @@ def _open_view(path: Path | None):
 STAGES: list[tuple[str, Callable[[DemoContext], None]]] = [
     ("simulate the paper's protocol (840 train / 336 test reaches; --profile tiny: 84 / 42)", _simulate),
     ("draw the dataset's figures", _figures),
-    ("train the paper's wrist MLP and the armvec wrist model, and LSTM-Pos on each", _train),
+    ("train the paper's wrist MLP and the armvec wrist model, LSTM-Pos on each, and the cell-posterior model",
+     _train),
     ("evaluate them against the baselines on the test split", _evaluate),
     ("stream simulated reaches through the simulated serial device and the predictor", _stream),
-    ("the robot: a Panda meets the hand of three participants (two unseen), predictive vs reactive, then "
-     "calibrated", _rendezvous),
+    ("the robot: a Panda meets the hand of three participants (two unseen), predictive vs reactive, on each "
+     "target model, then calibrated", _rendezvous),
 ]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -69,6 +70,10 @@ def test_baselines_share_the_metric(wrist: Checkpoint, small_dataset: Dataset, t
     assert results[3].summary.mean_mm < 250.0
     lines = results_table(results)
     assert len(lines) == 2 + len(results) and lines[2].startswith("mean_target")
+    # a name longer than the column widens it for every row: the columns stay aligned
+    long = dataclasses.replace(results[0], name="posterior[raw+positions:all] on armvec[all]")
+    header, _, *rows = results_table([long, *results[1:]])
+    assert {row.index(" target ") for row in rows[:3]} == {header.index(" kind ")} == {len(long.name)}
     written = json.loads(write_results(results, tmp_path / "out" / "results.json").read_text())
     assert [r["name"] for r in written] == [r.name for r in results]
     assert [Evaluation.from_dict(r).summary for r in written] == [r.summary for r in results]

@@ -119,11 +119,13 @@ def results_table(results: list[Evaluation], times: tuple[str, ...] = ("1", "1.3
     reaches it is over where not every reach has a prediction yet) and the earliest phase / time
     from onset from which the mean stays below 87.5 mm ("never"; "-" where the dataset labels no
     motion)."""
-    header = (f"{'model':34s} {'kind':6s} {'mean +/- std (mm)':>18s}" + "".join(f" {'t=' + t + 's':>8s}" for t in times)
+    width = max([34, *(len(r.name) for r in results)])  # the model's name, as long as the longest
+    header = (f"{'model':{width}s} {'kind':6s} {'mean +/- std (mm)':>18s}"
+              + "".join(f" {'t=' + t + 's':>8s}" for t in times)
               + "".join(f" {f'p={p:g}%':>9s}" for p in PHASE_COLUMNS_PCT) + f" {'stays<' + GOOD_COLUMN_MM + 'mm':>13s}")
     lines = [header, "-" * len(header)]
     for r in results:
-        row = f"{r.name:34s} {r.kind:6s} {r.summary.mean_mm:8.1f} +/- {r.summary.std_mm:5.1f}"
+        row = f"{r.name:{width}s} {r.kind:6s} {r.summary.mean_mm:8.1f} +/- {r.summary.std_mm:5.1f}"
         if r.kind == "target":
             row += "".join(f" {r.summary.at_times_mm[t]:8.1f}" for t in times)
         else:
