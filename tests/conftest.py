@@ -18,8 +18,9 @@ SMALL_PROTOCOL = ProtocolConfig(train_per_cell=2, test_per_cell=1, train_session
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The long end-to-end runs (``slow``) first: spread over workers (pytest-xdist), none of them
-    is left to run alone at the end of the suite."""
+    """The long end-to-end runs (``slow``) first: with the suite on several workers (pytest-xdist,
+    work stealing), one worker starts on them while the others take the short tests, and none of
+    them is left to run alone at the end."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: the rest keep their order
 
 

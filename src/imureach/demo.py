@@ -32,8 +32,8 @@ from imureach.viz.dataset import plot_coverage, plot_episode
 from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 from imureach.viz.motion import plot_error_over_motion
 
-# the demo stops each training 2 epochs after its best held-out epoch: on the default campaign the
-# quick profile's models peak at epoch 3-7 of 8, and the 8 epochs would not fit the demo in 3 minutes
+# the demo stops the wrist models' and LSTM-Pos' trainings 2 epochs after their best held-out epoch:
+# on the default campaign the quick profile's models peak at epoch 3-7 of 8
 DEMO_PATIENCE = 2
 POSTERIOR = "posterior"  # the cell-posterior model's folder in models/, on the chosen wrist model
 MODELS = ("wrist", "armvec", "lstm_pos", "lstm_pos_armvec", POSTERIOR)  # the folders the demo trains
@@ -97,7 +97,7 @@ def _train(ctx: DemoContext) -> None:
     ctx.chosen = min(held_out, key=held_out.get)
     print("    wrist error on the held-out training session: "
           + ", ".join(f"{kind} {mm:.1f} mm" for kind, mm in held_out.items())
-          + f"; streaming uses LSTM-Pos on {ctx.chosen}, the robot it and the cell-posterior model on {ctx.chosen}")
+          + f"; streaming uses LSTM-Pos on {ctx.chosen}, the robot LSTM-Pos and the cell-posterior model on it")
     posterior = _train_posterior(ctx, dataset, wrists[ctx.chosen], profile)
     print(f"    the cell-posterior model on {ctx.chosen}: {posterior.parameter_count} parameters; validation error "
           f"{posterior.metrics['val_mm']:.1f} mm (every step from the reach's start)")

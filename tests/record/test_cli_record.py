@@ -104,15 +104,17 @@ def test_a_band_that_never_answers_leaves_no_recording(tmp_path: Path) -> None:
     # a port that never sends a sample: the recorder waits, is stopped, and writes nothing
     recorder = imureach("record", "--source", f"serial:{tmp_path / 'no-band'}", "--out", str(tmp_path / "rec"))
     assert recorder.stdout.readline().startswith("waiting for the band on serial:")
-    for _ in range(5):  # Ctrl-C, again if need be: after the end-to-end test a first one was seen lost (rarely)
+    # Ctrl-C, again if need be: after the end-to-end test a first one was seen lost (rarely), and on a
+    # suite spread over both cores beside multi-process tests five in 20 s once (a quiet machine: 35 ms)
+    for _ in range(3):
         recorder.send_signal(signal.SIGINT)
         try:
-            output, _ = recorder.communicate(timeout=4)
+            output, _ = recorder.communicate(timeout=15)
             break
         except subprocess.TimeoutExpired:
             continue
     else:
         recorder.kill()
-        pytest.fail("the recorder did not stop on Ctrl-C")
+        pytest.fail(f"the recorder did not stop on Ctrl-C; it printed:\n{recorder.communicate()[0]}")
     assert recorder.returncode == 1, output
     assert "nothing recorded: no sample came from serial:" in output and not (tmp_path / "rec").exists()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import threading
 import time
 from collections import Counter
@@ -20,6 +21,7 @@ from imureach.stream.sample import ImuSample
 from imureach.stream.sinks import JsonLinesSink, ZmqSink, make_sink
 from imureach.stream.sources import Boundary
 from imureach.train.data import episode_arrays
+from tests.stream.test_listen_fuzz import free_port
 
 REPLAY = PredictorConfig(onset="none")
 
@@ -98,7 +100,7 @@ def test_a_device_without_the_models_channels_is_refused_at_start(tiny_target: C
 def test_a_subscriber_that_never_reads_does_not_block(tiny_target: Checkpoint, episode: np.ndarray) -> None:
     import zmq
 
-    address = "tcp://127.0.0.1:56792"
+    address = f"tcp://127.0.0.1:{free_port()}"
     sink = ZmqSink(address, high_water_mark=10)
     idle = zmq.Context.instance().socket(zmq.SUB)
     idle.setsockopt(zmq.RCVHWM, 10)
@@ -123,11 +125,12 @@ def test_sink_specs() -> None:
     with pytest.raises(ValueError, match=r"unknown sink 'udp:1': use zmq\[:ADDRESS\], zmq\+msgpack\[:ADDRESS\], "
                                          r"jsonl\[:FILE\], lsl or mcap:FILE"):
         make_sink("udp:1")
-    first = make_sink("zmq:tcp://127.0.0.1:56793")
+    address = f"tcp://127.0.0.1:{free_port()}"
+    first = make_sink(f"zmq:{address}")
     try:
-        with pytest.raises(ValueError, match=r"cannot publish on tcp://127.0.0.1:56793: .*; "
+        with pytest.raises(ValueError, match=rf"cannot publish on {re.escape(address)}: .*; "
                                              r"choose another with --sink zmq:ADDRESS"):
-            make_sink("zmq:tcp://127.0.0.1:56793")
+            make_sink(f"zmq:{address}")
     finally:
         first.close()
 
@@ -136,9 +139,8 @@ def test_sink_specs() -> None:
 def test_both_encodings_reach_the_listener_unchanged(tiny_target: Checkpoint, episode: np.ndarray,
                                                      encoding: str) -> None:
     from imureach.stream.listen import Listener
-    from tests.stream.test_listen_fuzz import free_port
 
-    spec = f"{encoding}:tcp://127.0.0.1:{free_port()}"  # a fixed port was once taken by another socket of the suite
+    spec = f"{encoding}:tcp://127.0.0.1:{free_port()}"
     sink = make_sink(spec)
     listener = Listener(spec.split(":", 1)[1])
     time.sleep(0.2)
@@ -159,7 +161,7 @@ def test_the_listener_skips_what_it_cannot_decode_and_reads_on() -> None:
     from imureach.stream.listen import Listener
     from imureach.stream.wire import PREDICTION_TOPIC
 
-    address = "tcp://127.0.0.1:56796"
+    address = f"tcp://127.0.0.1:{free_port()}"
     publisher = zmq.Context.instance().socket(zmq.PUB)
     publisher.setsockopt(zmq.LINGER, 0)
     publisher.bind(address)

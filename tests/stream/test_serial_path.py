@@ -19,6 +19,7 @@ from imureach.stream.protocol.legacy import LegacyUnits
 from imureach.stream.sample import ImuSample
 from imureach.stream.sinks import ZmqSink
 from imureach.stream.sources import Boundary, Idle, SerialConfig, SerialSource
+from tests.stream.test_listen_fuzz import free_port
 
 FAST = 600.0  # Hz: the pty does not care, and the tests finish ten times sooner
 
@@ -129,7 +130,7 @@ def test_serial_path_predicts_what_direct_stepping_predicts(tmp_path: Path, tiny
     speedup = 4
     device = start_device(tmp_path, "framed", reaches=None, rest_s=rest_s / speedup, rate=speedup * 240.0,
                           hold_s=DeviceConfig().hold_s / speedup)
-    address = "tcp://127.0.0.1:56791"
+    address = f"tcp://127.0.0.1:{free_port()}"
     sink = ZmqSink(address)
     listener = Listener(address)
     time.sleep(0.2)  # let the subscription reach the publisher
