@@ -22,8 +22,16 @@ from tests.trained_models import TINY_WRIST, TINY_WRIST_TRAIN
 CELLS = "A0,G5"
 
 
+# `imureach ARGS` as a terminal runs it in the foreground, Ctrl-C raising KeyboardInterrupt: a suite
+# started as a background job (`nohup ... &`) has SIGINT ignored, which a child would inherit and
+# Python would then leave ignored
+AS_FROM_A_TERMINAL = ("import signal; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                      "from imureach.cli import run; run()")
+
+
 def imureach(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "imureach.cli", *args], stdout=subprocess.PIPE,
+    """The command as a process; ``args[3]`` is the command's name."""
+    return subprocess.Popen([sys.executable, "-c", AS_FROM_A_TERMINAL, *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 
 
@@ -104,12 +112,10 @@ def test_a_band_that_never_answers_leaves_no_recording(tmp_path: Path) -> None:
     # a port that never sends a sample: the recorder waits, is stopped, and writes nothing
     recorder = imureach("record", "--source", f"serial:{tmp_path / 'no-band'}", "--out", str(tmp_path / "rec"))
     assert recorder.stdout.readline().startswith("waiting for the band on serial:")
-    # Ctrl-C, again if need be: after the end-to-end test a first one was seen lost (rarely), and on a
-    # suite spread over both cores beside multi-process tests five in 20 s once (a quiet machine: 35 ms)
-    for _ in range(3):
+    for _ in range(3):  # Ctrl-C, again if need be: after the end-to-end test a first one was seen lost (rarely)
         recorder.send_signal(signal.SIGINT)
         try:
-            output, _ = recorder.communicate(timeout=15)
+            output, _ = recorder.communicate(timeout=10)
             break
         except subprocess.TimeoutExpired:
             continue
