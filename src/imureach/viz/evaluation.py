@@ -27,7 +27,7 @@ def plot_error_over_time(results: list[Evaluation], sample_rate_hz: float, path:
     ax.set(xlabel="time in the episode (s)", ylabel="error (mm)", title="Target prediction error over time")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper right")  # the errors fall over the episode; "best" is slow on the bands
     return save_figure(fig, path)
 
 

@@ -42,7 +42,7 @@ def plot_error_over_motion(results: list[Evaluation], path: Path) -> Path:
     axes[1, 1].set(xlabel="time relative to the motion's end (s)")
     for ax in axes[:, 1]:
         ax.axvline(0.0, color="black", linewidth=0.8)
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].legend(fontsize=8, loc="upper right")  # the errors fall with the phase; "best" is slow on the bands
     return save_figure(fig, path)
 
 

@@ -30,8 +30,8 @@ def plot_distributions(trials: list[Trial], config: StudyConfig, path: Path) -> 
     left.axvline(config.success_mm, color="k", linestyle="--", linewidth=1)
     left.set(xlabel="robot hand to wrist at the window's end (mm)", ylabel="trials")
     right.set(xlabel="waiting time after the motion's end (s)", ylabel="trials")
-    left.legend()
-    right.legend()
+    left.legend(loc="upper right")  # most trials end near the wrist, on the left
+    right.legend(loc="upper right")
     figure.tight_layout()
     return save_figure(figure, path)
 
