@@ -27,7 +27,7 @@ from imureach.sim.config import SimulatorConfig, TorsoConfig
 from imureach.sim.simulator import simulate_dataset
 from imureach.train.data import episode_arrays
 from imureach.train.default_models import target_folder, train_pair
-from imureach.train.profiles import training_profile
+from imureach.train.profiles import TrainingProfile, training_profile
 from imureach.viz.dataset import plot_coverage, plot_episode
 from imureach.viz.evaluation import plot_error_over_time, plot_heatmaps
 from imureach.viz.motion import plot_error_over_motion
@@ -106,7 +106,7 @@ def _train(ctx: DemoContext) -> None:
     ctx.results.append("models: " + ", ".join(str(ctx.out / "models" / name) for name in MODELS))
 
 
-def _train_posterior(ctx: DemoContext, dataset: Dataset, wrist: Checkpoint, profile) -> Checkpoint:
+def _train_posterior(ctx: DemoContext, dataset: Dataset, wrist: Checkpoint, profile: TrainingProfile) -> Checkpoint:
     """The stateful target model that gives a distribution over the board's cells (from the raw
     channels and the wrist estimates, one step per sample from the reach's start), on ``wrist``: the
     model the robot acts on without waiting for a window."""
@@ -251,8 +251,8 @@ def _rendezvous(ctx: DemoContext) -> None:
         model = ctx.out / "models" / folder
         config = StudyConfig(reaches=ctx.reaches, torso=ctx.torso, **condition)
         first = number == 0
-        folder_out = ctx.out / ("rendezvous" if first else f"rendezvous-{name}")  # the paper's robot's as before
-        result = run_study(load_checkpoint(model), config, folder_out, str(model),
+        out = ctx.out / ("rendezvous" if first else f"rendezvous-{name}")  # the paper's robot's as before
+        result = run_study(load_checkpoint(model), config, out, str(model),
                            show_trials=3 if first else 1, progress=False, view=_study_view(ctx.view) if first else None)
         if first:
             print("    " + result.table[0])  # what success means, once
