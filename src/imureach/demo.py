@@ -133,8 +133,7 @@ def held_out_wrist_mm(wrist: Checkpoint, dataset: Dataset) -> float:
 
 def _evaluate(ctx: DemoContext) -> None:
     dataset = read_dataset(ctx.out / "dataset")
-    names = MODELS
-    models = {name: load_checkpoint(ctx.out / "models" / name) for name in names}
+    models = {name: load_checkpoint(ctx.out / "models" / name) for name in MODELS}
     results = [evaluate_checkpoint(model, dataset, name=_label(name, model)) for name, model in models.items()]
     results += evaluate_baselines(dataset, models[ctx.chosen])
     table = results_table(results)
@@ -143,7 +142,7 @@ def _evaluate(ctx: DemoContext) -> None:
     write_results(results, out / "results.json")
     plot_error_over_time([r for r in results if r.kind == "target"], dataset.meta.sample_rate_hz,
                          out / "error_over_time.png")
-    chosen = results[names.index(target_folder(ctx.chosen))]
+    chosen = results[MODELS.index(target_folder(ctx.chosen))]
     plot_heatmaps(chosen, dataset.meta.board, out / f"heatmap_{target_folder(ctx.chosen)}.png")
     plot_error_over_motion(results, out / "error_over_motion.png")
     ctx.results += ["test errors (mm):", *table, f"evaluation: {out}"]
