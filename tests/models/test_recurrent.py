@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ import torch
 from imureach.data.dataset import Dataset
 from imureach.errors import InputError
 from imureach.models import registry
-from imureach.models.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from imureach.models.checkpoint import Checkpoint, CheckpointError, load_checkpoint, save_checkpoint
 from imureach.models.export import ONNX_FILE, export_onnx, onnx_session
 from imureach.models.inference import step_inputs
 from imureach.models.recurrent import RecurrentModelConfig, RecurrentTarget
@@ -98,9 +99,11 @@ def test_the_time_input_changes_what_a_rest_pose_predicts(written_dataset: Datas
     assert np.abs(np.diff(with_time[-20:], axis=0)).max() > 10 * np.abs(np.diff(without[-20:], axis=0)).max()
 
 
-def test_the_exported_graph_takes_one_sample_and_a_fixed_state(written_dataset: Dataset, tmp_path: Path) -> None:
-    """The graph's inputs do not grow with the reach: one sample and the state; a stream far longer
-    than the training episodes gives the batch predictions on ONNX Runtime."""
+def test_the_exported_graph_takes_a_block_of_samples_and_a_fixed_state(written_dataset: Dataset,
+                                                                        tmp_path: Path) -> None:
+    """The graph's inputs do not grow with the reach: a block of samples (one per sample in a stream)
+    and the state; a block of L gives what L calls of one give; a stream far longer than the
+    training episodes gives the batch predictions on ONNX Runtime."""
     import onnx
 
     checkpoint = load_checkpoint(save_checkpoint(untrained("recurrent", written_dataset), tmp_path / "r"))
@@ -111,16 +114,59 @@ def test_the_exported_graph_takes_one_sample_and_a_fixed_state(written_dataset: 
     def shapes(values):
         return {v.name: [d.dim_param or d.dim_value for d in v.type.tensor_type.shape.dim] for v in values}
 
-    assert shapes(graph.input) == {"inputs": ["batch", 3], "state": ["batch", state_size]}
+    assert shapes(graph.input) == {"inputs": ["batch", "samples", 3], "state": ["batch", state_size]}
     session = onnx_session(tmp_path / "r" / ONNX_FILE)
-    target, state = session.run(None, {"inputs": np.zeros((1, 3), np.float32),
-                                       "state": checkpoint.model.initial_state(1)})
+    block = np.random.default_rng(3).normal(0.0, 0.3, (1, 21, 3)).astype(np.float32)
+    state = checkpoint.model.initial_state(1)
+    for k in range(21):
+        target, state = session.run(None, {"inputs": block[:, k:k + 1], "state": state})
     assert target.shape == (1, 3) and state.shape == (1, state_size)  # the next step's input, same size
+    at_once = session.run(None, {"inputs": block, "state": checkpoint.model.initial_state(1)})
+    np.testing.assert_allclose(at_once[0], target, atol=1e-6)
+    np.testing.assert_allclose(at_once[1], state, atol=1e-6)
+    assert state[0, -1] == 21.0  # the count advanced by the block's length
     imu = episode_arrays(written_dataset, "test").imu[:3].reshape(1, -1, 18)  # 3 episodes in a row: 360 samples
     never_held = dataclasses.replace(REPLAY, runtime="onnx", hold_after_s=None)  # predicted to the last sample
     expected = registry.predict(checkpoint, imu)[0]
     on_onnx = stream(load_checkpoint(tmp_path / "r"), imu[0], never_held)
     np.testing.assert_allclose(on_onnx, expected, atol=1e-5)
+
+
+def test_a_graph_of_one_sample_per_call_is_refused_with_the_fix(written_dataset: Dataset, tmp_path: Path) -> None:
+    """A stateful model exported by an earlier version (its graph took one sample, (B, n_in)) names
+    the re-export, instead of failing on the first sample of a stream."""
+    import onnx
+
+    from imureach.models.export import MODEL_KEY, WEIGHTS_KEY
+    from imureach.stream.runtime import OnnxRuntime
+
+    checkpoint = load_checkpoint(save_checkpoint(untrained("recurrent", written_dataset), tmp_path / "r"))
+
+    class OneSample(torch.nn.Module):
+        def __init__(self, model: RecurrentTarget) -> None:
+            super().__init__()
+            self.model = model
+
+        def forward(self, inputs: torch.Tensor, state: torch.Tensor):
+            return self.model.step(inputs, state)
+
+    path = tmp_path / "r" / ONNX_FILE
+    probe = (torch.zeros(1, 3), torch.from_numpy(checkpoint.model.initial_state(1)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the exporter's notes on GRU batch sizes
+        torch.onnx.export(OneSample(checkpoint.model).eval(), probe, str(path), input_names=["inputs", "state"],
+                          output_names=["outputs", "next_state"], opset_version=17, dynamo=False)
+    graph = onnx.load(str(path))
+    onnx.helper.set_model_props(graph, {WEIGHTS_KEY: checkpoint.weights_hash, MODEL_KEY: checkpoint.model_hash})
+    onnx.save(graph, str(path))
+    with pytest.raises(CheckpointError) as raised:
+        OnnxRuntime(checkpoint)
+    assert str(raised.value) == (
+        f"{path}: exported by an earlier version of imureach, whose graph takes other inputs (a stateful "
+        f"model's one sample per call, not a block); re-export with `imureach export {tmp_path / 'r'}`")
+    export_onnx(checkpoint)  # the fix it names
+    outputs = OnnxRuntime(checkpoint)(np.zeros((1, 1, 3), np.float32), checkpoint.model.initial_state(1))
+    assert outputs[0].shape == (1, 3)
 
 
 def test_a_reach_found_late_is_replayed_from_its_start(written_dataset: Dataset) -> None:

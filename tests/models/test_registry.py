@@ -216,3 +216,26 @@ def test_the_state_stepper_starts_a_reach_in_the_past_and_forgets_on_reset() -> 
     assert stepper.predict().tolist() == [32.0]
     with pytest.raises(ValueError, match="a reach 5 samples back is beyond the 4 kept"):
         stepper.start(5)
+
+
+def test_a_stepper_in_blocks_replays_a_late_reach_in_one_call() -> None:
+    """A graph that takes blocks: the replay of a reach found late is one call on (1, L, n_in), each
+    later sample a block of one, and the targets those of one sample per call."""
+    calls: list[tuple[int, ...]] = []
+
+    def summing_blocks(inputs: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(inputs.shape)
+        total = state + inputs.sum(axis=1)
+        return total, total
+
+    stepper = StateStepper(summing_blocks, np.zeros((1, 1), np.float32), n_inputs=1, lookback=3, blocks=True)
+    for value in (1.0, 2.0, 4.0, 8.0):
+        stepper.push(np.array([value], np.float32))
+    assert calls == []  # no reach yet: only kept
+    stepper.start(3)  # the reach began with the sample of 2
+    assert calls == [(1, 3, 1)] and stepper.predict().tolist() == [14.0]
+    stepper.warm()
+    stepper.push(np.array([16.0], np.float32))
+    assert calls[1:] == [(1, 1, 1), (1, 1, 1)] and stepper.predict().tolist() == [30.0]
+    stepper.start(0)  # a reach from the next sample: nothing to run
+    assert len(calls) == 3

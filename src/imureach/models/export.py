@@ -70,7 +70,7 @@ def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
         args = tuple(torch.from_numpy(v) for v in probe.values())
         torch.onnx.export(kind.graph(checkpoint.model).eval(), args, str(staging), input_names=list(probe),
                           output_names=list(kind.outputs),
-                          dynamic_axes={name: {0: "batch"} for name in (*probe, *kind.outputs)},
+                          dynamic_axes=_free_axes(kind, probe),
                           opset_version=OPSET, dynamo=False)
     graph = onnx.load(str(staging))
     onnx.helper.set_model_props(graph, {WEIGHTS_KEY: checkpoint.weights_hash, MODEL_KEY: checkpoint.model_hash,
@@ -79,6 +79,19 @@ def _export_one(checkpoint: Checkpoint, folder: Path) -> Path:
     _check_against_torch(checkpoint, staging)
     os.replace(staging, target)
     return target
+
+
+def _free_axes(kind, probe: dict[str, np.ndarray]) -> dict[str, dict[int, str]]:
+    """Every input's and output's batch axis, and a stateful kind's block of samples."""
+    axes = {name: {0: "batch"} for name in (*probe, *kind.outputs)}
+    if kind.step_blocks:
+        axes[next(iter(probe))][1] = "samples"
+    return axes
+
+
+def graph_ranks(checkpoint: Checkpoint) -> tuple[int, ...]:
+    """The rank of each graph input this version exports for the checkpoint's kind."""
+    return tuple(value.ndim for value in example_inputs(checkpoint, 1).values())
 
 
 def _check_against_torch(checkpoint: Checkpoint, onnx_path: Path) -> None:

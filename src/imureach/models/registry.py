@@ -91,6 +91,9 @@ class ModelKind:
     needs_wrist: Callable[[Any], bool] = lambda config: False  # reads a wrist model's estimates
     # a target kind's online form: (run, config, n_inputs, lookback in samples) -> Stepper
     stepper: Callable[[Run, Any, int, int], Stepper] | None = None
+    # a stateful kind whose graph's first input is a block of consecutive samples, (B, L, n_in) with
+    # L free (the export names that axis too), and whose outputs are those after the block's last
+    step_blocks: bool = False
     # a wrist kind whose graph takes the shoulder as its second input, (B, 3) m, board frame: a
     # run time's knowledge of it, or NaN to keep the model's own estimate
     takes_shoulder: bool = False
@@ -114,6 +117,8 @@ class ModelKind:
             raise InputError(f"model kind {self.name!r}: only a wrist kind takes a shoulder or a body")
         if self.takes_torso(default) and self.family != WRIST:
             raise InputError(f"model kind {self.name!r}: only a wrist kind reads the torso band")
+        if self.step_blocks and self.family != TARGET:
+            raise InputError(f"model kind {self.name!r}: only a target kind steps blocks of samples")
 
 
 MODEL_KINDS: dict[str, ModelKind] = {}
@@ -254,11 +259,14 @@ def _recurrent_targets(checkpoint: "Checkpoint", imu: np.ndarray, body: np.ndarr
     return predict_from_start(checkpoint.model, step_inputs(config, imu, estimates))
 
 
+EXAMPLE_BLOCK = 3  # samples per block in a stateful graph's example inputs (the export's probe)
+
+
 def _recurrent_examples(model: RecurrentTarget, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Inputs around the training inputs; states of GRU values in (-1, 1) and any sample count."""
+    """Blocks of inputs around the training inputs; states of GRU values in (-1, 1) and any sample count."""
     state = rng.uniform(-1.0, 1.0, (batch, model.config.state_size))
     state[:, -1] = rng.integers(0, model.config.time_horizon + 1, batch)
-    return {**normal_inputs(lambda config: ())(model, batch, rng), "state": state.astype(np.float32)}
+    return {**normal_inputs(lambda config: (EXAMPLE_BLOCK,))(model, batch, rng), "state": state.astype(np.float32)}
 
 
 def _stateful_label(name: str) -> Callable[[RecurrentModelConfig], str]:
@@ -267,8 +275,8 @@ def _stateful_label(name: str) -> Callable[[RecurrentModelConfig], str]:
 
 
 def _state_stepper(run: Run, config: RecurrentModelConfig, n_inputs: int, lookback: int) -> StateStepper:
-    """A stateful kind online: its state starts at zeros."""
-    return StateStepper(run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback)
+    """A stateful kind online: its state starts at zeros, its graph takes blocks of samples."""
+    return StateStepper(run, np.zeros((1, config.state_size), np.float32), n_inputs, lookback, blocks=True)
 
 
 register(ModelKind(
@@ -276,6 +284,7 @@ register(ModelKind(
     channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
     label=_stateful_label("recurrent"), example_inputs=_recurrent_examples, graph=Step,
     outputs=(OUTPUT_NAME, "next_state"), needs_wrist=lambda config: config.uses_positions, stepper=_state_stepper,
+    step_blocks=True,
 ))
 
 
@@ -288,4 +297,5 @@ register(ModelKind(
     channels=_target_channels, n_inputs=_target_inputs, predict=_recurrent_targets,
     label=_stateful_label("posterior"), example_inputs=_recurrent_examples, graph=PosteriorStep,
     outputs=POSTERIOR_OUTPUTS, needs_wrist=lambda config: config.uses_positions, stepper=_state_stepper,
+    step_blocks=True,
 ))

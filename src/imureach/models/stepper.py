@@ -82,11 +82,17 @@ class WindowStepper:
 class StateStepper:
     """One graph step per sample of the reach: ``run(inputs (1, n_in), state) -> (target (1, 3), ...,
     state)``, the state last. A reach found ``samples`` late (onset detection confirms it after the
-    motion began) is replayed from its start out of the last ``lookback`` inputs."""
+    motion began) is replayed from its start out of the last ``lookback`` inputs.
 
-    def __init__(self, run: Run, initial_state: np.ndarray, n_inputs: int, lookback: int) -> None:
+    With ``blocks``, the graph takes a block of consecutive samples, ``(1, L, n_in)``, and gives
+    what follows the last of them: each sample is a block of one, and a replay is one call (at 60 Hz
+    the 21 samples of a reach confirmed 0.35 s after it began cost one run's overhead, not 21)."""
+
+    def __init__(self, run: Run, initial_state: np.ndarray, n_inputs: int, lookback: int,
+                 blocks: bool = False) -> None:
         self.first = 1
         self._run, self._initial = run, initial_state.astype(np.float32)
+        self._blocks = blocks
         self._ring = np.zeros((lookback + 1, n_inputs), dtype=np.float32)
         self._count = 0
         self.reset()
@@ -100,14 +106,20 @@ class StateStepper:
         if samples > min(self._count, len(self._ring)):
             raise ValueError(f"a reach {samples} samples back is beyond the {len(self._ring)} kept")
         self._state = self._initial
+        if samples == 0:
+            return
+        if self._blocks:
+            rows = np.arange(self._count - samples, self._count) % len(self._ring)
+            self._advance(self._ring[rows][None])
+            return
         for k in range(samples, 0, -1):
-            self._advance(self._ring[(self._count - k) % len(self._ring)])
+            self._advance(self._ring[(self._count - k) % len(self._ring)][None])
 
     def push(self, step_input: np.ndarray) -> None:
         self._ring[self._count % len(self._ring)] = step_input
         self._count += 1
         if self._state is not None:
-            self._advance(self._ring[(self._count - 1) % len(self._ring)])
+            self._advance(self._latest())
 
     def predict(self) -> np.ndarray:
         return self._target
@@ -117,9 +129,15 @@ class StateStepper:
 
     def warm(self) -> None:
         if self._state is not None and self._count:
-            self._run(self._ring[None, (self._count - 1) % len(self._ring)], self._state)
+            self._run(self._latest(), self._state)
 
-    def _advance(self, step_input: np.ndarray) -> None:
-        outputs = self._run(step_input[None], self._state)
+    def _latest(self) -> np.ndarray:
+        """The last pushed sample's inputs as the graph takes one: (1, n_in), or (1, 1, n_in) in blocks."""
+        slot = (self._count - 1) % len(self._ring)
+        return self._ring[None, slot:slot + 1] if self._blocks else self._ring[None, slot]
+
+    def _advance(self, inputs: np.ndarray) -> None:
+        """Run the graph from the current state on (1, n_in) inputs, or (1, L, n_in) in blocks."""
+        outputs = self._run(inputs, self._state)
         self._target, self._state = outputs[0][0], outputs[-1]
         self._extras = tuple(output[0] for output in outputs[1:-1])

@@ -15,7 +15,7 @@ import torch
 
 from imureach.errors import InputError
 from imureach.models.checkpoint import Checkpoint, CheckpointError
-from imureach.models.export import MODEL_KEY, ONNX_FILE, WEIGHTS_KEY, onnx_session
+from imureach.models.export import MODEL_KEY, ONNX_FILE, WEIGHTS_KEY, graph_ranks, onnx_session
 from imureach.models.registry import model_kind
 
 RUNTIMES = ("torch", "onnx")
@@ -50,6 +50,10 @@ class OnnxRuntime:
                 checkpoint.model_hash and exported.get(MODEL_KEY) != checkpoint.model_hash):
             raise CheckpointError(f"{path}: exported from other weights than {checkpoint.path}; "
                                   f"re-export with `imureach export {exported_with}`")
+        if tuple(len(i.shape) for i in self.session.get_inputs()) != graph_ranks(checkpoint):
+            raise CheckpointError(f"{path}: exported by an earlier version of imureach, whose graph takes other "
+                                  f"inputs (a stateful model's one sample per call, not a block); re-export "
+                                  f"with `imureach export {exported_with}`")
         self._names = [i.name for i in self.session.get_inputs()]
 
     def __call__(self, *inputs: np.ndarray) -> tuple[np.ndarray, ...]:

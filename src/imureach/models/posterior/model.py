@@ -60,10 +60,11 @@ class CellPosterior(RecurrentTarget):
         """(B, T, n_in) -> (B, T, C) probabilities, (B, T, C, 3) means and standard deviations, m."""
         return self.distribution_of(self.hidden_sequence(inputs))
 
-    def step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        """(B, n_in) one sample's inputs and (B, state_size) state -> (B, 3) point, m, (B, C)
-        probabilities, (B, C, 3) means and standard deviations, m, and the next state."""
-        out, next_state = self.hidden_step(inputs, state)
+    def steps(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(B, L, n_in) the inputs of L consecutive samples and (B, state_size) the state before
+        them -> after the last: (B, 3) point, m, (B, C) probabilities, (B, C, 3) means and
+        standard deviations, m, and the next state."""
+        out, next_state = self.hidden_steps(inputs, state)
         probs, means, sds = self.distribution_of(out)
         return least_expected_distance(probs, means), probs, means, sds, next_state
 
@@ -100,12 +101,13 @@ def predict_distribution(model: CellPosterior, inputs: np.ndarray, batch: int = 
 
 
 class PosteriorStep(nn.Module):
-    """The exported graph: (inputs (B, n_in), state) -> (point (B, 3) m, probabilities (B, C),
-    means (B, C, 3) m, standard deviations (B, C, 3) m, next state)."""
+    """The exported graph: (inputs (B, L, n_in) of L consecutive samples, state) -> after the
+    last: (point (B, 3) m, probabilities (B, C), means (B, C, 3) m, standard deviations (B, C, 3)
+    m, next state)."""
 
     def __init__(self, model: CellPosterior) -> None:
         super().__init__()
         self.model = model
 
     def forward(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        return self.model.step(inputs, state)
+        return self.model.steps(inputs, state)

@@ -28,9 +28,15 @@ class RecurrentTarget(NormalizedModule):
         """(B, T, n_in) per-step inputs from the reach's first sample, physical units -> (B, T, 3) m."""
         return self.to_output(self.head(self.hidden_sequence(inputs)))
 
-    def step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, n_in) one sample's inputs and (B, state_size) state -> (B, 3) target, m, and the next state."""
-        out, next_state = self.hidden_step(inputs, state)
+    def step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(B, n_in) one sample's inputs and (B, state_size) state -> (B, 3) target, m, and the next
+        state (a subclass's outputs between them too: :meth:`steps` on a block of one)."""
+        return self.steps(inputs[:, None], state)
+
+    def steps(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, L, n_in) the inputs of L consecutive samples and (B, state_size) the state before
+        them -> (B, 3) the target after the last, m, and the state after it."""
+        out, next_state = self.hidden_steps(inputs, state)
         return self.to_output(self.head(out)), next_state
 
     def hidden_sequence(self, inputs: torch.Tensor) -> torch.Tensor:
@@ -39,16 +45,19 @@ class RecurrentTarget(NormalizedModule):
         sequence, _ = self.gru(self._features(inputs, steps.expand(inputs.shape[0], -1)[..., None]))
         return sequence
 
-    def hidden_step(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(B, n_in) one sample's inputs and (B, state_size) state -> (B, hidden) the last layer's
-        state after it, and the next online state."""
+    def hidden_steps(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, L, n_in) the inputs of L consecutive samples and (B, state_size) the state before them
+        -> (B, hidden) the last layer's state after the last sample, and the online state after it.
+        One GRU call for the block: a reach found late replays its samples in one call, not L."""
         layers, hidden_size = self.config.layers, self.config.hidden_size
         hidden = state[:, :-1].reshape(-1, layers, hidden_size).transpose(0, 1).contiguous()
         count = state[:, -1:]
-        out, hidden = self.gru(self._features(inputs[:, None], count[:, None]), hidden)
-        next_count = (count + 1.0).clamp(max=self.config.time_horizon)
+        steps = torch.arange(inputs.shape[1], dtype=torch.float32)
+        out, hidden = self.gru(self._features(inputs, (count + steps).clamp(max=self.config.time_horizon)[..., None]),
+                               hidden)
+        next_count = (count + inputs.shape[1]).clamp(max=self.config.time_horizon)
         next_state = torch.cat([hidden.transpose(0, 1).reshape(-1, layers * hidden_size), next_count], dim=1)
-        return out[:, 0], next_state
+        return out[:, -1], next_state
 
     def initial_state(self, batch: int = 1) -> np.ndarray:
         """(batch, state_size) float32 state before a reach's first sample: zeros."""
@@ -79,11 +88,12 @@ def predict_from_start(model: RecurrentTarget, inputs: np.ndarray, batch: int = 
 
 
 class Step(nn.Module):
-    """The exported graph: (inputs (B, n_in), state (B, state_size)) -> (target (B, 3) m, next state)."""
+    """The exported graph: (inputs (B, L, n_in) of L consecutive samples, state (B, state_size))
+    -> (target (B, 3) m after the last, next state)."""
 
     def __init__(self, model: RecurrentTarget) -> None:
         super().__init__()
         self.model = model
 
     def forward(self, inputs: torch.Tensor, state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.model.step(inputs, state)
+        return self.model.steps(inputs, state)
