@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from imureach.errors import InputError
-from imureach.models.armvec.board_lean import BoardLean, BoardLeanConfig, board_point
+from imureach.models.armvec.board_lean import BoardLean, BoardLeanConfig, board_point, lean_along_arm
 from imureach.sim.reaches import study_reaches
 
 SHOULDER = np.array([0.10, -0.55, 0.30])
@@ -31,6 +31,29 @@ def test_a_wrist_beyond_the_plane_comes_back_onto_it_within_its_error() -> None:
     reached = np.array([0.0, -0.045, 0.0])
     np.testing.assert_allclose(board_point(SHOULDER, _short_of(reached, -0.04)), reached, atol=1e-12)
     assert board_point(SHOULDER, _short_of(reached, -0.06)) is None  # 60 mm through the board: no reach's end
+
+
+@pytest.mark.parametrize("lean_m", [0.0, 0.04, 0.17])
+def test_a_known_wrist_shows_the_lean_along_the_arm_s_line(lean_m: float) -> None:
+    """A hand-over's wrist: the shoulder at the reach's start plus the arm vector plus a lean along
+    the arm's line, and a few millimetres across it (the arm vector's error): the lean comes back,
+    and the shoulder it implies is the start's, but for the error across."""
+    arm = np.array([-0.25, 0.50, -0.12])  # 0.57 m, out to a lower cell on the reaching side
+    direction = arm / np.linalg.norm(arm)
+    across = 0.004 * np.cross(direction, [0.0, 0.0, 1.0])
+    wrist = SHOULDER + arm + lean_m * direction + across
+    lean = lean_along_arm(SHOULDER, wrist, arm, arm_length_m=0.60)
+    np.testing.assert_allclose(lean, lean_m * direction, atol=1e-12)
+    np.testing.assert_allclose(wrist - arm - lean, SHOULDER + across, atol=1e-12)
+
+
+def test_the_lean_along_the_arm_is_none_short_of_the_reach_and_bounded_beyond_it() -> None:
+    arm = np.array([0.0, 0.55, 0.0])
+    assert not lean_along_arm(SHOULDER, SHOULDER + 0.9 * arm, arm).any()  # short of it: the shoulder moved back
+    np.testing.assert_allclose(lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.4, 0.0], arm), [0.0, 0.25, 0.0])
+    # the arm bent (0.55 m of a 0.70 m arm, below 0.82 of it): no reach that leans ends so
+    assert not lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.1, 0.0], arm, arm_length_m=0.70).any()
+    assert not lean_along_arm(SHOULDER, SHOULDER, np.zeros(3)).any()  # no arm vector: no line
 
 
 def test_no_point_where_the_line_is_no_reach_to_the_board() -> None:

@@ -277,6 +277,8 @@ class OnlineCorrection:
         wrist = np.asarray(wrist_m, dtype=np.float64)
         if self.space == "shoulder":  # the wrist less the trunk's lean, and the arm vector at scale 1
             arm, lean = _arm_and_lean(self.predictor, values, self.predictor.sample_rate_hz, sternum, None)
+            if sternum is None and self.config.lean_along_arm:
+                lean = self.predictor.lean_along_arm(self._shoulder_now(), wrist, arm, self.tracker.scale)
             update = self.tracker.add(wrist - lean, arm)
         else:
             update = self.tracker.add(wrist - held_estimate(self.predictor, self.space, values,
@@ -288,6 +290,12 @@ class OnlineCorrection:
                 self.predictor.set_arm_scale(self.tracker.scale)
             apply_correction(self.predictor, self.space, self.tracker.value_m)
         return update
+
+
+    def _shoulder_now(self) -> np.ndarray:
+        """(3,) m: the shoulder the stream takes now: the stance's, else the prior (the profile's, or
+        the model's training mean)."""
+        return self.tracker.value_m if self.tracker.value_m is not None else self.tracker.prior_m
 
 
 def _rest_reading(torso) -> np.ndarray | None:

@@ -70,6 +70,12 @@ class OnlineConfig:
     # the current stance's: a new stance (None: only hand-overs tell); above the 5-7 deg a kept
     # stance turns at its 99th percentile (see above)
     new_stance_turn_deg: float | None = 8.0
+    # without a torso band, on a stream that adds the board's lean: a hand-over's wrist beyond the
+    # current shoulder plus the arm vector, along the arm's line, is the trunk's lean (the board's
+    # lean model, imureach.models.armvec.board_lean), so the shoulder it implies is where the
+    # reach began, as the stream's estimates take it (False: the wrist less the arm vector, the
+    # shoulder moved by that reach's lean)
+    lean_along_arm: bool = True
 
     def __post_init__(self) -> None:
         if not 0 < self.new_stance_m < self.gate_m:

@@ -25,7 +25,7 @@ from imureach.data.schema import IMU_CHANNELS
 from imureach.errors import ImureachError, InputError
 from imureach.features.device import quiet_sample
 from imureach.features.mount import Mount, MountTracker
-from imureach.models.armvec.board_lean import BoardLean, RestShoulder, board_point
+from imureach.models.armvec.board_lean import BoardLean, BoardLeanConfig, RestShoulder, board_point, lean_along_arm
 from imureach.models.armvec.torso import reads_torso, with_torso
 from imureach.models.body import check_body, reference_body
 from imureach.models.checkpoint import Checkpoint
@@ -76,6 +76,7 @@ class PredictorConfig:
     # (ArmVecModelConfig.trunk_lean), else the board's once the hand has stopped
     # (imureach.models.armvec.board_lean); False: the given place all through the reach
     trunk_lean: bool = True
+    board_lean: BoardLeanConfig = field(default_factory=BoardLeanConfig)  # the board's lean's gates (trunk_lean)
     # the model's own shoulder (none given) held through each reach at its mean over the reach's
     # first HOLD_SHOULDER_S (onset "none": the episode begins at rest) or, onset "detect", its running
     # mean while the arm is still away from the board, and then moved with the trunk's lean as a
@@ -167,7 +168,8 @@ class StreamingPredictor:
         lean = getattr(self.wrist_model.model, "lean", None) if self.wrist_model else None
         self._lean = lean() if lean is not None and config.trunk_lean else None  # LeanFit, or None
         # where no torso band's lean is at hand: the board's, at the reach's end (None: none)
-        self._board_lean = BoardLean(self.board) if config.trunk_lean and self.shoulder_m is not None else None
+        given = config.trunk_lean and self.shoulder_m is not None
+        self._board_lean = BoardLean(self.board, config.board_lean) if given else None
         self._model_arm_m = _model_arm_m(self.wrist_model, self.body_m)  # the board's lean checks the arm's extension
         if config.hold_shoulder and self.shoulder_m is None:
             raise StreamError("holding the shoulder needs a wrist model that keeps the shoulder separate (kind "
@@ -532,6 +534,18 @@ class StreamingPredictor:
         wrist = shoulder + offset + np.float32(self.arm_scale) * arm
         return board_point(shoulder + offset, wrist, self.board, self._board_lean.config,
                            self._arm_length_m()) is not None
+
+    def lean_along_arm(self, shoulder_m, wrist_m, arm_m, scale: float) -> np.ndarray:
+        """(3,) m: the trunk's lean a known wrist shows from where the shoulder stood at the reach's
+        start, for the model's arm vector ``arm_m`` (at scale 1) read at ``scale``
+        (imureach.models.armvec.board_lean.lean_along_arm; the arm's extension judged as the board's
+        lean judges it, the arm vector against the model's arm); zeros where this stream adds no
+        board's lean (trunk_lean off), since its estimates then keep the given shoulder all through
+        the reach."""
+        if self._board_lean is None:
+            return np.zeros(3)
+        arm_length = None if self._model_arm_m is None else scale * self._model_arm_m
+        return lean_along_arm(shoulder_m, wrist_m, scale * np.asarray(arm_m), self._board_lean.config, arm_length)
 
     def _fixed_shoulder(self) -> np.ndarray | None:
         """(3,) m: the shoulder a reach keeps, which the trunk's lean moves: the given one, or the

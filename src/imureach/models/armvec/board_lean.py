@@ -88,6 +88,25 @@ def board_point(shoulder_m: np.ndarray, wrist_m: np.ndarray, board: Board = Boar
     return point
 
 
+def lean_along_arm(shoulder_m: np.ndarray, wrist_m: np.ndarray, arm_m: np.ndarray,
+                   config: BoardLeanConfig = BoardLeanConfig(), arm_length_m: float | None = None) -> np.ndarray:
+    """(3,) m, board frame: the trunk's lean that a known wrist shows (a hand-over's, ``wrist_m``)
+    with the arm vector ``arm_m`` where the shoulder stood at the reach's start at ``shoulder_m``:
+    the shoulder moved along the arm's own line (as ``board_point`` has it) by how far the wrist lies
+    beyond the shoulder plus the arm along that line, 0 to ``config.max_lean_m``. None (zeros) where
+    the arm is bent short of ``config.min_extension`` of ``arm_length_m`` (m; None: not known, no
+    check): no reach that leans ends so."""
+    arm = np.asarray(arm_m, np.float64)
+    length = float(np.linalg.norm(arm))
+    if not (np.isfinite(length) and length > 0):
+        return np.zeros(3)
+    if arm_length_m is not None and length < config.min_extension * arm_length_m:
+        return np.zeros(3)
+    direction = arm / length
+    beyond = float((np.asarray(wrist_m, np.float64) - np.asarray(shoulder_m, np.float64)) @ direction) - length
+    return float(np.clip(beyond, 0.0, config.max_lean_m)) * direction
+
+
 class BoardLean:
     """A stream's lean from the board: counts the samples at rest since the hand last moved and
     moves the wrist of a given shoulder onto the board's plane along the arm's line once the hand
