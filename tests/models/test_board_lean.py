@@ -47,12 +47,15 @@ def test_a_known_wrist_shows_the_lean_along_the_arm_s_line(lean_m: float) -> Non
     np.testing.assert_allclose(wrist - arm - lean, SHOULDER + across, atol=1e-12)
 
 
-def test_the_lean_along_the_arm_is_none_short_of_the_reach_and_bounded_beyond_it() -> None:
+def test_the_lean_along_the_arm_is_none_where_the_board_s_lean_adds_none() -> None:
     arm = np.array([0.0, 0.55, 0.0])
-    assert not lean_along_arm(SHOULDER, SHOULDER + 0.9 * arm, arm).any()  # short of it: the shoulder moved back
-    np.testing.assert_allclose(lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.4, 0.0], arm), [0.0, 0.25, 0.0])
+    np.testing.assert_allclose(lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.25, 0.0], arm), [0.0, 0.25, 0.0])
+    assert not lean_along_arm(SHOULDER, SHOULDER + 0.9 * arm, arm).any()  # short of it: the shoulder stands back
+    assert not lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.26, 0.0], arm).any()  # no lean goes so far
     # the arm bent (0.55 m of a 0.70 m arm, below 0.82 of it): no reach that leans ends so
     assert not lean_along_arm(SHOULDER, SHOULDER + arm + [0.0, 0.1, 0.0], arm, arm_length_m=0.70).any()
+    sideways = np.array([0.5, 0.08, 0.0])  # held sideways, not into the board
+    assert not lean_along_arm(SHOULDER, SHOULDER + 1.1 * sideways, sideways).any()
     assert not lean_along_arm(SHOULDER, SHOULDER, np.zeros(3)).any()  # no arm vector: no line
 
 

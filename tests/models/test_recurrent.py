@@ -162,8 +162,8 @@ def test_a_graph_of_one_sample_per_call_is_refused_with_the_fix(written_dataset:
     with pytest.raises(CheckpointError) as raised:
         OnnxRuntime(checkpoint)
     assert str(raised.value) == (
-        f"{path}: exported by an earlier version of imureach, whose graph takes other inputs (a stateful "
-        f"model's one sample per call, not a block); re-export with `imureach export {tmp_path / 'r'}`")
+        f"{path}: exported by an earlier version of imureach, whose graph takes other inputs (for a stateful "
+        f"model, one sample per call, not a block); re-export with `imureach export {tmp_path / 'r'}`")
     export_onnx(checkpoint)  # the fix it names
     outputs = OnnxRuntime(checkpoint)(np.zeros((1, 1, 3), np.float32), checkpoint.model.initial_state(1))
     assert outputs[0].shape == (1, 3)

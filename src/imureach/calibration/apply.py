@@ -291,7 +291,6 @@ class OnlineCorrection:
             apply_correction(self.predictor, self.space, self.tracker.value_m)
         return update
 
-
     def _shoulder_now(self) -> np.ndarray:
         """(3,) m: the shoulder the stream takes now: the stance's, else the prior (the profile's, or
         the model's training mean)."""

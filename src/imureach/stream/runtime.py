@@ -52,7 +52,7 @@ class OnnxRuntime:
                                   f"re-export with `imureach export {exported_with}`")
         if tuple(len(i.shape) for i in self.session.get_inputs()) != graph_ranks(checkpoint):
             raise CheckpointError(f"{path}: exported by an earlier version of imureach, whose graph takes other "
-                                  f"inputs (a stateful model's one sample per call, not a block); re-export "
+                                  f"inputs (for a stateful model, one sample per call, not a block); re-export "
                                   f"with `imureach export {exported_with}`")
         self._names = [i.name for i in self.session.get_inputs()]
 

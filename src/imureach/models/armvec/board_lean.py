@@ -93,18 +93,20 @@ def lean_along_arm(shoulder_m: np.ndarray, wrist_m: np.ndarray, arm_m: np.ndarra
     """(3,) m, board frame: the trunk's lean that a known wrist shows (a hand-over's, ``wrist_m``)
     with the arm vector ``arm_m`` where the shoulder stood at the reach's start at ``shoulder_m``:
     the shoulder moved along the arm's own line (as ``board_point`` has it) by how far the wrist lies
-    beyond the shoulder plus the arm along that line, 0 to ``config.max_lean_m``. None (zeros) where
-    the arm is bent short of ``config.min_extension`` of ``arm_length_m`` (m; None: not known, no
-    check): no reach that leans ends so."""
+    beyond the shoulder plus the arm along that line. None (zeros) where ``board_point`` would add
+    none: the arm bent short of ``config.min_extension`` of ``arm_length_m`` (m; None: not known, no
+    check), not pointing into the board, or the wrist short of the arm's tip or farther beyond it
+    than ``config.max_lean_m`` (no lean carries the shoulder so far: the shoulder stands elsewhere)."""
     arm = np.asarray(arm_m, np.float64)
     length = float(np.linalg.norm(arm))
     if not (np.isfinite(length) and length > 0):
         return np.zeros(3)
-    if arm_length_m is not None and length < config.min_extension * arm_length_m:
-        return np.zeros(3)
     direction = arm / length
+    if (arm_length_m is not None and length < config.min_extension * arm_length_m) or (
+            direction[1] < config.min_into_board):
+        return np.zeros(3)
     beyond = float((np.asarray(wrist_m, np.float64) - np.asarray(shoulder_m, np.float64)) @ direction) - length
-    return float(np.clip(beyond, 0.0, config.max_lean_m)) * direction
+    return beyond * direction if 0.0 < beyond <= config.max_lean_m else np.zeros(3)
 
 
 class BoardLean:
