@@ -8,6 +8,7 @@ kinematic planner and the simulated arm, both scored against the band's truth.""
 
 from __future__ import annotations
 
+import fcntl
 import importlib.util
 import json
 import os
@@ -265,8 +266,15 @@ START_ERROR_M = 0.08  # the stand-in prediction's error at its first frame, shri
 
 
 @pytest.fixture
-def franky_sim():
-    """franky-sim's server with one FR3 on 127.0.0.1, stopped at the end."""
+def franky_sim(tmp_path_factory: pytest.TempPathFactory):
+    """franky-sim's server with one FR3 on 127.0.0.1, stopped at the end. One at a time across the
+    suite's workers: the server listens on libfranka's fixed ports, so a second one would not start."""
+    with open(tmp_path_factory.getbasetemp().parent / "franky_sim.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, after the server has stopped
+        yield from _franky_sim_server()
+
+
+def _franky_sim_server():
     server = subprocess.Popen([sys.executable, "-m", "franky_sim.run_server", "--simulator", "mujoco",
                                "--hostname", SIM_HOST], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                               env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"})
