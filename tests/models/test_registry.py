@@ -110,6 +110,26 @@ def test_every_registered_kind_builds_saves_loads_exports_and_streams_as_batch(
     check_kind(name, written_dataset, tmp_path / name)
 
 
+@pytest.mark.parametrize("name", [name for name in BUILT_IN if model_kind(name).step_blocks])
+def test_a_kind_of_blocks_replays_a_reach_found_late_on_onnx_as_the_batch(name: str, written_dataset: Dataset,
+                                                                         tmp_path: Path) -> None:
+    """On ONNX Runtime, the replay of a reach found late (one call on a block of 21 samples, then
+    blocks of one) gives the batch predictions of the episode cut at the reach's start: the graph
+    keeps no block length of its own (its export's probe is 3)."""
+    exported = load_checkpoint(save_checkpoint(untrained(name, written_dataset), tmp_path / name))
+    export_onnx(exported)
+    imu = episode_arrays(written_dataset, "test").imu[0]
+    samples = np.concatenate([np.repeat(imu[:1], 60, axis=0), imu])
+    predictor = StreamingPredictor(load_checkpoint(tmp_path / name), PredictorConfig(runtime="onnx"))
+    predictions = [predictor.step(ImuSample(values=v, received_s=0.0)) for v in samples]
+    onset = next(t for t, p in enumerate(predictions) if "onset" in p.flags)
+    start = onset - predictions[onset].reach_samples + 1
+    assert onset - start == 20  # 0.3 s before the motion and the 3 samples that confirmed it
+    expected = registry.predict(exported, samples[None, start:])[0]
+    np.testing.assert_allclose(np.array([p.target_m for p in predictions[onset:]]), expected[onset - start:],
+                               atol=1e-5)
+
+
 def test_a_new_kind_of_each_family_plugs_in_at_the_registry_alone(toy_kinds, written_dataset: Dataset,
                                                                   tmp_path: Path) -> None:
     """A linear wrist estimator, and a stateful target model (its state an ONNX input and output)
