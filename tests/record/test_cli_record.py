@@ -30,7 +30,7 @@ AS_FROM_A_TERMINAL = ("import signal; signal.signal(signal.SIGINT, signal.defaul
 
 
 def imureach(*args: str) -> subprocess.Popen:
-    """The command as a process; ``args[3]`` is the command's name."""
+    """`imureach ARGS` as a process (``args[0]`` the command's name), Ctrl-C as from a terminal."""
     return subprocess.Popen([sys.executable, "-c", AS_FROM_A_TERMINAL, *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
 

@@ -69,15 +69,10 @@ def board_point(shoulder_m: np.ndarray, wrist_m: np.ndarray, board: Board = Boar
     plane beyond the largest lean or behind the wrist by more than its error; the point off the
     board)."""
     shoulder, wrist = np.asarray(shoulder_m, np.float64), np.asarray(wrist_m, np.float64)
-    arm = wrist - shoulder
-    length = float(np.linalg.norm(arm))
-    if not (np.isfinite(length) and length > 0):
+    line = _reach_line(wrist - shoulder, config, arm_length_m)
+    if line is None:
         return None
-    if arm_length_m is not None and length < config.min_extension * arm_length_m:
-        return None
-    direction = arm / length
-    if direction[1] < config.min_into_board:
-        return None
+    length, direction = line
     along = (-config.hand_depth_m - shoulder[1]) / direction[1]
     if not -config.max_overshoot_m <= along - length <= config.max_lean_m:
         return None
@@ -97,16 +92,26 @@ def lean_along_arm(shoulder_m: np.ndarray, wrist_m: np.ndarray, arm_m: np.ndarra
     none: the arm bent short of ``config.min_extension`` of ``arm_length_m`` (m; None: not known, no
     check), not pointing into the board, or the wrist short of the arm's tip or farther beyond it
     than ``config.max_lean_m`` (no lean carries the shoulder so far: the shoulder stands elsewhere)."""
-    arm = np.asarray(arm_m, np.float64)
-    length = float(np.linalg.norm(arm))
-    if not (np.isfinite(length) and length > 0):
+    line = _reach_line(np.asarray(arm_m, np.float64), config, arm_length_m)
+    if line is None:
         return np.zeros(3)
-    direction = arm / length
-    if (arm_length_m is not None and length < config.min_extension * arm_length_m) or (
-            direction[1] < config.min_into_board):
-        return np.zeros(3)
+    length, direction = line
     beyond = float((np.asarray(wrist_m, np.float64) - np.asarray(shoulder_m, np.float64)) @ direction) - length
     return beyond * direction if 0.0 < beyond <= config.max_lean_m else np.zeros(3)
+
+
+def _reach_line(arm: np.ndarray, config: BoardLeanConfig, arm_length_m: float | None
+                ) -> tuple[float, np.ndarray] | None:
+    """The arm vector's length (m) and (3,) unit direction where it could end a reach that leans: extended
+    to ``config.min_extension`` of ``arm_length_m`` (m; None: not known, no check) and pointing into
+    the board; None otherwise (or no arm vector at all)."""
+    length = float(np.linalg.norm(arm))
+    if not (np.isfinite(length) and length > 0):
+        return None
+    if arm_length_m is not None and length < config.min_extension * arm_length_m:
+        return None
+    direction = arm / length
+    return None if direction[1] < config.min_into_board else (length, direction)
 
 
 class BoardLean:
