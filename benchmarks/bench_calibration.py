@@ -144,6 +144,7 @@ def _touch_bodies(model: str, touches: int = 5) -> dict:
     import torch
 
     from imureach.calibration.apply import arm_scale_for
+    from imureach.calibration.fit import MEASURED_PERSON_SD_M, PERSON_SD_M, stance_weight
     from imureach.models.body import body_of
     from imureach.models.checkpoint import load_checkpoint
     from imureach.robot.handover import calibrate
@@ -157,12 +158,24 @@ def _touch_bodies(model: str, touches: int = 5) -> dict:
     out = {}
     for person in PARTICIPANTS:
         predictor = StreamingPredictor(checkpoint, PredictorConfig(onset="none"))
-        profile = calibrate(predictor, checkpoint, study_reaches(person, touches, StudyConfig().seed, "handover"),
-                            touches, fit_body=True)
+        session = study_reaches(person, REACHES + touches, StudyConfig().seed, "handover")  # as the study draws it
+        profile = calibrate(predictor, checkpoint, session, touches, fit_body=True)
         body = tuple(float(v) for v in body_of(PAPER_PARTICIPANTS[person]))
         out[person] = {"scale": profile.arm_scale, "true_scale": arm_scale_for(checkpoint, body),
                        "height_m": profile.body_m[0], "true_height_m": body[0], "source": profile.body_source}
-    return {"slope": checkpoint.wrist.metrics["touch_slope"]["slope"], "participants": out}
+    stance = checkpoint.wrist.model.shoulder_std.numpy().astype(float)
+    return {"slope": checkpoint.wrist.metrics["touch_slope"]["slope"], "participants": out,
+            "stance_sd_m": stance.tolist(),
+            "weights": {str(k): stance_weight(PERSON_SD_M, stance, k).tolist() for k in (1, 3, 5)},
+            "measured_weights": stance_weight(MEASURED_PERSON_SD_M, stance, 5).tolist()}
+
+
+def _mm3(values) -> str:
+    return " / ".join(f"{1000 * v:.0f}" for v in values)
+
+
+def _w3(values) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in values) + ")"
 
 
 PLOTTED = ("none", "K = 5", "self-calibration", "measured body + self-calibration")
@@ -216,11 +229,13 @@ def main() -> None:
         "streaming predictor into the planner; predictive robot's success within 60 mm, % [Wilson 95 % CI]. "
         "*none* to *self-calibration*: one hand-over session per participant, in order, a stance kept for 4-12 "
         "reaches; *shuffled*: the study as it was before, reaches picked from three donnings with a new stance "
-        "every reach. Touches: the participant's first K reaches, each labelled by its cell (not motion capture); "
-        "their person-wide offset (the robust mean), or with measures the measures' correction; *body from "
-        "touches*: they measure the person's body instead (the arm's length from the touches' differences, divided "
-        "by the model's touch slope, with a population prior; height and segments in the training body's "
-        "proportions), which corrects the model as measures do. Self-calibration: a hand-over "
+        "every reach. Touches: the participant's first K reaches, each labelled by its cell (not motion capture), "
+        "read as hand-overs are (the arm vector at the model's touch slope); their robust mean is the correction "
+        "of the stance they were made in, and the profile's is the person's in every stance: the prior (none, or "
+        "the measures') moved towards it per axis by how much one stance tells of the person (the weights "
+        "below); *body from touches*: the arm's scale fitted to the touches' differences too (divided by the "
+        "model's touch slope, with a population prior), the height where the correction puts the shoulder. "
+        "Self-calibration: a hand-over "
         "wherever the robot came within 150 mm, labelled "
         "by the wrist there plus 10 mm of grasp scatter; it sets the armvec model's shoulder for the current stance, "
         "and from the first hand-over on scales the arm vector by the model's touch slope too (the next reach's "
@@ -244,8 +259,13 @@ def main() -> None:
             _pct([t for t in mine[p] if t["in_stance"] >= 1]) for p in PARTICIPANTS)
         gap = ", ".join(f"{100 * (rates[p] - rates['p1']):+.1f}" for p in ("p2", "p3"))
         lines.append(f"| {name} | {' | '.join(_pct(mine[p]) for p in PARTICIPANTS)} | {gap} | {later} |")
-    lines += ["", "The body 5 touches measure (the participant's first 5 reaches of the session; the model's touch "
-                  f"slope {bodies['slope']:.3f}):", "",
+    lines += ["", "The touches' weight per axis (x across, y towards the board, z up; "
+                  "imureach.calibration.fit.stance_weight, the model's own shoulder error "
+                  f"{_mm3(bodies['stance_sd_m'])} mm as a stance's scatter): K = 1 / 3 / 5 without measures "
+                  + " / ".join(_w3(bodies["weights"][str(k)]) for k in (1, 3, 5))
+                  + f"; with measures, K = 5: {_w3(bodies['measured_weights'])}.", ""]
+    lines += ["The body 5 touches measure (the participant's first 5 reaches of the session; the model's touch "
+              f"slope {bodies['slope']:.3f}):", "",
               "| participant | arm scale, fitted | true | height, fitted (m) | true |", "|---|---:|---:|---:|---:|",
               *(f"| {p} | {b['scale']:.3f} | {b['true_scale']:.3f} | {b['height_m']:.3f} | {b['true_height_m']:.3f} |"
                 for p, b in bodies["participants"].items())]

@@ -106,37 +106,85 @@ def _touches(name: str, count: int) -> list[tuple[str, np.ndarray]]:
     return [(str(reaches.cells[e]), reaches.imu[e]) for e in range(count)]
 
 
-def test_touches_give_a_body_corrected_as_measures_would(armvec: Checkpoint, tmp_path: Path) -> None:
+def _touch_offsets(predictor: StreamingPredictor, touches: list, scale: float) -> np.ndarray:
+    """(K, 3) m: each touch's label less the model's estimate over its hold, the arm vector at ``scale``."""
+    from imureach.calibration.fit import held_estimate
+
+    saved = predictor.arm_scale
+    predictor.set_arm_scale(scale)
+    try:
+        return np.array([touch_label(Board(), cell, 0.045) - held_estimate(predictor, "offset", imu, 60.0)
+                         for cell, imu in touches])
+    finally:
+        predictor.set_arm_scale(saved)
+
+
+def test_touches_are_read_as_hand_overs_and_give_the_person_in_every_stance(armvec: Checkpoint,
+                                                                           tmp_path: Path) -> None:
+    from imureach.calibration.fit import PERSON_SD_M, stance_weight
+
     predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
-    plain = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0)  # by default their mean
-    assert plain.body_source is None and plain.arm_scale == 1.0
-    assert np.allclose(plain.value_m, np.mean([t.implied_m for t in plain.touches], axis=0))
-    profile = fit_profile(predictor, armvec, "p2", _touches("p2", 5), 60.0, gate_m=1.0, fit_body=True)
+    touches = _touches("p2", 5)
+    plain = fit_profile(predictor, armvec, "p2", touches, 60.0, gate_m=1.0)
+    assert plain.body_source is None and plain.arm_scale == 1.0 and plain.touch_slope == 1.1
+    assert predictor.arm_scale == 1.0  # the predictor left as it was
+    # each touch read with the arm vector at the slope's scale, as a hand-over is; their mean is the stance's
+    implied = _touch_offsets(predictor, touches, 1.1)
+    assert np.allclose([t.implied_m for t in plain.touches], implied, atol=1e-6)
+    assert np.allclose(plain.touched_m, implied.mean(axis=0), atol=1e-6)
+    # the person's: no offset moved towards the stance's by the weight the model's own shoulder error gives
+    weight = stance_weight(PERSON_SD_M, armvec.model.shoulder_std.numpy(), 5)
+    assert np.allclose(plain.value_m, weight * np.array(plain.touched_m), atol=1e-6)
+    assert np.all((weight > 0) & (weight < 1))
+    # the stream runs that correction with the arm vector at the slope's scale, until a hand-over too
+    from imureach.calibration.apply import OnlineCorrection, apply_profile
+
+    assert plain.streamed_arm_scale == pytest.approx(1.1)
+    apply_profile(predictor, plain, armvec, "p2")
+    assert predictor.arm_scale == pytest.approx(1.1) and np.allclose(predictor.offset_m, plain.value_m)
+    predictor.set_arm_scale(1.0)
+    OnlineCorrection(predictor, armvec, plain)
+    assert predictor.arm_scale == pytest.approx(1.1)
+    predictor.set_arm_scale(1.0)
+    predictor.set_offset(None)
+    profile = fit_profile(predictor, armvec, "p2", touches, 60.0, gate_m=1.0, fit_body=True)
     trained = np.array(armvec.metrics["training_body_m"])
-    assert profile.body_source == "touches" and predictor.arm_scale == 1.0  # the predictor left as it was
-    assert np.allclose(profile.body_m, profile.arm_scale * trained, atol=1e-6)  # the training body's proportions
-    assert profile.value_m is None or np.allclose(
-        profile.value_m, [0.0, 0.0, SHOULDER_HEIGHT_FRACTION * (profile.body_m[0] - trained[0])], atol=1e-6)
+    assert profile.body_source == "touches" and profile.touch_slope == 1.1
+    assert np.allclose(profile.body_m[1:], profile.arm_scale * trained[1:], atol=1e-6)  # the training arm's proportions
+    # the height where the correction puts the shoulder (0.818 of the height's change)
+    assert profile.body_m[0] == pytest.approx(trained[0] + profile.value_m[2] / SHOULDER_HEIGHT_FRACTION, abs=1e-6)
     assert len(profile.touches) == 5 and all(t.used for t in profile.touches)
     assert to_json(read_profile(write_profile(profile, tmp_path / "p2.json"))) == to_json(profile)
-    # one touch says nothing of the arm: the training body, no correction
+    # one touch says nothing of the arm: the training arm
     one = fit_profile(predictor, armvec, "p2", _touches("p2", 1), 60.0, fit_body=True)
-    assert one.arm_scale == 1.0 and one.value_m is None and np.allclose(one.body_m, trained)
+    assert one.arm_scale == 1.0 and np.allclose(one.body_m[1:], trained[1:])
 
 
-def test_measures_beat_touches_and_without_a_slope_the_touches_give_their_mean(armvec: Checkpoint) -> None:
+def test_measures_leave_the_touches_less_to_say_and_without_a_slope_the_arm_keeps_its_scale(
+        armvec: Checkpoint) -> None:
     from imureach.calibration.apply import profile_from_body
+    from imureach.calibration.fit import MEASURED_PERSON_SD_M, PERSON_SD_M, stance_weight
 
     predictor = StreamingPredictor(armvec, PredictorConfig(onset="none"))
     touches = _touches("p3", 5)
     body = (1.58, 0.25, 0.247)
+    plain = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0)
     measured = fit_profile(predictor, armvec, "p3", touches, 60.0, body_m=body, gate_m=1.0)
     assert measured.body_source == "measured" and measured.arm_scale == pytest.approx(0.497 / 0.575)
-    assert measured.value_m == profile_from_body(armvec, "p3", body).value_m and len(measured.touches) == 5
+    assert measured.streamed_arm_scale == pytest.approx(0.497 / 0.575 * 1.1) and len(measured.touches) == 5
+    # the person's correction: the measures' moved towards the stance's, less far than without measures
+    shift = np.array(profile_from_body(armvec, "p3", body).value_m)
+    moved = (np.array(measured.value_m) - shift) / (np.array(measured.touched_m) - shift)
+    stance = armvec.model.shoulder_std.numpy()
+    assert np.allclose(moved, stance_weight(MEASURED_PERSON_SD_M, stance, 5), atol=1e-5)
+    unmeasured = np.array(plain.value_m) / np.array(plain.touched_m)
+    assert np.allclose(unmeasured, stance_weight(PERSON_SD_M, stance, 5), atol=1e-5)
+    assert moved[0] == pytest.approx(unmeasured[0]) and np.all(moved[1:] < unmeasured[1:])  # height, reach: measured
     del armvec.metrics["touch_slope"]  # a checkpoint made before the slope was recorded
     older = fit_profile(predictor, armvec, "p3", touches, 60.0, gate_m=1.0, fit_body=True)
-    assert older.body_source is None and older.arm_scale == 1.0
-    assert np.allclose(older.value_m, np.mean([t.implied_m for t in older.touches], axis=0))
+    assert older.body_source is None and older.arm_scale == 1.0 and older.touch_slope is None
+    assert older.streamed_arm_scale == 1.0
+    assert np.allclose(older.touched_m, _touch_offsets(predictor, touches, 1.0).mean(axis=0), atol=1e-6)
 
 
 def test_a_profile_without_body_source_reads_as_none_and_a_bad_one_is_refused(tmp_path: Path) -> None:
@@ -148,7 +196,12 @@ def test_a_profile_without_body_source_reads_as_none_and_a_bad_one_is_refused(tm
     base = {"schema": "imureach.profile/1", "participant": "p2", "model_hash": "h", "wrist_kind": "armvec",
             "space": "offset", "value_m": None}
     path.write_text(json.dumps(base))
-    assert read_profile(path).body_source is None
+    old = read_profile(path)
+    assert old.body_source is None and old.touch_slope is None and old.touched_m is None
+    assert old.streamed_arm_scale == 1.0  # an earlier version's touches: read as they were made
+    path.write_text(json.dumps({**base, "schema": "imureach.profile/2", "touch_slope": 3.0}))
+    with pytest.raises(ProfileError, match="touch_slope must be 0.5 to 2 .the model's touch slope. or null, got 3.0"):
+        read_profile(path)
     path.write_text(json.dumps({**base, "body_source": "guessed"}))
     with pytest.raises(ProfileError, match="body_source must be one of measured, touches or null, got 'guessed'"):
         read_profile(path)

@@ -180,7 +180,10 @@ def test_calibrate_an_armvec_model_prints_the_body_the_touches_measure(tiny_armv
         value = "none" if profile.value_m is None else "(" + ", ".join(f"{1000 * v:+.0f}" for v in profile.value_m)
         assert f"p1's offset correction {value}" in printed
         assert (f"their body from the touches: arm scale {profile.arm_scale:.3f} (their arm over the model's "
-                f"training arm), so about {profile.body_m[0]:.2f} m tall") in printed
-    # one touch says nothing of the arm: the training body, and no correction
-    one = read_profile(tmp_path / "p1-1.json")
-    assert one.arm_scale == 1.0 and one.value_m is None
+                f"training arm), about {profile.body_m[0]:.2f} m tall by where the touches put the shoulder") in printed
+        stance = "(" + ", ".join(f"{1000 * v:+.0f}" for v in profile.touched_m) + ") mm"
+        assert f"  the stance of the touches: {stance}; the person in every stance is the prior moved" in printed
+    # one touch says nothing of the arm: the training arm; the correction is the prior moved towards the touch's
+    one, trained = read_profile(tmp_path / "p1-1.json"), copy.metrics["training_body_m"]
+    assert one.arm_scale == 1.0 and np.allclose(one.body_m[1:], trained[1:])
+    assert 0 < np.linalg.norm(one.value_m) < np.linalg.norm(one.touched_m)

@@ -85,6 +85,29 @@ def test_robust_mean_is_the_mean_within_the_gate_and_the_median_without() -> Non
     assert not far.used.any() and np.allclose(far.value_m, [0.2, 0, 0])
 
 
+def test_the_person_from_touches_in_one_stance_is_the_normal_posterior_mean() -> None:
+    from imureach.calibration.fit import person_from_stance, stance_weight
+
+    # people about the prior, a stance about its person, five touches about their stance (per axis, m)
+    rng = np.random.default_rng(0)
+    person_sd, stance_sd, touch_sd, count = np.array([0.015, 0.046, 0.106]), np.array([0.042, 0.019, 0.041]), 0.025, 5
+    person = rng.normal(0.0, person_sd, (100_000, 3))
+    touched = (person + rng.normal(0.0, stance_sd, person.shape)
+               + rng.normal(0.0, touch_sd, (len(person), count, 3)).mean(axis=1))
+    weight = stance_weight(person_sd, stance_sd, count, touch_sd)
+    # the weight is the least-squares slope of the person on the touches' mean
+    assert np.allclose(weight, (person * touched).sum(axis=0) / (touched**2).sum(axis=0), atol=0.01)
+    estimate = person_from_stance(touched, np.zeros(3), weight)
+    error = ((estimate - person) ** 2).mean(axis=0)
+    assert np.all(error < ((touched - person) ** 2).mean(axis=0)) and np.all(error < (person**2).mean(axis=0))
+    # from another prior, the same step towards the touches
+    assert np.allclose(person_from_stance([0.1, 0.1, 0.1], [0.05, 0.0, 0.0], weight),
+                       np.array([0.05, 0.0, 0.0]) + weight * [0.05, 0.1, 0.1])
+    # more touches tell more, but never more than the stance's own scatter allows
+    assert np.all(stance_weight(person_sd, stance_sd, 1) < weight)
+    assert np.allclose(stance_weight(person_sd, stance_sd, 10**9), person_sd**2 / (person_sd**2 + stance_sd**2))
+
+
 def test_a_profile_round_trips_and_is_refused_for_another_model_or_person(
         centre_touches, wrist_model, saved_target_dir: Path, tmp_path: Path) -> None:
     profile = fit_profile(_predictor(wrist_model), wrist_model, "p2", centre_touches[0], 60.0)

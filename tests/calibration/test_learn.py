@@ -89,7 +89,7 @@ def test_the_learner_saves_each_accepted_contact_and_counts_what_it_cannot_read(
         saved = read_profile(path)
         assert saved.contacts == 1 and np.allclose(saved.value_m, [0.03, -0.02, 0.05], atol=1e-5)
         assert np.allclose(predictor.offset_m, [0.03, -0.02, 0.05], atol=1e-5)  # applied from the next sample on
-        assert json.loads(path.read_text())["schema"] == "imureach.profile/1"
+        assert json.loads(path.read_text())["schema"] == "imureach.profile/2"
     finally:
         learner.close()
         publisher.close()

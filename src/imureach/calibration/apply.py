@@ -10,10 +10,14 @@ import numpy as np
 
 from imureach.calibration.fit import (
     GATE_M,
+    MEASURED_PERSON_SD_M,
+    PERSON_SD_M,
     arm_scale_from_touches,
     held_estimate,
     implied_correction,
+    person_from_stance,
     robust_mean,
+    stance_weight,
     touch_label,
 )
 from imureach.calibration.online import OnlineConfig, StanceTracker, Update, heading_change_deg
@@ -37,7 +41,7 @@ def apply_profile(predictor: StreamingPredictor, profile: Profile, checkpoint: C
                   participant: str | None = None, where: str = "the profile") -> None:
     """Check ``profile`` against the predictor's model (and ``participant``), then apply it."""
     check_profile(profile, checkpoint, participant, where)
-    predictor.set_arm_scale(profile.arm_scale)
+    predictor.set_arm_scale(profile.streamed_arm_scale)
     apply_correction(predictor, profile.space, profile.value_m)
 
 
@@ -78,12 +82,18 @@ def profile_from_body(checkpoint: Checkpoint, participant: str, body_m, space: s
     offset (or, for ``space`` "shoulder", the model's training mean shoulder moved by it)."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
-    shift = height_shift_for(checkpoint, body_m)
-    value = shift if space == "offset" else prior_of(checkpoint, "shoulder") + shift
+    value = body_correction(checkpoint, space, body_m)
     return Profile(participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
                    value_m=_tuple(value) if np.any(value) else None,
                    body_m=None if body_m is None else _tuple(body_m), arm_scale=arm_scale_for(checkpoint, body_m),
                    body_source=None if body_m is None else "measured")
+
+
+def body_correction(checkpoint: Checkpoint, space: str, body_m) -> np.ndarray:
+    """(3,) m: the correction a body gives (``body_m`` None: none): the shoulder's height shift, as
+    an offset, or added to the model's training mean shoulder (space "shoulder")."""
+    shift = height_shift_for(checkpoint, body_m)
+    return shift if space == "offset" else prior_of(checkpoint, "shoulder") + shift
 
 
 def prior_of(checkpoint: Checkpoint, space: str) -> np.ndarray:
@@ -106,23 +116,17 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     learns from the touches' samples at rest first: the touches are read by the mount a stream of
     the same donning holds, so the correction is the one that stream needs.
 
-    An armvec model that records its training body is corrected through the person's body: their
-    measures (``body_m``) where given, or, with ``fit_body``, the body the touches measure
-    (body_from_touches: their arm's length from the touches' differences, the rest in the training
-    body's proportions), as measures would correct it. Touches all made in one stance cannot tell
-    where that stance put the shoulder from where the person's shoulder is in every stance, so then
-    the stance they measure is not kept (hand-overs measure each stance, robot.handover). Otherwise
-    (any other model, no measures and no ``fit_body``, or an armvec checkpoint made before the touch
-    slope was recorded) the touches' robust mean correction."""
+    An armvec model's touches are read as hand-overs are (armvec_profile): the person's correction
+    in every stance from touches made in one. Any other model: the touches' robust mean correction."""
     wrist = wrist_of(checkpoint)
     space = space_for(wrist, space)
     touches = [(touch[0], touch[1], touch[2] if len(touch) > 2 else None) for touch in touches]
     labels = [touch_label(board, cell, hand_depth_m) for cell, _, _ in touches]
     for _, imu, _ in touches:
         predictor.learn_mount(imu)
-    if training_body_of(wrist) is not None and (body_m is not None or (fit_body and touch_slope_of(wrist) is not None)):
-        return body_from_touches(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m,
-                                 gate_m, space, body_m)
+    if model_kind(wrist.kind).takes_shoulder:
+        return armvec_profile(predictor, checkpoint, participant, touches, labels, rate_hz, hand_depth_m, body_m,
+                              gate_m, space, fit_body)
     implied = _implied(predictor, space, touches, labels, rate_hz, 1.0)
     fit = robust_mean(implied, gate_m)
     return Profile(
@@ -132,39 +136,83 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
         hand_depth_m=hand_depth_m, updated_unix_s=time.time())
 
 
-def body_from_touches(predictor: StreamingPredictor, checkpoint: Checkpoint, participant: str, touches: list,
-                      labels: list[np.ndarray], rate_hz: float, hand_depth_m: float, gate_m: float, space: str,
-                      body_m=None) -> Profile:
-    """The profile of a person's body (fit_profile): ``body_m``, their measures, or the body the
-    touches measure: a touch far from the others' stance (a wrong cell) is left out first, at the
-    training arm's scale; the arm scale is fitted on the rest (calibration.fit.arm_scale_from_touches);
-    height and segment lengths are the training body's times that scale. The correction is the one
-    that body gives (profile_from_body); the touches record the correction each implies with it."""
+def armvec_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participant: str, touches: list,
+                   labels: list[np.ndarray], rate_hz: float, hand_depth_m: float, body_m, gate_m: float, space: str,
+                   fit_body: bool) -> Profile:
+    """An armvec model's profile from touches made in one stance (fit_profile). The arm scale: the
+    person's measures' (``body_m``), or with ``fit_body`` the one the touches' differences measure
+    (calibration.fit.arm_scale_from_touches), else 1. Each touch is read as a hand-over is: the arm
+    vector at that scale times the model's touch slope (its estimates understate the arm's changes),
+    and, for a shoulder without the torso band, less the trunk's lean the stream adds at the board
+    (judged from the body's shoulder). Their robust mean, ``touched_m``, is that stance's correction;
+    the profile's ``value_m`` is the person's in every stance: the body's correction (the measures',
+    else none) moved towards the stance's by how much one stance tells of the person
+    (calibration.fit.person_from_stance; the model's own shoulder error is the stance's scatter). A
+    body fitted from touches: the arm's segments at that scale, the height where that correction
+    puts the shoulder."""
     wrist = wrist_of(checkpoint)
+    slope = touch_slope_of(wrist)
+    scale, source = arm_scale_for(checkpoint, body_m), None if body_m is None else "measured"
+    if body_m is None and fit_body and slope is not None:
+        scale, source = _arm_scale_of_touches(predictor, space, touches, labels, rate_hz, gate_m, slope), "touches"
+    prior = body_correction(checkpoint, space, body_m)
+    spread, stance = PERSON_SD_M if body_m is None else MEASURED_PERSON_SD_M, _stance_sd_m(wrist)
+    implied = _implied(predictor, space, touches, labels, rate_hz, float(np.clip(scale * (slope or 1.0), 0.5, 2.0)),
+                       prior)
+    fit = robust_mean(implied, gate_m)
+    value = person_from_stance(fit.value_m, prior, stance_weight(spread, stance, int(fit.used.sum())))
+    if source == "touches":
+        body_m = _body_of_touches(wrist, scale, value[2] - prior[2])
+    return Profile(participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
+                   value_m=_tuple(value), touched_m=_tuple(fit.value_m),
+                   touch_slope=slope,
+                   touches=_touch_records(touches, labels, implied, fit.used),
+                   body_m=None if body_m is None else _tuple(body_m), body_source=source, arm_scale=scale,
+                   hand_depth_m=hand_depth_m, updated_unix_s=time.time())
+
+
+def _arm_scale_of_touches(predictor: StreamingPredictor, space: str, touches: list, labels: list[np.ndarray],
+                          rate_hz: float, gate_m: float, slope: float) -> float:
+    """The person's arm over the training arm, from touches' differences: a touch far from the
+    others' stance (a wrong cell) left out first, at the training arm's scale."""
     used = robust_mean(_implied(predictor, space, touches, labels, rate_hz, 1.0), gate_m).used
-    source = "measured"
-    if body_m is None:
-        arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso, None if torso is None else torso[0])
-                            for _, imu, torso in touches))  # a touch's lean: since its reach's first sample
-        arms, reached = np.array(arms), np.array(labels) - np.array(leans)
-        scale = arm_scale_from_touches(reached[used], arms[used], touch_slope_of(wrist))
-        body_m, source = tuple(float(scale * length) for length in training_body_of(wrist)), "touches"
-    profile = profile_from_body(checkpoint, participant, body_m, space)
-    implied = _implied(predictor, space, touches, labels, rate_hz, profile.arm_scale)
-    return dataclasses.replace(profile, touches=_touch_records(touches, labels, implied, used),
-                               hand_depth_m=hand_depth_m, body_source=source, updated_unix_s=time.time())
+    arms, leans = zip(*(_arm_and_lean(predictor, imu, rate_hz, torso, None if torso is None else torso[0])
+                        for _, imu, torso in touches))  # a touch's lean: since its reach's first sample
+    arms, reached = np.array(arms), np.array(labels) - np.array(leans)
+    return arm_scale_from_touches(reached[used], arms[used], slope)
+
+
+def _body_of_touches(wrist: Checkpoint, scale: float, shoulder_up_m: float) -> tuple[float, float, float]:
+    """(height, upper arm, forearm) m: the training body's arm at ``scale``, and its height moved by
+    ``shoulder_up_m`` of the shoulder's (SHOULDER_HEIGHT_FRACTION of the height's change)."""
+    height, upper, forearm = training_body_of(wrist)
+    return height + shoulder_up_m / SHOULDER_HEIGHT_FRACTION, scale * upper, scale * forearm
+
+
+def _stance_sd_m(wrist: Checkpoint) -> np.ndarray:
+    """(3,) m: how far one stance's shoulder lies from where the armvec model puts it, per axis (its
+    shoulder estimate's error on held-out sessions, or the training spread without that head)."""
+    return wrist.model.shoulder_std.detach().cpu().numpy().astype(np.float64)
 
 
 def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: list[np.ndarray], rate_hz: float,
-             scale: float) -> np.ndarray:
-    """(K, 3) m: the correction each touch implies with the arm vector at ``scale``."""
+             scale: float, lean_from_m=None) -> np.ndarray:
+    """(K, 3) m: the correction each touch implies with the arm vector at ``scale``; with
+    ``lean_from_m`` (a shoulder, space "shoulder"), a touch without the torso band less the trunk's
+    lean the stream adds beyond that shoulder at the board, as a hand-over's is
+    (OnlineCorrection.learn)."""
     saved = predictor.arm_scale
     predictor.set_arm_scale(scale)
     try:
-        return np.array([implied_correction(predictor, space, imu, label, rate_hz, torso=torso)
-                         for (_, imu, torso), label in zip(touches, labels)])
+        implied = np.array([implied_correction(predictor, space, imu, label, rate_hz, torso=torso)
+                            for (_, imu, torso), label in zip(touches, labels)])
     finally:
         predictor.set_arm_scale(saved)
+    if space == "shoulder" and lean_from_m is not None:
+        for k, ((_, _, torso), label) in enumerate(zip(touches, labels)):
+            if torso is None:  # the held estimate with the shoulder at the origin is the scaled arm vector
+                implied[k] -= predictor.lean_along_arm(lean_from_m, label, (label - implied[k]) / scale, scale)
+    return implied
 
 
 def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None,
@@ -241,7 +289,7 @@ class OnlineCorrection:
     def _apply_profile(self) -> None:
         """The correction before any hand-over of a stance: the profile's, else the model's own."""
         if self.profile is not None:
-            self.predictor.set_arm_scale(self.profile.arm_scale)
+            self.predictor.set_arm_scale(self.profile.streamed_arm_scale)
             apply_correction(self.predictor, self.profile.space, self.profile.value_m)
         elif self.space == "shoulder":
             self.predictor.set_arm_scale(1.0)

@@ -27,6 +27,15 @@ ARM_SCALE_PRIOR_SD = 0.08
 # One touch's scatter per axis about where the person's arm vector puts it: the hand's place in
 # the cell (up to 30 mm from its centre) and the arm vector estimate's error (about 30 mm RMS)
 TOUCH_SD_M = 0.025
+# Where a new person's shoulder stands on average, about where the model assumes it, one SD per
+# axis (x, y, z), m, before any measure: upwards their shoulder's height, 0.818 of a stature from
+# the population's 1.50-1.95 m (SD 0.13 m); towards the board their arm's reach to it at the
+# population's spread of arm length (ARM_SCALE_PRIOR_SD of a 0.58 m arm); sideways the reaching
+# shoulder's place, half the spread of shoulder breadth (about 20 mm) and of where one stands
+PERSON_SD_M = (0.015, 0.046, 0.106)
+# ... and with their height and arm measured: where they stand, the tape's centimetre on the arm,
+# and the shoulder's height about 0.818 of stature (about 1 %, 17 mm)
+MEASURED_PERSON_SD_M = (0.015, 0.015, 0.02)
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,25 @@ def scale_posterior(arm_label_m2: float, arm_arm_m2: float, prior_sd: float = AR
     (``arm_arm_m2``), m^2."""
     precision = 1.0 / prior_sd**2
     return (arm_label_m2 / touch_sd_m**2 + precision) / (arm_arm_m2 / touch_sd_m**2 + precision)
+
+
+def stance_weight(person_sd_m, stance_sd_m, touches: int, touch_sd_m: float = TOUCH_SD_M) -> np.ndarray:
+    """(3,) how much ``touches`` touches made in one stance tell of the person, per axis: that
+    stance's mean correction is the person's plus where the stance put the shoulder (``stance_sd_m``
+    per axis about the person's: the model's own shoulder error) plus the touches' scatter
+    (``touch_sd_m`` each), the person's lies ``person_sd_m`` per axis about the prior; the weight
+    person^2 / (person^2 + stance^2 + touch^2 / touches) of the normal posterior mean. A stance the
+    model places well tells much of the person; where stances scatter more than people do
+    (sideways), little."""
+    person, stance = np.square(np.asarray(person_sd_m, np.float64)), np.square(np.asarray(stance_sd_m, np.float64))
+    return person / (person + stance + touch_sd_m**2 / max(1, touches))
+
+
+def person_from_stance(stance_m, prior_m, weight) -> np.ndarray:
+    """(3,) m: a person's correction in every stance, from the mean correction ``stance_m`` of
+    touches made in one: ``prior_m`` moved towards it by ``weight`` (stance_weight) per axis."""
+    prior_m = np.asarray(prior_m, dtype=np.float64)
+    return prior_m + np.asarray(weight) * (np.asarray(stance_m, dtype=np.float64) - prior_m)
 
 
 def touch_label(board: Board, cell: str, hand_depth_m: float) -> np.ndarray:

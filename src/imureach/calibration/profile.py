@@ -24,7 +24,8 @@ from imureach.models.checkpoint import Checkpoint
 from imureach.models.registry import WRIST, model_kind
 from imureach.textfile import read_json
 
-SCHEMA = "imureach.profile/1"
+SCHEMA = "imureach.profile/2"
+READABLE = ("imureach.profile/1", SCHEMA)  # a /1 profile has no touch_slope nor touched_m: none
 SPACES = ("shoulder", "offset")
 DEFAULT_SPACE = "offset"
 BODY_SOURCES = (None, "measured", "touches")
@@ -61,6 +62,13 @@ class Profile:
     # where body_m came from: "measured" (the person's measures), "touches" (the arm's length fitted
     # from calibration touches, the rest in the training body's proportions); None: no body
     body_source: str | None = None
+    # where touches measured the correction with the arm vector scaled by the model's touch slope too
+    # (an armvec model that records it): that slope, which the stream applies with the correction
+    # (streamed_arm_scale); None: not so measured (measures alone, or another model)
+    touch_slope: float | None = None
+    # the correction the touches measured in the stance they were made in; value_m is the person's,
+    # in every stance (calibration.fit.person_from_stance); None: no such touches
+    touched_m: tuple[float, float, float] | None = None
     contacts: int = 0  # hand-overs that updated it (online self-calibration)
     rejected_contacts: int = 0  # hand-overs left out as outliers
     updated_unix_s: float = field(default_factory=time.time)
@@ -76,6 +84,17 @@ class Profile:
         if not 0.5 <= self.arm_scale <= 2.0:
             raise ProfileError(f"profile arm_scale must be 0.5 to 2 (their arm over the model's), "
                                f"got {self.arm_scale!r}")
+        if self.touch_slope is not None and not 0.5 <= self.touch_slope <= 2.0:
+            raise ProfileError(f"profile touch_slope must be 0.5 to 2 (the model's touch slope) or null, "
+                               f"got {self.touch_slope!r}")
+        if self.touched_m is not None and not (len(self.touched_m) == 3 and np.isfinite(self.touched_m).all()):
+            raise ProfileError(f"profile touched_m must be three finite numbers in m or null, got {self.touched_m!r}")
+
+    @property
+    def streamed_arm_scale(self) -> float:
+        """The arm vector's scale a stream runs this profile's correction with: the person's arm
+        scale, times the touch slope where touches measured the correction with it."""
+        return float(np.clip(self.arm_scale * (self.touch_slope or 1.0), 0.5, 2.0))
 
 
 def space_for(wrist: Checkpoint, space: str | None = None) -> str:
@@ -119,6 +138,7 @@ def to_json(profile: Profile) -> dict:
         "wrist_kind": profile.wrist_kind, "space": profile.space, "value_m": _list(profile.value_m),
         "body_m": _list(profile.body_m), "body_source": profile.body_source,
         "hand_depth_m": profile.hand_depth_m, "arm_scale": profile.arm_scale,
+        "touch_slope": profile.touch_slope, "touched_m": _list(profile.touched_m),
         "touches": [{"cell": t.cell, "label_m": _list(t.label_m), "implied_m": _list(t.implied_m), "used": t.used}
                     for t in profile.touches],
         "contacts": profile.contacts, "rejected_contacts": profile.rejected_contacts,
@@ -143,7 +163,7 @@ def read_profile(path: str | Path) -> Profile:
     if not path.is_file():
         raise ProfileError(f"{path}: no profile there; write one with `imureach calibrate --out {path}`")
     data = read_json(path, FIX, ProfileError)
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+    if not isinstance(data, dict) or data.get("schema") not in READABLE:
         found = data.get("schema") if isinstance(data, dict) else type(data).__name__
         raise ProfileError(f"{path}: not a participant profile (schema {found!r}, expected {SCHEMA!r}); {FIX}")
     try:
@@ -155,6 +175,8 @@ def read_profile(path: str | Path) -> Profile:
             touches=tuple(_touch(t) for t in _items(data.get("touches", []), "touches")),
             hand_depth_m=_number(data.get("hand_depth_m", 0.045), "hand_depth_m"),
             arm_scale=_number(data.get("arm_scale", 1.0), "arm_scale"),
+            touch_slope=None if data.get("touch_slope") is None else _number(data["touch_slope"], "touch_slope"),
+            touched_m=_xyz(data.get("touched_m"), "touched_m"),
             contacts=_count(data.get("contacts", 0), "contacts"),
             rejected_contacts=_count(data.get("rejected_contacts", 0), "rejected_contacts"),
             updated_unix_s=_number(data.get("updated_unix_s", 0.0), "updated_unix_s"),

@@ -78,14 +78,17 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     write_profile(profile, args.out)
     if args.fit_body and body is None and profile.body_source is None and training_body_of(wrist_of(checkpoint)):
         print("note: this model records no usable touch slope (metrics.touch_slope missing, from before imureach "
-              "recorded it, or outside 0.5-2, a model trained too briefly): the touches give their mean offset, not "
-              "the person's body")
+              "recorded it, or outside 0.5-2, a model trained too briefly): the touches give the person's correction, "
+              "not their body")
     for touch in profile.touches:
         print(f"  {touch.cell}: implies {_mm(touch.implied_m)}{'' if touch.used else '  (left out: an outlier)'}")
     used = sum(t.used for t in profile.touches)
     if profile.body_source == "touches":
         print(f"  their body from the touches: arm scale {profile.arm_scale:.3f} (their arm over the model's training "
-              f"arm), so about {profile.body_m[0]:.2f} m tall in the training body's proportions")
+              f"arm), about {profile.body_m[0]:.2f} m tall by where the touches put the shoulder")
+    if profile.touched_m is not None:
+        print(f"  the stance of the touches: {_mm(profile.touched_m)}; the person in every stance is the prior moved "
+              "towards it as far as one stance tells (docs/calibration.md)")
     value = "none" if profile.value_m is None else _mm(profile.value_m)
     print(f"{args.participant}'s {profile.space} correction {value} from {used} of "
           f"{len(profile.touches)} touches -> {args.out} (use it with --profile {args.out})")
