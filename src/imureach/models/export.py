@@ -89,16 +89,28 @@ def _free_axes(kind, probe: dict[str, np.ndarray]) -> dict[str, dict[int, str]]:
     return axes
 
 
+def _check_inputs(checkpoint: Checkpoint) -> list[dict[str, np.ndarray]]:
+    """The inputs the export is checked on: 64 examples; for a graph that takes blocks, as one
+    sample, as the export's probe block, and as the 21 samples a reach found late replays."""
+    inputs = example_inputs(checkpoint, 64, seed=1)
+    if not model_kind(checkpoint.kind).step_blocks:
+        return [inputs]
+    first = next(iter(inputs))
+    return [inputs, {**inputs, first: inputs[first][:, :1]}, {**inputs, first: np.tile(inputs[first], (1, 7, 1))}]
+
+
 def graph_ranks(checkpoint: Checkpoint) -> tuple[int, ...]:
     """The rank of each graph input this version exports for the checkpoint's kind."""
     return tuple(value.ndim for value in example_inputs(checkpoint, 1).values())
 
 
 def _check_against_torch(checkpoint: Checkpoint, onnx_path: Path) -> None:
-    inputs = example_inputs(checkpoint, 64, seed=1)
-    expected = torch_outputs(checkpoint, inputs)
-    got = onnx_session(onnx_path).run(None, inputs)
-    worst = max(float(np.abs(g - e).max()) for g, e in zip(got, expected))  # every output: positions, states
+    session = onnx_session(onnx_path)
+    worst = 0.0
+    for inputs in _check_inputs(checkpoint):
+        expected = torch_outputs(checkpoint, inputs)
+        got = session.run(None, inputs)
+        worst = max(worst, *(float(np.abs(g - e).max()) for g, e in zip(got, expected)))  # every output, states too
     if not worst <= TOLERANCE_M:
         onnx_path.unlink()
         raise CheckpointError(f"{onnx_path.parent}: ONNX export differs from PyTorch by {worst * 1000:.3f} mm "
