@@ -187,6 +187,23 @@ def test_measures_leave_the_touches_less_to_say_and_without_a_slope_the_arm_keep
     assert np.allclose(older.touched_m, _touch_offsets(predictor, touches, 1.0).mean(axis=0), atol=1e-6)
 
 
+def test_a_hand_overs_correction_is_saved_with_the_scale_it_was_measured_at(armvec: Checkpoint) -> None:
+    from imureach.calibration.apply import profile_from_body, with_value
+
+    touched = fit_profile(StreamingPredictor(armvec, PredictorConfig(onset="none")), armvec, "p2", _touches("p2", 3),
+                          60.0, gate_m=1.0)  # offset space, the stance of its touches recorded
+    measured = profile_from_body(armvec, "p2", (1.88, 0.335, 0.303))
+    assert measured.touch_slope is None and measured.streamed_arm_scale == pytest.approx(measured.arm_scale)
+    for profile in (touched, measured):
+        # hand-overs set the shoulder with the arm vector at the measures' scale x the slope
+        saved = with_value(profile, [0.0, -0.3, 0.2], 1, 0, "shoulder", arm_scale=1.1 * profile.arm_scale)
+        assert saved.space == "shoulder" and saved.touched_m is None and saved.contacts == 1
+        assert saved.streamed_arm_scale == pytest.approx(1.1 * profile.arm_scale)
+    # the same space, no scale given: the profile's stance and slope stay
+    same = with_value(touched, [0.01, 0.0, 0.0], 1, 0)
+    assert same.touched_m == touched.touched_m and same.touch_slope == touched.touch_slope
+
+
 def test_a_profile_without_body_source_reads_as_none_and_a_bad_one_is_refused(tmp_path: Path) -> None:
     import json
 

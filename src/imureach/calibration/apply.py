@@ -156,7 +156,8 @@ def armvec_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, partic
     if body_m is None and fit_body and slope is not None:
         scale, source = _arm_scale_of_touches(predictor, space, touches, labels, rate_hz, gate_m, slope), "touches"
     prior = body_correction(checkpoint, space, body_m)
-    spread, stance = PERSON_SD_M if body_m is None else MEASURED_PERSON_SD_M, _stance_sd_m(wrist)
+    spread = MEASURED_PERSON_SD_M if _measures_apply(wrist, space, body_m) else PERSON_SD_M
+    stance = _stance_sd_m(wrist)
     implied = _implied(predictor, space, touches, labels, rate_hz, float(np.clip(scale * (slope or 1.0), 0.5, 2.0)),
                        prior)
     fit = robust_mean(implied, gate_m)
@@ -189,6 +190,15 @@ def _body_of_touches(wrist: Checkpoint, scale: float, shoulder_up_m: float) -> t
     return height + shoulder_up_m / SHOULDER_HEIGHT_FRACTION, scale * upper, scale * forearm
 
 
+def _measures_apply(wrist: Checkpoint, space: str, body_m) -> bool:
+    """Whether the person's measures correct the model's estimates: through the profile (a recorded
+    training body), or read by the model itself (body inputs) where its own shoulder is kept."""
+    if body_m is None:
+        return False
+    reads_body = model_kind(wrist.kind).takes_body(wrist.model.config)
+    return training_body_of(wrist) is not None or (reads_body and space == "offset")
+
+
 def _stance_sd_m(wrist: Checkpoint) -> np.ndarray:
     """(3,) m: how far one stance's shoulder lies from where the armvec model puts it, per axis (its
     shoulder estimate's error on held-out sessions, or the training spread without that head)."""
@@ -210,7 +220,7 @@ def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: l
         predictor.set_arm_scale(saved)
     if space == "shoulder" and lean_from_m is not None:
         for k, ((_, _, torso), label) in enumerate(zip(touches, labels)):
-            if torso is None:  # the held estimate with the shoulder at the origin is the scaled arm vector
+            if torso is None or not predictor.leans_by_torso:  # the held estimate: the scaled arm vector
                 implied[k] -= predictor.lean_along_arm(lean_from_m, label, (label - implied[k]) / scale, scale)
     return implied
 
@@ -247,13 +257,21 @@ def _touch_records(touches: list, labels: list[np.ndarray], implied: np.ndarray,
                  for (cell, _, _), label, value, ok in zip(touches, labels, implied, used))
 
 
-def with_value(profile: Profile, value_m, accepted: int, rejected: int, space: str | None = None) -> Profile:
+def with_value(profile: Profile, value_m, accepted: int, rejected: int, space: str | None = None,
+               arm_scale: float | None = None) -> Profile:
     """The profile after online updates: the new correction (in ``space``, default the profile's)
-    and the contacts counted."""
-    return dataclasses.replace(profile, value_m=None if value_m is None else _tuple(value_m),
-                               space=space or profile.space,
+    and the contacts counted; ``arm_scale``: the arm vector's scale the new correction goes with
+    (the hand-overs'), kept as the profile's touch slope over its arm scale, so that a stream that
+    loads it runs it so. A correction in another space than the touches' leaves their stance's
+    (touched_m) behind."""
+    space = space or profile.space
+    changes = {} if arm_scale is None else {"touch_slope": float(np.clip(arm_scale / profile.arm_scale, 0.5, 2.0))}
+    if space != profile.space:
+        changes["touched_m"] = None
+    return dataclasses.replace(profile, value_m=None if value_m is None else _tuple(value_m), space=space,
                                contacts=profile.contacts + accepted,
-                               rejected_contacts=profile.rejected_contacts + rejected, updated_unix_s=time.time())
+                               rejected_contacts=profile.rejected_contacts + rejected, updated_unix_s=time.time(),
+                               **changes)
 
 
 def online_space(wrist: Checkpoint) -> str:
@@ -325,7 +343,7 @@ class OnlineCorrection:
         wrist = np.asarray(wrist_m, dtype=np.float64)
         if self.space == "shoulder":  # the wrist less the trunk's lean, and the arm vector at scale 1
             arm, lean = _arm_and_lean(self.predictor, values, self.predictor.sample_rate_hz, sternum, None)
-            if sternum is None and self.config.lean_along_arm:
+            if (sternum is None or not self.predictor.leans_by_torso) and self.config.lean_along_arm:
                 lean = self.predictor.lean_along_arm(self._shoulder_now(), wrist, arm, self.tracker.scale)
             update = self.tracker.add(wrist - lean, arm)
         else:

@@ -71,7 +71,8 @@ class ContactLearner:
             return
         self.counters["contacts_accepted"] += 1
         space = self.correction.space
-        self.profile = with_value(self.profile, update.value_m, 1, 0, space)
+        scale = self.correction.tracker.scale if space == "shoulder" else None  # the arm vector's, with it
+        self.profile = with_value(self.profile, update.value_m, 1, 0, space, scale)
         write_profile(self.profile, self.path)
 
     def close(self) -> None:

@@ -62,9 +62,9 @@ class Profile:
     # where body_m came from: "measured" (the person's measures), "touches" (the arm's length fitted
     # from calibration touches, the rest in the training body's proportions); None: no body
     body_source: str | None = None
-    # where touches measured the correction with the arm vector scaled by the model's touch slope too
-    # (an armvec model that records it): that slope, which the stream applies with the correction
-    # (streamed_arm_scale); None: not so measured (measures alone, or another model)
+    # where touches or hand-overs measured the correction with the arm vector scaled by the model's
+    # touch slope too (an armvec model that records it): that slope, which the stream applies with the
+    # correction (streamed_arm_scale); None: not so measured (measures alone, or another model)
     touch_slope: float | None = None
     # the correction the touches measured in the stance they were made in; value_m is the person's,
     # in every stance (calibration.fit.person_from_stance); None: no such touches
@@ -165,7 +165,8 @@ def read_profile(path: str | Path) -> Profile:
     data = read_json(path, FIX, ProfileError)
     if not isinstance(data, dict) or data.get("schema") not in READABLE:
         found = data.get("schema") if isinstance(data, dict) else type(data).__name__
-        raise ProfileError(f"{path}: not a participant profile (schema {found!r}, expected {SCHEMA!r}); {FIX}")
+        raise ProfileError(f"{path}: not a participant profile (schema {found!r}, expected {SCHEMA!r} or an "
+                           f"earlier {READABLE[0]!r}); {FIX}")
     try:
         return Profile(
             participant=_text(data, "participant"), model_hash=_text(data, "model_hash"),

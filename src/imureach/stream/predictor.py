@@ -575,6 +575,12 @@ class StreamingPredictor:
         """m: the person's upper arm + forearm as the model has it (_model_arm_m) times the arm scale."""
         return None if self._model_arm_m is None else self.arm_scale * self._model_arm_m
 
+    @property
+    def leans_by_torso(self) -> bool:
+        """Whether a sample's trunk lean comes from the torso band where it has a reading (a wrist
+        model that reads the band and estimates the lean, trunk_lean on), not from the board."""
+        return self._lean is not None and self._reads_torso
+
     def _torso_lean_at_hand(self) -> bool:
         """Whether the current sample's lean comes from the torso band: an estimator, its reading and
         the reading it is measured from."""
