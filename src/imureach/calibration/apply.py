@@ -165,8 +165,7 @@ def armvec_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, partic
     if source == "touches":
         body_m = _body_of_touches(wrist, scale, value[2] - prior[2])
     return Profile(participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
-                   value_m=_tuple(value), touched_m=_tuple(fit.value_m),
-                   touch_slope=slope,
+                   value_m=_tuple(value), touched_m=_tuple(fit.value_m), touch_slope=slope,
                    touches=_touch_records(touches, labels, implied, fit.used),
                    body_m=None if body_m is None else _tuple(body_m), body_source=source, arm_scale=scale,
                    hand_depth_m=hand_depth_m, updated_unix_s=time.time())
