@@ -127,7 +127,10 @@ def test_calibrate_with_the_simulated_band_on_a_pseudo_terminal(saved_target_dir
     checkpoint = load_checkpoint(saved_target_dir)
     refit = fit_profile(StreamingPredictor(checkpoint, PredictorConfig(onset="none")), checkpoint, "p1",
                         [(t.cell, t.imu) for t in touches_from_recording(recording)], 60.0)
-    assert np.allclose(refit.value_m, profile.value_m, atol=1e-6)
+    assert np.allclose([t.implied_m for t in refit.touches], [t.implied_m for t in profile.touches], atol=1e-6)
+    assert [t.used for t in refit.touches] == [t.used for t in profile.touches]
+    assert (refit.value_m is None) == (profile.value_m is None)  # a tiny model's touches may all disagree
+    assert refit.value_m is None or np.allclose(refit.value_m, profile.value_m, atol=1e-6)
     # each label lies where the simulated hand went: in the cell (5 cm either way), 3-6 cm in front of the board
     reached = [json.loads(line)["final_wrist_m"] for line in truth.read_text().splitlines()]
     for cell, wrist in zip(cells.split(","), reached):

@@ -76,6 +76,16 @@ def test_a_touch_of_the_wrong_cell_is_left_out(centre_touches, wrist_model) -> N
     assert np.allclose(wrong.value_m, good.value_m, atol=1e-9)
 
 
+def test_touches_that_all_disagree_give_no_correction(centre_touches, wrist_model, tiny_armvec) -> None:
+    touches, _ = centre_touches
+    # one reach to D2, and the same reach labelled as a touch of G5, 30 cm away: neither is within the gate
+    both = [touches[0], ("G5", touches[0][1])]
+    profile = fit_profile(_predictor(wrist_model), wrist_model, "p1", both, 60.0)
+    assert [t.used for t in profile.touches] == [False, False] and profile.value_m is None
+    armvec = fit_profile(_predictor(tiny_armvec), tiny_armvec, "p1", both, 60.0)
+    assert [t.used for t in armvec.touches] == [False, False] and armvec.value_m == (0.0, 0.0, 0.0)
+
+
 def test_robust_mean_is_the_mean_within_the_gate_and_the_median_without() -> None:
     points = np.array([[0.0, 0, 0], [0.02, 0, 0], [0.04, 0, 0], [0.5, 0, 0]])
     fit = robust_mean(points, gate_m=0.12)

@@ -131,7 +131,8 @@ def fit_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, participa
     fit = robust_mean(implied, gate_m)
     return Profile(
         participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,
-        value_m=_tuple(fit.value_m), touches=_touch_records(touches, labels, implied, fit.used),
+        value_m=_tuple(fit.value_m) if fit.used.any() else None,  # touches that disagree: none
+        touches=_touch_records(touches, labels, implied, fit.used),
         body_m=None if body_m is None else _tuple(body_m), body_source=None if body_m is None else "measured",
         hand_depth_m=hand_depth_m, updated_unix_s=time.time())
 
@@ -161,7 +162,8 @@ def armvec_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, partic
     implied = _implied(predictor, space, touches, labels, rate_hz, float(np.clip(scale * (slope or 1.0), 0.5, 2.0)),
                        prior)
     fit = robust_mean(implied, gate_m)
-    value = person_from_stance(fit.value_m, prior, stance_weight(spread, stance, int(fit.used.sum())))
+    used = int(fit.used.sum())  # none: the touches disagree (their median is no stance), the prior stays
+    value = person_from_stance(fit.value_m, prior, stance_weight(spread, stance, used) if used else np.zeros(3))
     if source == "touches":
         body_m = _body_of_touches(wrist, scale, value[2] - prior[2])
     return Profile(participant=participant, model_hash=wrist.model_hash, wrist_kind=wrist.kind, space=space,

@@ -46,6 +46,7 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from imureach.calibration.apply import arm_scale_for, fit_profile, height_shift_for, training_body_of
+    from imureach.calibration.fit import GATE_M
     from imureach.calibration.profile import wrist_of, write_profile
     from imureach.models.body import parse_body, reference_body
     from imureach.models.checkpoint import load_checkpoint
@@ -83,6 +84,9 @@ def _run_calibrate(args: argparse.Namespace) -> int:
     for touch in profile.touches:
         print(f"  {touch.cell}: implies {_mm(touch.implied_m)}{'' if touch.used else '  (left out: an outlier)'}")
     used = sum(t.used for t in profile.touches)
+    if not used:
+        print(f"note: no two touches agree within {GATE_M * 1000:.0f} mm (a wrong cell, or a reach that never got "
+              "there): no correction from them; touch the cells again")
     if profile.body_source == "touches":
         print(f"  their body from the touches: arm scale {profile.arm_scale:.3f} (their arm over the model's training "
               f"arm), about {profile.body_m[0]:.2f} m tall by where the touches put the shoulder")
