@@ -59,8 +59,8 @@ class Profile:
     # the arm vector's scale: the person's arm (upper arm + forearm) over the model's training arm
     # (an armvec model, from body_m); 1: none
     arm_scale: float = 1.0
-    # where body_m came from: "measured" (the person's measures), "touches" (the arm's length fitted
-    # from calibration touches, the rest in the training body's proportions); None: no body
+    # where body_m came from: "measured" (the person's measures), "touches" (the arm's scale fitted
+    # from calibration touches, the height where their correction puts the shoulder); None: no body
     body_source: str | None = None
     # where touches or hand-overs measured the correction with the arm vector scaled by the model's
     # touch slope too (an armvec model that records it): that slope, which the stream applies with the
