@@ -21,7 +21,7 @@ from imureach.calibration.fit import (
     touch_label,
 )
 from imureach.calibration.online import OnlineConfig, StanceTracker, Update, heading_change_deg
-from imureach.calibration.profile import Profile, Touch, check_profile, space_for, wrist_of
+from imureach.calibration.profile import Profile, Touch, check_profile, sloped_scale, space_for, wrist_of
 from imureach.data.board import Board
 from imureach.models.checkpoint import Checkpoint
 from imureach.models.registry import model_kind
@@ -159,8 +159,7 @@ def armvec_profile(predictor: StreamingPredictor, checkpoint: Checkpoint, partic
     prior = body_correction(checkpoint, space, body_m)
     spread = MEASURED_PERSON_SD_M if _measures_apply(wrist, space, body_m) else PERSON_SD_M
     stance = _stance_sd_m(wrist)
-    implied = _implied(predictor, space, touches, labels, rate_hz, float(np.clip(scale * (slope or 1.0), 0.5, 2.0)),
-                       prior)
+    implied = _implied(predictor, space, touches, labels, rate_hz, sloped_scale(scale, slope), prior)
     fit = robust_mean(implied, gate_m)
     used = int(fit.used.sum())  # none: the touches disagree (their median is no stance), the prior stays
     value = person_from_stance(fit.value_m, prior, stance_weight(spread, stance, used) if used else np.zeros(3))
@@ -221,9 +220,15 @@ def _implied(predictor: StreamingPredictor, space: str, touches: list, labels: l
         predictor.set_arm_scale(saved)
     if space == "shoulder" and lean_from_m is not None:
         for k, ((_, _, torso), label) in enumerate(zip(touches, labels)):
-            if torso is None or not predictor.leans_by_torso:  # the held estimate: the scaled arm vector
+            if _lean_from_board(predictor, torso):  # the held estimate: the scaled arm vector
                 implied[k] -= predictor.lean_along_arm(lean_from_m, label, (label - implied[k]) / scale, scale)
     return implied
+
+
+def _lean_from_board(predictor: StreamingPredictor, torso) -> bool:
+    """Whether the stream's trunk lean for a hold with these torso readings (None: no band) is the
+    board's, not the band's: so a touch's or hand-over's wrist carries it along the arm."""
+    return torso is None or not predictor.leans_by_torso
 
 
 def _arm_and_lean(predictor: StreamingPredictor, imu: np.ndarray, rate_hz: float, torso: np.ndarray | None,
@@ -300,7 +305,7 @@ class OnlineCorrection:
             prior = np.asarray(value) if same else prior + np.asarray(value)
         scale = 1.0 if profile is None else profile.arm_scale  # the person's arm over the training arm
         slope = touch_slope_of(wrist_of(checkpoint)) if config.slope_after_contact else None
-        contact_scale = float(np.clip(scale * (slope or 1.0), 0.5, 2.0))  # from the first hand-over
+        contact_scale = sloped_scale(scale, slope)  # from the first hand-over
         # the tracker's scale: the arm vector's from the first hand-over on (fitted with config.learn_scale)
         self.tracker = StanceTracker(prior, config, value_m=value if same else None, scale=contact_scale)
         self._apply_profile()
@@ -344,7 +349,7 @@ class OnlineCorrection:
         wrist = np.asarray(wrist_m, dtype=np.float64)
         if self.space == "shoulder":  # the wrist less the trunk's lean, and the arm vector at scale 1
             arm, lean = _arm_and_lean(self.predictor, values, self.predictor.sample_rate_hz, sternum, None)
-            if (sternum is None or not self.predictor.leans_by_torso) and self.config.lean_along_arm:
+            if _lean_from_board(self.predictor, sternum) and self.config.lean_along_arm:
                 lean = self.predictor.lean_along_arm(self._shoulder_now(), wrist, arm, self.tracker.scale)
             update = self.tracker.add(wrist - lean, arm)
         else:

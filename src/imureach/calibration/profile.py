@@ -94,7 +94,13 @@ class Profile:
     def streamed_arm_scale(self) -> float:
         """The arm vector's scale a stream runs this profile's correction with: the person's arm
         scale, times the touch slope where touches measured the correction with it."""
-        return float(np.clip(self.arm_scale * (self.touch_slope or 1.0), 0.5, 2.0))
+        return sloped_scale(self.arm_scale, self.touch_slope)
+
+
+def sloped_scale(arm_scale: float, slope: float | None) -> float:
+    """The arm vector's scale for a correction a touch or hand-over measures: the person's arm scale
+    times the model's touch slope (None: none), kept within 0.5 to 2."""
+    return float(np.clip(arm_scale * (slope or 1.0), 0.5, 2.0))
 
 
 def space_for(wrist: Checkpoint, space: str | None = None) -> str:
